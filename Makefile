@@ -1,0 +1,39 @@
+# Two commands for a newcomer: `make demo` (the main job on the bundled data) and `make test`.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+OUT ?= results
+
+# The package's ament index entries live under the venv prefix after `pip install .`.
+export AMENT_PREFIX_PATH := $(abspath $(VENV))
+# Keep test and demo traffic on this machine and out of Fast DDS shared-memory files.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export FASTDDS_BUILTIN_TRANSPORTS ?= UDPv4
+
+SOURCES := setup.py setup.cfg package.xml $(shell find ncd_ros config launchers resource -type f -o -type l)
+
+.PHONY: setup test demo bench lint clean
+
+setup: $(VENV)/.installed
+
+$(VENV)/.installed: requirements.txt $(SOURCES)
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
+	# A normal (not editable) install: an editable one silently drops the data_files (ament marker, launchers).
+	$(PY) -m pip install -q --disable-pip-version-check --no-deps --force-reinstall .
+	touch $@
+
+test: setup
+	$(VENV)/bin/ruff check .
+	$(PY) -m pytest -q
+
+demo: setup
+	$(VENV)/bin/ncd demo --out $(OUT)
+
+bench: setup
+	$(PY) -m pytest -q -m benchmark -s
+
+lint: setup
+	$(VENV)/bin/ruff check .
+
+clean:
+	rm -rf build install log *.egg-info $(OUT)

@@ -1,0 +1,49 @@
+"""The ``ncd`` command: one entry point, one subcommand per job; each only parses arguments and calls the library."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from ncd_ros.errors import NcdError
+
+
+class OneLineArgumentParser(argparse.ArgumentParser):
+    """Argument errors as one line (``ncd train: error: ...``) with exit status 2, like every other error."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from ncd_ros.cli import data
+
+    parser = OneLineArgumentParser(
+        prog="ncd",
+        description="NCD gait-phase estimation: import recordings, train and evaluate gait models, SLIP demo.",
+    )
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
+                                       parser_class=OneLineArgumentParser)
+    for module in (data,):
+        module.register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except NcdError as error:
+        print(f"ncd {args.command}: error: {error}", file=sys.stderr)
+    except OSError as error:
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"ncd {args.command}: error: {where}{error.strerror or error}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print(f"ncd {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,13 @@
+"""Typed errors for input the user can fix; the CLI prints them as one line and exits with status 2."""
+
+
+class NcdError(Exception):
+    """Base of every error caused by a file, a recording, an argument or a model the user supplied."""
+
+
+class InputDataError(NcdError, ValueError):
+    """A recording (CSV or bag) is malformed or does not hold what was asked for."""
+
+
+class ModelFileError(NcdError):
+    """A model file is unreadable, corrupted, of another format version or does not fit the data."""
