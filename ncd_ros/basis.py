@@ -1,0 +1,116 @@
+"""Basis functions Psi(x) that lift a state into the space where the local dynamics are fitted as linear.
+
+A basis is a sum of named terms (``constant``, ``linear``, ``quadratic``, ``cubic``, ``trig``), so the same
+spec string saved in a model file rebuilds the same lift: ``"constant+linear+quadratic:squares"``.
+Lifting is vectorised over samples and equally cheap for one sample, since the node lifts at 500 Hz.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Term:
+    """One family of lift functions; ``option`` narrows it (``squares`` drops cross products, ``k`` for trig)."""
+
+    kind: str
+    option: str = ""
+
+    def spec(self) -> str:
+        return f"{self.kind}:{self.option}" if self.option else self.kind
+
+
+TERM_KINDS = ("constant", "linear", "quadratic", "cubic", "trig")
+
+
+def _monomials(n_inputs: int, degree: int, cross: bool) -> list[tuple[int, ...]]:
+    if cross:
+        return list(itertools.combinations_with_replacement(range(n_inputs), degree))
+    return [(i,) * degree for i in range(n_inputs)]
+
+
+@dataclass(frozen=True)
+class Basis:
+    """A lift Psi: R^n -> R^N built from terms; ``n_inputs`` fixes the monomial index tables."""
+
+    terms: tuple[Term, ...]
+    n_inputs: int
+    _plan: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        plan = []
+        for term in self.terms:
+            if term.kind == "constant":
+                plan.append(("constant", None))
+            elif term.kind == "linear":
+                plan.append(("linear", None))
+            elif term.kind in ("quadratic", "cubic"):
+                if term.option not in ("", "squares"):
+                    raise ValueError(f"basis term {term.spec()!r}: option must be empty or 'squares'")
+                degree = 2 if term.kind == "quadratic" else 3
+                index = np.array(_monomials(self.n_inputs, degree, cross=term.option != "squares"), dtype=np.intp)
+                plan.append(("monomial", index))
+            elif term.kind == "trig":
+                frequency = float(term.option or 1.0)
+                plan.append(("trig", frequency))
+            else:
+                raise ValueError(f"unknown basis term {term.kind!r}; known: {', '.join(TERM_KINDS)}")
+        object.__setattr__(self, "_plan", tuple(plan))
+
+    @classmethod
+    def from_spec(cls, spec: str, n_inputs: int) -> Basis:
+        """Parse ``"constant+linear+quadratic:squares+trig:2"``."""
+        terms = []
+        for part in spec.split("+"):
+            kind, _, option = part.strip().partition(":")
+            terms.append(Term(kind, option))
+        if not terms or not terms[0].kind:
+            raise ValueError(f"empty basis spec {spec!r}")
+        return cls(tuple(terms), n_inputs)
+
+    @property
+    def spec(self) -> str:
+        return "+".join(term.spec() for term in self.terms)
+
+    @property
+    def n_features(self) -> int:
+        return self.transform(np.zeros((1, self.n_inputs))).shape[1]
+
+    def feature_names(self, input_names: list[str] | tuple[str, ...]) -> list[str]:
+        """Readable names of the lifted coordinates, in column order (for `ncd info` and plots)."""
+        names: list[str] = []
+        for kind, data in self._plan:
+            if kind == "constant":
+                names.append("1")
+            elif kind == "linear":
+                names.extend(input_names)
+            elif kind == "monomial":
+                names.extend("*".join(input_names[i] for i in row) for row in data)
+            else:
+                names.extend(f"sin({data:g}*{n})" for n in input_names)
+                names.extend(f"cos({data:g}*{n})" for n in input_names)
+        return names
+
+    def transform(self, x: np.ndarray) -> np.ndarray:
+        """Lift samples ``x`` of shape (T, n) or (n,) to (T, N) or (N,)."""
+        single = x.ndim == 1
+        x2 = np.atleast_2d(x)
+        if x2.shape[1] != self.n_inputs:
+            raise ValueError(f"basis expects {self.n_inputs} inputs, got {x2.shape[1]}")
+        blocks = []
+        for kind, data in self._plan:
+            if kind == "constant":
+                blocks.append(np.ones((x2.shape[0], 1)))
+            elif kind == "linear":
+                blocks.append(x2)
+            elif kind == "monomial":
+                blocks.append(np.prod(x2[:, data], axis=2))
+            else:
+                blocks.append(np.sin(data * x2))
+                blocks.append(np.cos(data * x2))
+        lifted = np.concatenate(blocks, axis=1)
+        return lifted[0] if single else lifted

@@ -1,0 +1,41 @@
+"""The causal state the gait model sees: joint positions and velocities estimated from past samples only.
+
+Encoders give positions; the paper's state also held velocities. They are estimated as the least-squares
+slope over the last ``n`` samples (a causal, low-delay differentiator that tolerates encoder noise better than a
+two-point difference). The same ``slope`` function serves the vectorised batch path and the one-sample-at-a-time
+streaming path, so both produce the same numbers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+
+
+def velocity_taps(sample_rate_hz: float, window_s: float) -> int:
+    """Samples in the differentiator window: at least two, about ``window_s`` of history."""
+    return max(2, round(window_s * sample_rate_hz) + 1)
+
+
+def slope(stamps: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Least-squares slope of ``values`` (..., n, J) against ``stamps`` (..., n), over the window axis."""
+    centred_t = stamps - stamps.mean(axis=-1, keepdims=True)
+    centred_v = values - values.mean(axis=-2, keepdims=True)
+    numerator = np.sum(centred_t[..., :, None] * centred_v, axis=-2)
+    return numerator / np.sum(centred_t * centred_t, axis=-1)[..., None]
+
+
+def causal_velocities(stamps: np.ndarray, positions: np.ndarray, taps: int) -> np.ndarray:
+    """Velocity at every sample from that sample and the ``taps - 1`` before it; NaN where history is short."""
+    velocities = np.full(positions.shape, np.nan)
+    if len(stamps) >= taps:
+        stamp_windows = sliding_window_view(stamps, taps)
+        position_windows = np.swapaxes(sliding_window_view(positions, taps, axis=0), -1, -2)
+        velocities[taps - 1 :] = slope(stamp_windows, position_windows)
+    return velocities
+
+
+def state_vector(positions: np.ndarray, velocities: np.ndarray, efforts: np.ndarray | None = None) -> np.ndarray:
+    """[q, qdot(, effort)] per sample: the state the per-window dynamics are fitted on."""
+    parts = [positions, velocities] if efforts is None else [positions, velocities, efforts]
+    return np.concatenate(parts, axis=-1)

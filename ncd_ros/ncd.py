@@ -1,0 +1,189 @@
+"""NCD, Nonparametric Clustering of Dynamics: modes of a hybrid system from data, with no labels and no mode count.
+
+Fit a local Koopman operator on each short window of a trajectory, cluster the operators with HDBSCAN, give
+each sample the label of the windows that cover it, then train a linear SVM on the lifted state: that SVM is
+the learned guard (indicator) and alone gives the mode at run time. Per-mode operators, fitted on each mode's
+samples, make the hybrid model that the SLIP MPC rolls forward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import hdbscan
+import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.decomposition import PCA
+from sklearn.preprocessing import StandardScaler
+from sklearn.svm import LinearSVC
+
+from ncd_ros.basis import Basis
+from ncd_ros.errors import InputDataError
+from ncd_ros.koopman import fit_operator, window_operators, window_starts
+
+NOISE = -1
+
+
+@dataclass(frozen=True)
+class LinearIndicator:
+    """Mode = argmax(W @ psi + b): the SVM folded with its input scaling, cheap enough for every sample."""
+
+    weights: np.ndarray  # (n_modes, N)
+    bias: np.ndarray  # (n_modes,)
+
+    def scores(self, lifted: np.ndarray) -> np.ndarray:
+        return lifted @ self.weights.T + self.bias
+
+    def predict(self, lifted: np.ndarray) -> np.ndarray:
+        return np.argmax(self.scores(lifted), axis=-1)
+
+    @classmethod
+    def from_svm(cls, svm: LinearSVC, scaler: StandardScaler, n_modes: int) -> LinearIndicator:
+        coef, intercept = svm.coef_, svm.intercept_
+        if n_modes == 2:  # one-vs-rest LinearSVC keeps a single hyperplane for two classes
+            coef = np.vstack([-coef[0], coef[0]])
+            intercept = np.array([-intercept[0], intercept[0]])
+        weights = coef / scaler.scale_
+        bias = intercept - weights @ scaler.mean_
+        return cls(weights, bias)
+
+
+def pair_mask(segments: np.ndarray | None, n_samples: int) -> np.ndarray:
+    """True where samples k and k+1 belong to the same continuous segment (a snapshot pair may be formed)."""
+    if segments is None:
+        return np.ones(n_samples - 1, dtype=bool)
+    return segments[1:] == segments[:-1]
+
+
+class NCD(BaseEstimator):
+    """Unsupervised hybrid-mode segmentation of a trajectory (time-ordered samples ``X``, optional control ``U``).
+
+    Parameters are the method's design space (the paper fixes none of them): the lift ``basis`` (a spec for
+    ``ncd_ros.basis.Basis``), ``window`` and ``step`` in samples, the ``ridge`` of the per-window fits,
+    ``n_components`` of the PCA summary that HDBSCAN clusters, HDBSCAN's ``min_cluster_size`` /
+    ``min_samples`` (None: HDBSCAN's default), and the SVM's ``svm_c``.
+    """
+
+    def __init__(
+        self,
+        basis: str = "constant+linear",
+        window: int = 10,
+        step: int = 5,
+        ridge: float = 1e-3,
+        n_components: int = 6,
+        min_cluster_size: int = 10,
+        min_samples: int | None = None,
+        svm_c: float = 1.0,
+        random_state: int = 0,
+    ) -> None:
+        self.basis = basis
+        self.window = window
+        self.step = step
+        self.ridge = ridge
+        self.n_components = n_components
+        self.min_cluster_size = min_cluster_size
+        self.min_samples = min_samples
+        self.svm_c = svm_c
+        self.random_state = random_state
+
+    # --- fitting -------------------------------------------------------------------------------------------
+    def fit(self, X: np.ndarray, U: np.ndarray | None = None, segments: np.ndarray | None = None) -> NCD:
+        """Segment ``X`` (T, n); ``segments`` (T,) ids keep windows and pairs from crossing gaps."""
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or not np.isfinite(X).all():
+            raise InputDataError("NCD needs a finite 2-D array of samples (time x state)")
+        self.scaler_ = StandardScaler().fit(X)
+        self.lift_ = Basis.from_spec(self.basis, X.shape[1])
+        lifted = self.lift_.transform(self.scaler_.transform(X))
+        pairs = pair_mask(segments, len(X))
+        starts = self._valid_window_starts(pairs)
+        if len(starts) < 2 * self.min_cluster_size:
+            raise InputDataError(
+                f"only {len(starts)} windows of {self.window} samples in {len(X)} samples: need at least "
+                f"{2 * self.min_cluster_size} (a longer recording, or a shorter window)"
+            )
+        z0, z1 = self._snapshot_pairs(lifted, U)
+        operators = window_operators(z0, z1, starts, self.window, self.ridge)
+        self.window_starts_ = starts
+        self.window_labels_, self.window_probabilities_ = self._cluster(operators)
+        sample_labels = self._propagate(len(X), starts)
+        labelled = sample_labels != NOISE
+        self.n_modes_ = int(sample_labels.max()) + 1
+        if self.n_modes_ < 2:
+            raise InputDataError(
+                "the windows' dynamics form a single cluster: no distinct modes to learn "
+                "(is the subject moving in this window?)"
+            )
+        svm_scaler = StandardScaler().fit(lifted[labelled])
+        svm = LinearSVC(C=self.svm_c, random_state=self.random_state, max_iter=20000)
+        svm.fit(svm_scaler.transform(lifted[labelled]), sample_labels[labelled])
+        indicator = LinearIndicator.from_svm(svm, svm_scaler, self.n_modes_)
+        # A cluster the SVM never predicts has no samples to give it dynamics: drop its row, keep the ids dense.
+        used = np.unique(indicator.predict(lifted))
+        if len(used) < 2:
+            raise InputDataError("the learned indicator separates no modes (is the subject moving in this window?)")
+        self.indicator_ = LinearIndicator(indicator.weights[used], indicator.bias[used])
+        self.n_modes_ = len(used)
+        self.labels_ = self.indicator_.predict(lifted)
+        self.mode_operators_ = self._mode_operators(z0, z1, pairs, self.labels_)
+        return self
+
+    def _valid_window_starts(self, pairs: np.ndarray) -> np.ndarray:
+        """Window starts whose ``window`` pairs all lie inside one segment."""
+        starts = window_starts(len(pairs), self.window, self.step)
+        broken = np.concatenate([[0], np.cumsum(~pairs)])
+        return starts[broken[starts + self.window] == broken[starts]]
+
+    @staticmethod
+    def _snapshot_pairs(lifted: np.ndarray, U: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        z0 = lifted[:-1]
+        if U is not None:
+            z0 = np.hstack([z0, np.asarray(U, dtype=float)[:-1]])
+        return z0, lifted[1:]
+
+    def _cluster(self, operators: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """HDBSCAN on a standardised PCA summary of the flattened operators (raw matrices cluster poorly)."""
+        flat = operators.reshape(len(operators), -1)
+        summary = StandardScaler().fit_transform(flat)
+        n_components = min(self.n_components, *summary.shape)
+        summary = PCA(n_components=n_components, random_state=self.random_state).fit_transform(summary)
+        clusterer = hdbscan.HDBSCAN(min_cluster_size=self.min_cluster_size, min_samples=self.min_samples)
+        labels = clusterer.fit_predict(summary)
+        return self._order_by_first_appearance(labels), clusterer.probabilities_
+
+    @staticmethod
+    def _order_by_first_appearance(labels: np.ndarray) -> np.ndarray:
+        """Renumber clusters 0, 1, ... in order of first appearance, so ids do not depend on HDBSCAN's order."""
+        order = [label for label in dict.fromkeys(labels.tolist()) if label != NOISE]
+        mapping = {old: new for new, old in enumerate(order)}
+        return np.array([mapping.get(label, NOISE) for label in labels], dtype=int)
+
+    def _propagate(self, n_samples: int, starts: np.ndarray) -> np.ndarray:
+        """Each sample takes the label with the most membership among the windows covering it (noise if none)."""
+        n_clusters = int(self.window_labels_.max()) + 1
+        votes = np.zeros((n_samples, max(n_clusters, 1)))
+        for start, label, weight in zip(starts, self.window_labels_, self.window_probabilities_, strict=True):
+            if label != NOISE:
+                votes[start : start + self.window + 1, label] += weight
+        labels = np.argmax(votes, axis=1)
+        labels[votes.max(axis=1) <= 0] = NOISE
+        return labels
+
+    def _mode_operators(
+        self, z0: np.ndarray, z1: np.ndarray, pairs: np.ndarray, labels: np.ndarray
+    ) -> list[np.ndarray]:
+        """One operator per mode from the pairs that start in it (with control: columns [A | B])."""
+        operators = []
+        for mode in range(self.n_modes_):
+            in_mode = pairs & (labels[:-1] == mode)
+            operators.append(fit_operator(z0[in_mode], z1[in_mode], self.ridge))
+        return operators
+
+    # --- prediction ----------------------------------------------------------------------------------------
+    def lift(self, X: np.ndarray) -> np.ndarray:
+        """Psi of standardised states, as the indicator and the mode operators see them."""
+        return self.lift_.transform(self.scaler_.transform(np.atleast_2d(X)))
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """Mode of each state by the learned indicator."""
+        return self.indicator_.predict(self.lift(X))
