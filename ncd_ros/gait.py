@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from sklearn.base import BaseEstimator
+from threadpoolctl import threadpool_limits
 
 from ncd_ros.errors import InputDataError
 from ncd_ros.estimator import ModeFilter, StreamingEstimator, filter_lengths
@@ -137,6 +138,12 @@ class GaitNCD(BaseEstimator):
 
     # --- fit ------------------------------------------------------------------------------------------------
     def fit(self, recording: Recording) -> GaitNCD:
+        """Search, choose and build ``model_`` from ``recording`` (its contact truth, if any, names events)."""
+        # The fits are many small matrix problems, where BLAS threads cost more than they give.
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._fit(recording)
+
+    def _fit(self, recording: Recording) -> GaitNCD:
         if self.preset not in PRESETS:
             raise InputDataError(f"unknown preset {self.preset!r}; choose one of {', '.join(PRESETS)}")
         started = time.perf_counter()

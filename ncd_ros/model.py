@@ -14,7 +14,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -22,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ncd_ros.atomic import atomic_output
 from ncd_ros.basis import Basis
 from ncd_ros.errors import ModelFileError
 
@@ -154,16 +154,9 @@ class GaitModel:
     def save(self, path: str | os.PathLike) -> None:
         """Write atomically (temporary file beside the target, then rename): never a half-written model."""
         header, arrays = self._payload()
-        path = Path(path)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-        try:
-            with os.fdopen(fd, "wb") as stream:
-                np.savez(stream, header=np.frombuffer(header, dtype=np.uint8),
-                         checksum=np.frombuffer(_checksum(header, arrays).encode(), dtype=np.uint8), **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_output(path) as tmp, tmp.open("wb") as stream:
+            np.savez(stream, header=np.frombuffer(header, dtype=np.uint8),
+                     checksum=np.frombuffer(_checksum(header, arrays).encode(), dtype=np.uint8), **arrays)
 
     @classmethod
     def load(cls, path: str | os.PathLike, joint_names: tuple[str, ...] | list[str] | None = None) -> GaitModel:

@@ -61,7 +61,8 @@ class NCD(BaseEstimator):
     Parameters are the method's design space (the paper fixes none of them): the lift ``basis`` (a spec for
     ``ncd_ros.basis.Basis``), ``window`` and ``step`` in samples, the ``ridge`` of the per-window fits,
     ``n_components`` of the PCA summary that HDBSCAN clusters, HDBSCAN's ``min_cluster_size`` /
-    ``min_samples`` (None: HDBSCAN's default), and the SVM's ``svm_c``.
+    ``min_samples`` (None: HDBSCAN's default), and the SVM's ``svm_c``. The SVM trains on at most
+    ``max_svm_samples`` evenly spaced labelled samples: at 500 Hz neighbouring samples add little but time.
     """
 
     def __init__(
@@ -74,6 +75,7 @@ class NCD(BaseEstimator):
         min_cluster_size: int = 10,
         min_samples: int | None = None,
         svm_c: float = 1.0,
+        max_svm_samples: int | None = 4000,
         random_state: int = 0,
     ) -> None:
         self.basis = basis
@@ -84,6 +86,7 @@ class NCD(BaseEstimator):
         self.min_cluster_size = min_cluster_size
         self.min_samples = min_samples
         self.svm_c = svm_c
+        self.max_svm_samples = max_svm_samples
         self.random_state = random_state
 
     # --- fitting -------------------------------------------------------------------------------------------
@@ -107,7 +110,9 @@ class NCD(BaseEstimator):
         self.window_starts_ = starts
         self.window_labels_, self.window_probabilities_ = self._cluster(operators)
         sample_labels = self._propagate(len(X), starts)
-        labelled = sample_labels != NOISE
+        labelled = np.flatnonzero(sample_labels != NOISE)
+        if self.max_svm_samples is not None and len(labelled) > self.max_svm_samples:
+            labelled = labelled[np.linspace(0, len(labelled) - 1, self.max_svm_samples).astype(int)]
         self.n_modes_ = int(sample_labels.max()) + 1
         if self.n_modes_ < 2:
             raise InputDataError(
@@ -146,7 +151,7 @@ class NCD(BaseEstimator):
         flat = operators.reshape(len(operators), -1)
         summary = StandardScaler().fit_transform(flat)
         n_components = min(self.n_components, *summary.shape)
-        summary = PCA(n_components=n_components, random_state=self.random_state).fit_transform(summary)
+        summary = PCA(n_components=n_components, svd_solver="covariance_eigh").fit_transform(summary)
         clusterer = hdbscan.HDBSCAN(min_cluster_size=self.min_cluster_size, min_samples=self.min_samples)
         labels = clusterer.fit_predict(summary)
         return self._order_by_first_appearance(labels), clusterer.probabilities_

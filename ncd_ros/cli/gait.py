@@ -1,0 +1,191 @@
+"""Gait-model subcommands: ``train``, ``evaluate``, ``info``."""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import json
+import sys
+from pathlib import Path
+
+import yaml
+
+from ncd_ros.bag_io import JOINT_TOPIC
+from ncd_ros.errors import InputDataError
+from ncd_ros.recording import JOINT_NAMES
+
+DATA_KEYS = ("joint_names", "joint_topic")
+
+
+def _recording(path: str, joint_names: list[str] | None, joint_topic: str):
+    from ncd_ros.bag_io import load_recording
+
+    if Path(path).suffix.lower() == ".csv":
+        return load_recording(path)
+    return load_recording(path, joint_names=tuple(joint_names or JOINT_NAMES), joint_topic=joint_topic)
+
+
+def _config(path: str | None) -> dict:
+    """The YAML training config: GaitNCD parameters plus ``joint_names`` / ``joint_topic``; unknown keys are errors."""
+    from ncd_ros.gait import GaitNCD
+
+    if path is None:
+        return {}
+    try:
+        config = yaml.safe_load(Path(path).read_text()) or {}
+    except yaml.YAMLError as error:
+        raise InputDataError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
+    if not isinstance(config, dict):
+        raise InputDataError(f"{path}: the config must be a mapping of parameter names to values")
+    allowed = set(inspect.signature(GaitNCD).parameters) - {"progress"} | set(DATA_KEYS)
+    unknown = sorted(set(config) - allowed)
+    if unknown:
+        raise InputDataError(f"{path}: unknown config key(s) {', '.join(unknown)}; known: {', '.join(sorted(allowed))}")
+    return config
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from ncd_ros.gait import GaitNCD
+
+    config = _config(args.config)
+    if args.preset:
+        config["preset"] = args.preset
+    joint_names = args.joint_names or config.pop("joint_names", None)
+    joint_topic = args.joint_topic or config.pop("joint_topic", JOINT_TOPIC)
+    recording = _recording(args.bag, joint_names, joint_topic)
+    window = recording.window(args.start, args.duration)
+    if len(window.joints) < 3:
+        raise InputDataError(f"{args.bag}: no samples in the training window [{args.start}, "
+                             f"{args.start + (args.duration or float('inf'))}) s")
+    progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    estimator = GaitNCD(**config, progress=progress).fit(window)
+    model = estimator.model_
+    model.save(args.output)
+    print(f"model {model.model_id} -> {args.output}: {len(model.channels)} channel(s), {model.n_modes} modes, "
+          f"trained on {window.joints.duration:.1f} s at {model.sample_rate_hz:.0f} Hz in "
+          f"{model.training['seconds']:.1f} s ({model.training['candidates']} candidates)")
+    for chosen in model.training["chosen"]:
+        print(f"  channel {chosen['channel']}: basis {chosen['basis']}, window {chosen['window_s'] * 1000:.0f} ms, "
+              f"cluster fraction {chosen['cluster_fraction']}, {chosen['n_modes']} modes, "
+              f"held-out cost {chosen['validation_cost']:.3f}")
+    for transition in model.transitions:
+        if transition.event:
+            channel = model.channels[transition.channel]
+            print(f"  {transition.event:18s} = {channel.mode_name(transition.source)}->"
+                  f"{channel.mode_name(transition.target)}, offset {transition.offset_s * 1000:+.1f} ms")
+    if window.truth is None:
+        print("  (no contact truth in the training window: transitions keep generic names)")
+    return 0
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    from ncd_ros.evaluation import evaluate, table_rows
+    from ncd_ros.model import GaitModel
+    from ncd_ros.plots import plot_segmentation
+
+    model = GaitModel.load(args.model)
+    joint_names = args.joint_names or list(model.joint_names)
+    if len(joint_names) != len(model.joint_names):
+        raise InputDataError(f"--joint-names: the model needs {len(model.joint_names)} joints "
+                             f"({', '.join(model.joint_names)}), got {len(joint_names)}")
+    recording = _recording(args.bag, joint_names, args.joint_topic or JOINT_TOPIC)
+    result = evaluate(model, recording, model_path=args.model, start=args.start, end=args.end,
+                      tolerance_s=args.tolerance_ms / 1000.0, cold_start=args.cold_start)
+    if args.plot:
+        plot_segmentation(model, result, args.plot)
+    if args.json:
+        print(json.dumps(result.report, indent=2))
+    else:
+        report = result.report
+        print(f"{report['bag']}: {report['samples']} samples, {report['duration_s']:.1f} s, model "
+              f"{model.model_id} ({report['n_modes']} modes), tolerance {report['tolerance_ms']:.0f} ms")
+        if report["events"]:
+            print("\n".join(table_rows(report)))
+        else:
+            print(f"no contact truth to score against; {len(result.output.events)} events emitted")
+    return 0
+
+
+def run_info(args: argparse.Namespace) -> int:
+    from ncd_ros.model import GaitModel
+
+    model = GaitModel.load(args.model)
+    summary = {
+        "model_id": model.model_id,
+        "joint_names": list(model.joint_names),
+        "sample_rate_hz": model.sample_rate_hz,
+        "velocity": f"{model.velocity_source}, {model.velocity_taps}-sample causal slope",
+        "min_dwell_s": model.min_dwell_s,
+        "n_modes": model.n_modes,
+        "channels": [{"name": c.name, "joints": names, "basis": c.basis, "n_modes": c.n_modes,
+                      "lifted_features": c.lift.n_features}
+                     for c, names in zip(model.channels, model.channel_joint_names, strict=True)],
+        "transitions": [{"name": model.transition_name(t), "channel": model.channels[t.channel].name,
+                         "from": model.channels[t.channel].mode_name(t.source),
+                         "to": model.channels[t.channel].mode_name(t.target),
+                         "offset_ms": round(t.offset_s * 1000, 2), "count": t.count} for t in model.transitions],
+        "training": model.training,
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    for key, value in summary.items():
+        if isinstance(value, list) and value and isinstance(value[0], dict):
+            print(f"{key}:")
+            for item in value:
+                print("  " + ", ".join(f"{k}={v}" for k, v in item.items()))
+        elif isinstance(value, dict):
+            print(f"{key}:")
+            for k, v in value.items():
+                print(f"  {k}: {json.dumps(v) if isinstance(v, list | dict) else v}")
+        else:
+            print(f"{key}: {value}")
+    return 0
+
+
+def _data_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--joint-names", nargs="+", metavar="NAME",
+                        help="the bag's names of the joints, in the model's order (default: the model's own "
+                             f"names; for training {' '.join(JOINT_NAMES)})")
+    parser.add_argument("--joint-topic", help=f"JointState topic in the bag (default: {JOINT_TOPIC})")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from ncd_ros.gait import PRESETS
+
+    train = subparsers.add_parser(
+        "train", help="train a gait model on a window of a bag or CSV",
+        description="Train an NCD gait model on [START, START+DURATION) s of a recording (times relative to its "
+                    "first sample). The search over lift, window and clustering settings is scored on the last part "
+                    "of that window only; contact truth in the window names heel strike / toe-off transitions.")
+    train.add_argument("bag", metavar="BAG", help="bag (folder, .mcap, .db3) or canonical CSV")
+    train.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (.npz)")
+    train.add_argument("--config", metavar="YAML", help="training parameters (see config/train.yaml)")
+    train.add_argument("--preset", choices=tuple(PRESETS), help="decomposition preset (default: auto)")
+    train.add_argument("--start", type=float, default=0.0, metavar="S", help="window start, s (default 0)")
+    train.add_argument("--duration", type=float, metavar="D", help="window length, s (default: to the end)")
+    train.add_argument("--quiet", action="store_true", help="no per-candidate progress lines")
+    _data_options(train)
+    train.set_defaults(run=run_train)
+
+    evaluate = subparsers.add_parser(
+        "evaluate", help="run the causal estimator over a recording and score it against contact truth",
+        description="Run the node's causal estimator over [START, END) s and score its events against the "
+                    "recording's contact truth (false positives, false negatives, offset, delay).")
+    evaluate.add_argument("bag", metavar="BAG", help="bag (folder, .mcap, .db3) or canonical CSV")
+    evaluate.add_argument("--model", required=True, metavar="MODEL", help="model file from `ncd train`")
+    evaluate.add_argument("--start", type=float, default=0.0, metavar="S", help="window start, s (default 0)")
+    evaluate.add_argument("--end", type=float, metavar="E", help="window end, s (default: the end)")
+    evaluate.add_argument("--tolerance-ms", type=float, default=150.0, help="matching tolerance (default 150)")
+    evaluate.add_argument("--cold-start", action="store_true",
+                          help="start the estimator at START (default: it runs from the first sample, as a node "
+                               "that was already running, and only [START, END) is scored)")
+    evaluate.add_argument("--json", action="store_true", help="one JSON object on stdout (CONTRACTS.md §4)")
+    evaluate.add_argument("--plot", metavar="PNG", help="write the segmentation figure")
+    _data_options(evaluate)
+    evaluate.set_defaults(run=run_evaluate)
+
+    info = subparsers.add_parser("info", help="print what a model file contains")
+    info.add_argument("model", metavar="MODEL")
+    info.add_argument("--json", action="store_true", help="as JSON")
+    info.set_defaults(run=run_info)

@@ -1,0 +1,178 @@
+"""Bags: dev CSVs round-trip through MCAP and sqlite3; JointState by name; clear errors; atomic writes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ncd_ros.bag_io import (
+    TYPESTORE,
+    Bool,
+    JointState,
+    import_walking_csv,
+    iter_bag_messages,
+    load_recording,
+    make_header,
+    read_recording,
+    seconds_to_ns,
+    write_bag,
+    write_recording_bag,
+)
+from ncd_ros.errors import InputDataError, NcdError
+from ncd_ros.recording import JOINT_NAMES, JointSeries
+from ncd_ros.walking_csv import read_walking_table
+
+DEV_FILES = ["moore2015_s15_pre", "moore2015_s15_post"]
+EMPTY = np.zeros(0)
+
+
+def joint_state(stamp, names, positions, velocity=EMPTY, stamped=True):
+    return JointState(header=make_header(stamp if stamped else 0.0), name=list(names),
+                      position=np.asarray(positions, dtype=np.float64),
+                      velocity=np.asarray(velocity, dtype=np.float64), effort=EMPTY)
+
+
+def joint_bag(path, states, topic="/joint_states", storage="mcap"):
+    return write_bag(path, [(topic, state, seconds_to_ns(0.01 * n)) for n, state in enumerate(states)],
+                     storage=storage)
+
+
+def plain_threshold_events(stamps, force):
+    contact = force > 50.0
+    edges = np.flatnonzero(np.diff(contact.astype(int))) + 1
+    return stamps[edges[contact[edges]]], stamps[edges[~contact[edges]]]
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+@pytest.mark.parametrize("name", DEV_FILES)
+def test_dev_csv_round_trip(walking_dir, tmp_path, name, storage):
+    table = read_walking_table(walking_dir / f"{name}.csv")
+    bag = import_walking_csv(table.path, tmp_path / name, storage=storage)
+    recording = read_recording(bag)
+    np.testing.assert_array_equal(recording.joints.positions, table.joints.positions)
+    np.testing.assert_allclose(recording.joints.stamps, table.joints.stamps, rtol=0, atol=1e-9)
+    assert recording.joints.velocities is None
+    for side, force in table.force.items():
+        heel_strikes, toe_offs = plain_threshold_events(table.joints.stamps, force)
+        assert heel_strikes.size > 30 and toe_offs.size > 30
+        np.testing.assert_allclose(recording.truth.events[f"{side}_heel_strike"], heel_strikes, atol=1e-9)
+        np.testing.assert_allclose(recording.truth.events[f"{side}_toe_off"], toe_offs, atol=1e-9)
+
+
+def test_bare_storage_files_and_csv_dispatch(walking_dir, tmp_path):
+    csv_path = walking_dir / "moore2015_s15_post.csv"
+    from_csv = load_recording(csv_path)
+    for storage, suffix in (("mcap", ".mcap"), ("sqlite3", ".db3")):
+        bag = import_walking_csv(csv_path, tmp_path / storage, storage=storage)
+        from_file = load_recording(bag / f"{storage}{suffix}")
+        np.testing.assert_array_equal(from_file.joints.positions, from_csv.joints.positions)
+        assert from_file.truth.events["left_toe_off"].size == from_csv.truth.events["left_toe_off"].size
+
+
+def test_joints_shuffled_and_extra_joints_are_read_by_name(tmp_path):
+    names = ["ankle", "right_knee", "left_hip", "right_hip", "waist", "left_knee"]
+    values = {"left_hip": 1.0, "left_knee": 2.0, "right_hip": 3.0, "right_knee": 4.0, "ankle": 9.0, "waist": 8.0}
+    states = []
+    for n in range(5):
+        order = names[n:] + names[:n]  # the order changes from message to message
+        states.append(joint_state(0.01 * n, order, [values[j] + n for j in order], [10 * values[j] for j in order]))
+    recording = read_recording(joint_bag(tmp_path / "b", states))
+    assert recording.joints.joint_names == JOINT_NAMES
+    np.testing.assert_array_equal(recording.joints.positions[3], [4.0, 5.0, 6.0, 7.0])
+    np.testing.assert_array_equal(recording.joints.velocities[0], [10.0, 20.0, 30.0, 40.0])
+    assert recording.truth is None
+    custom = read_recording(tmp_path / "b", joint_names=("waist", "ankle"))
+    np.testing.assert_array_equal(custom.joints.positions[0], [8.0, 9.0])
+
+
+def test_custom_topic_and_names_round_trip(tmp_path):
+    joints = JointSeries(np.array([0.5, 0.6, 0.7]), ("hip", "knee"), np.arange(6.0).reshape(3, 2),
+                         efforts=np.ones((3, 2)))
+    write_recording_bag(joints, tmp_path / "b", joint_topic="/exo/joints", storage="sqlite3")
+    recording = read_recording(tmp_path / "b", joint_topic="/exo/joints", joint_names=("knee", "hip"))
+    np.testing.assert_array_equal(recording.joints.positions[:, 0], [1.0, 3.0, 5.0])
+    np.testing.assert_array_equal(recording.joints.efforts, np.ones((3, 2)))
+
+
+def test_missing_joint_names_joint_topic_and_present_names(tmp_path):
+    bag = joint_bag(tmp_path / "b", [joint_state(0.0, ["left_hip", "left_knee", "right_hip"], [1, 2, 3])])
+    with pytest.raises(InputDataError) as caught:
+        read_recording(bag)
+    message = str(caught.value)
+    assert "right_knee" in message and "/joint_states" in message and "left_hip, left_knee, right_hip" in message
+
+
+def test_missing_topic_lists_the_topics_of_the_bag(tmp_path):
+    bag = joint_bag(tmp_path / "b", [joint_state(0.0, JOINT_NAMES, [1, 2, 3, 4])], topic="/robot/joint_states")
+    with pytest.raises(InputDataError, match=r"no topic /joint_states.*it has: /robot/joint_states"):
+        read_recording(bag)
+    with pytest.raises(InputDataError, match="/nothing"):
+        list(iter_bag_messages(bag, ["/nothing"]))
+
+
+def test_inconsistent_velocity_is_rejected(tmp_path):
+    states = [joint_state(0.0, JOINT_NAMES, [1, 2, 3, 4], [1, 1, 1, 1]), joint_state(0.01, JOINT_NAMES, [1, 2, 3, 4])]
+    with pytest.raises(InputDataError, match="velocity is empty in 1 of 2 messages"):
+        read_recording(joint_bag(tmp_path / "a", states))
+    wrong_length = [joint_state(0.0, JOINT_NAMES, [1, 2, 3, 4], [1, 1])]
+    with pytest.raises(InputDataError, match="2 velocity values for 4 names"):
+        read_recording(joint_bag(tmp_path / "b", wrong_length))
+
+
+def test_sample_time_is_header_stamp_sorted_else_log_time(tmp_path):
+    shuffled = [joint_state(t, JOINT_NAMES, [t, 0, 0, 0]) for t in (0.30, 0.10, 0.20)]
+    recording = read_recording(joint_bag(tmp_path / "a", shuffled))
+    np.testing.assert_allclose(recording.joints.stamps, [0.1, 0.2, 0.3])
+    np.testing.assert_allclose(recording.joints.positions[:, 0], [0.1, 0.2, 0.3])
+    unstamped = [joint_state(0.0, JOINT_NAMES, [n, 0, 0, 0], stamped=False) for n in range(3)]
+    np.testing.assert_allclose(read_recording(joint_bag(tmp_path / "b", unstamped)).joints.stamps, [0, 0.01, 0.02])
+    repeated = [joint_state(t, JOINT_NAMES, [0, 0, 0, 0]) for t in (0.1, 0.2, 0.2)]
+    with pytest.raises(InputDataError, match=r"two samples stamped 0\.2"):
+        read_recording(joint_bag(tmp_path / "c", repeated))
+
+
+def test_bool_contact_topics_give_truth(tmp_path):
+    stamps = np.arange(100) * 0.01
+    joints = JointSeries(stamps, JOINT_NAMES, np.zeros((100, 4)))
+    contact = {"left": (stamps, (stamps >= 0.2) & (stamps < 0.7)), "right": (stamps, stamps >= 0.5)}
+    recording = read_recording(write_recording_bag(joints, tmp_path / "b", contact=contact))
+    np.testing.assert_allclose(recording.truth.events["left_heel_strike"], [0.2])
+    np.testing.assert_allclose(recording.truth.events["left_toe_off"], [0.7])
+    np.testing.assert_allclose(recording.truth.events["right_heel_strike"], [0.5])
+    assert recording.truth.events["right_toe_off"].size == 0
+    window = recording.window(start=0.3, duration=0.5)
+    assert window.joints.stamps[0] == pytest.approx(0.3) and len(window.joints) == 50
+    assert window.truth.events["left_heel_strike"].size == 0
+    np.testing.assert_allclose(window.truth.events["right_heel_strike"], [0.5])
+
+
+def test_iter_bag_messages_yields_log_order_raw_cdr(tmp_path):
+    messages = [("/joint_states", joint_state(0.0, JOINT_NAMES, [1, 2, 3, 4]), 0),
+                ("/flag", Bool(data=True), 5), ("/joint_states", joint_state(0.01, JOINT_NAMES, [5, 6, 7, 8]), 10)]
+    bag = write_bag(tmp_path / "b", messages, storage="sqlite3")
+    replay = list(iter_bag_messages(bag))
+    assert [(topic, stamp) for topic, _, stamp, _ in replay] == [("/joint_states", 0), ("/flag", 5),
+                                                                 ("/joint_states", 10)]
+    _, msgtype, _, raw = replay[2]
+    np.testing.assert_array_equal(TYPESTORE.deserialize_cdr(raw, msgtype).position, [5, 6, 7, 8])
+    assert [item[0] for item in iter_bag_messages(bag, ["/flag"])] == ["/flag"]
+
+
+def test_writing_refuses_an_existing_bag_and_leaves_nothing_on_failure(tmp_path):
+    (tmp_path / "taken").mkdir()
+    with pytest.raises(NcdError, match="already exists"):
+        write_bag(tmp_path / "taken", [])
+
+    def failing_messages():
+        yield "/flag", Bool(data=True), 0
+        raise InputDataError("source broke")
+
+    with pytest.raises(InputDataError, match="source broke"):
+        write_bag(tmp_path / "new", failing_messages())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]
+
+
+def test_a_file_that_is_no_bag(tmp_path):
+    (tmp_path / "junk.mcap").write_bytes(b"not an mcap file")
+    with pytest.raises(InputDataError, match=r"junk\.mcap"):
+        read_recording(tmp_path / "junk.mcap")

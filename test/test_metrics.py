@@ -1,0 +1,114 @@
+"""The scorer on hand-made event lists whose answers are worked out by hand."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ncd_ros.metrics import Event, evaluation_report, match_events, score_events
+
+CONTRACT_KEYS = {"emitted", "truth", "matched", "false_positives", "false_negatives", "offset_ms_mean",
+                 "offset_ms_std", "offset_ms_mae", "delay_ms_mean", "delay_ms_p95"}
+HS = "left_heel_strike"
+
+
+def events(times, name=HS, lag=0.0):
+    return [Event(name, t, t + lag) for t in times]
+
+
+def score(emitted, truth_times, start=0.0, end=100.0, tolerance_s=0.150, **kwargs):
+    return score_events(emitted, {HS: np.array(truth_times)}, start=start, end=end, tolerance_s=tolerance_s,
+                        **kwargs)[HS]
+
+
+def test_perfect_detection_has_no_errors_and_zero_offset():
+    result = score(events([1.0, 2.0, 3.0]), [1.0, 2.0, 3.0])
+    assert set(result) >= CONTRACT_KEYS
+    assert (result["truth"], result["matched"], result["false_positives"], result["false_negatives"]) == (3, 3, 0, 0)
+    assert result["offset_ms_mean"] == 0.0
+    assert result["false_positive_rate"] == 0.0
+
+
+def test_offsets_and_delays_follow_time_and_stamp():
+    # offsets -10, -20, 0 ms (time - truth); the sample stamps come 20 ms after the estimated times.
+    emitted = [Event(HS, 0.99, 1.01), Event(HS, 1.98, 2.0), Event(HS, 3.0, 3.02)]
+    result = score(emitted, [1.0, 2.0, 3.0])
+    assert result["offset_ms_mean"] == pytest.approx(-10.0)
+    assert result["offset_ms_std"] == pytest.approx(math.sqrt(200 / 3))
+    assert result["offset_ms_mae"] == pytest.approx(10.0)
+    # delays 10, 0, 20 ms: mean 10, p95 by linear interpolation between 10 and 20 at 0.9 -> 19
+    assert result["delay_ms_mean"] == pytest.approx(10.0)
+    assert result["delay_ms_p95"] == pytest.approx(19.0)
+
+
+def test_two_candidates_for_one_truth_event_give_one_match_and_one_false_positive():
+    result = score([Event(HS, 1.05, 1.05), Event(HS, 0.98, 0.98)], [1.0])
+    assert (result["matched"], result["false_positives"], result["false_negatives"]) == (1, 1, 0)
+    assert result["offset_ms_mean"] == pytest.approx(-20.0)  # the closer candidate is the match
+    assert result["false_positive_rate"] == 1.0
+
+
+def test_matching_is_optimal_where_greedy_nearest_would_lose_a_match():
+    # 1.12 is nearest to truth 1.2, but only as the partner of 1.0 can both emitted events be matched.
+    pairs = match_events(np.array([1.12, 1.33]), np.array([1.0, 1.2]), 0.15)
+    assert sorted(pairs) == [(0, 0), (1, 1)]
+    result = score(events([1.12, 1.33]), [1.0, 1.2])
+    assert (result["matched"], result["false_positives"], result["false_negatives"]) == (2, 0, 0)
+
+
+def test_tolerance_is_inclusive_and_beyond_it_nothing_matches():
+    result = score(events([1.125, 3.25]), [1.0, 3.0], tolerance_s=0.125)
+    assert (result["matched"], result["false_positives"], result["false_negatives"]) == (1, 1, 1)
+
+
+def test_window_edges():
+    start, end = 10.0, 20.0
+    truth = [9.95, 10.0, 15.0, 19.99, 20.0]
+    emitted = events([
+        10.02,   # belongs to truth 9.95 (outside) -> 10.0 keeps its own partner; 9.95's partner is ignored
+        9.99,    # before the window but matches truth 10.0 -> a match
+        16.0,    # in the window, no truth near -> false positive
+        20.05,   # after the window but matches truth 19.99 -> a match
+        20.02,   # matches truth 20.0, which is outside [start, end) -> neither
+        25.0,    # outside, unmatched -> ignored
+    ])
+    result = score(emitted, truth, start=start, end=end)
+    assert result["truth"] == 3  # 10.0, 15.0, 19.99
+    assert result["matched"] == 2
+    assert result["false_positives"] == 1
+    assert result["false_negatives"] == 1  # 15.0
+
+
+def test_event_type_the_model_never_names():
+    truth = {HS: np.array([1.0, 2.0]), "right_toe_off": np.array([1.5])}
+    result = score_events(events([1.0, 2.0]), truth, start=0.0, end=10.0)
+    assert result[HS]["emitted"] is True
+    toe_off = result["right_toe_off"]
+    assert toe_off["emitted"] is False
+    assert (toe_off["matched"], toe_off["false_negatives"], toe_off["offset_ms_mean"]) == (0, 1, None)
+    named = score_events([], truth, start=0.0, end=10.0, model_events=["right_toe_off"])
+    assert named["right_toe_off"]["emitted"] is True
+    assert named[HS]["emitted"] is False
+
+
+def test_events_of_other_names_never_count_for_this_one():
+    emitted = [Event("right_heel_strike", 1.0, 1.0), Event("stance->swing", 2.0, 2.0), Event(HS, 3.0, 3.0)]
+    result = score(emitted, [1.0, 3.0])
+    assert (result["matched"], result["false_positives"], result["false_negatives"]) == (1, 0, 1)
+
+
+def test_evaluation_report_is_the_contract_json_object():
+    truth = {HS: np.array([1.0, 2.0]), "left_toe_off": np.array([1.6])}
+    emitted = [*events([1.01, 2.0]), Event("a->b", 1.3, 1.3)]
+    report = evaluation_report(model="m.npz", bag="walk", samples=500, duration_s=5.0, n_modes=2,
+                               emitted=emitted, truth=truth, start=0.0, end=5.0, tolerance_s=0.15)
+    decoded = json.loads(json.dumps(report))
+    assert decoded["tolerance_ms"] == pytest.approx(150.0)
+    assert set(decoded["events"]) == {HS, "left_toe_off"}
+    assert decoded["events"][HS]["matched"] == 2
+    assert decoded["events"]["left_toe_off"]["emitted"] is False
+    assert decoded["other_events"] == 1
+    assert {"model", "bag", "samples", "duration_s", "n_modes"} <= set(decoded)

@@ -1,0 +1,103 @@
+"""The canonical walking CSV reader: what it accepts, and a one-line error naming line and column otherwise."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ncd_ros.errors import InputDataError
+from ncd_ros.recording import JOINT_NAMES
+from ncd_ros.walking_csv import read_walking_csv, read_walking_table
+
+HEADER = ["time", *JOINT_NAMES, "left_grf", "right_grf"]
+
+
+def write_csv(path, header=HEADER, rows=None):
+    if rows is None:
+        rows = [[f"{0.01 * i:.2f}", "0.1", "0.2", "0.3", "0.4", "600" if i < 3 else "0", "0"] for i in range(6)]
+    path.write_text("\n".join(",".join(map(str, row)) for row in [header, *rows]) + "\n")
+    return path
+
+
+def error_of(path) -> str:
+    with pytest.raises(InputDataError) as caught:
+        read_walking_table(path)
+    message = str(caught.value)
+    assert "\n" not in message and str(path) in message
+    return message
+
+
+def test_dev_recording_loads_with_force_truth(walking_dir):
+    recording = read_walking_csv(walking_dir / "moore2015_s15_pre.csv")
+    joints = recording.joints
+    assert joints.joint_names == JOINT_NAMES
+    assert joints.positions.shape == (len(joints), 4) and len(joints) > 1000
+    assert np.all(np.diff(joints.stamps) > 0)
+    assert joints.velocities is None
+    assert set(recording.truth.events) == {"left_heel_strike", "left_toe_off", "right_heel_strike", "right_toe_off"}
+
+
+def test_column_order_is_free_extra_columns_are_ignored_and_velocities_are_read(tmp_path):
+    header = ["right_knee_vel", "pelvis_tilt", *reversed(JOINT_NAMES), "time", "left_hip_vel", "left_knee_vel",
+              "right_hip_vel", "left_contact", "right_contact"]
+    rows = [[4 + i, 9, 0.4, 0.3, 0.2, 0.1, i * 0.01, 1 + i, 2 + i, 3 + i, 1, int(i > 1)] for i in range(4)]
+    table = read_walking_table(write_csv(tmp_path / "w.csv", header, rows))
+    np.testing.assert_array_equal(table.joints.positions[0], [0.1, 0.2, 0.3, 0.4])
+    np.testing.assert_array_equal(table.joints.velocities[2], [3, 4, 5, 6])
+    assert table.force is None
+    np.testing.assert_array_equal(table.contact["right"], [False, False, True, True])
+    np.testing.assert_array_equal(table.recording().truth.events["right_heel_strike"], [0.02])
+
+
+def test_a_file_without_foot_signals_has_no_truth(tmp_path):
+    rows = [[i * 0.01, 0.1, 0.2, 0.3, 0.4] for i in range(3)]
+    assert read_walking_csv(write_csv(tmp_path / "w.csv", HEADER[:5], rows)).truth is None
+
+
+def test_missing_column(tmp_path):
+    message = error_of(write_csv(tmp_path / "w.csv", ["time", "left_hip", "left_knee", "right_hip"],
+                                 [[0, 1, 2, 3]]))
+    assert "line 1" in message and "right_knee" in message
+
+
+def test_half_a_force_pair(tmp_path):
+    rows = [[0, 1, 2, 3, 4, 5]]
+    message = error_of(write_csv(tmp_path / "w.csv", HEADER[:6], rows))
+    assert "line 1" in message and "right_grf" in message
+
+
+@pytest.mark.parametrize(("cell", "problem"), [("nan", "not a finite number"), ("inf", "not a finite number"),
+                                               ("abc", "not a number"), ("", "empty cell")])
+def test_bad_cell_is_named_by_line_and_column(tmp_path, cell, problem):
+    path = write_csv(tmp_path / "w.csv")
+    lines = path.read_text().splitlines()
+    cells = lines[4].split(",")
+    cells[HEADER.index("right_hip")] = cell
+    lines[4] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    message = error_of(path)
+    assert "line 5" in message and "column right_hip" in message and problem in message
+
+
+@pytest.mark.parametrize("repeated_time", ["0.02", "0.01"])
+def test_non_increasing_time(tmp_path, repeated_time):
+    path = write_csv(tmp_path / "w.csv")
+    lines = path.read_text().splitlines()
+    lines[4] = repeated_time + lines[4][4:]  # line 5 held time 0.03
+    path.write_text("\n".join(lines) + "\n")
+    message = error_of(path)
+    assert "line 5" in message and "column time" in message and "line 4" in message
+
+
+def test_contact_must_be_zero_or_one(tmp_path):
+    header = [*HEADER[:5], "left_contact", "right_contact"]
+    rows = [[0, 1, 2, 3, 4, 1, 0], [0.01, 1, 2, 3, 4, 2, 0]]
+    message = error_of(write_csv(tmp_path / "w.csv", header, rows))
+    assert "line 3" in message and "column left_contact" in message
+
+
+def test_ragged_row_and_empty_file(tmp_path):
+    assert "line 3" in error_of(write_csv(tmp_path / "w.csv", HEADER, [[0, 1, 2, 3, 4, 5, 6], [0.01, 1, 2]]))
+    (tmp_path / "empty.csv").write_text("")
+    assert "missing column" in error_of(tmp_path / "empty.csv")
+    assert "no data rows" in error_of(write_csv(tmp_path / "header_only.csv", HEADER, []))
