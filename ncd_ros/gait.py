@@ -149,8 +149,7 @@ class GaitNCD(BaseEstimator):
         started = time.perf_counter()
         joints = recording.joints
         stamps = joints.stamps
-        if len(stamps) < 3:
-            raise InputDataError(f"{recording.source}: {len(stamps)} samples is too short to train on")
+        self._check_trainable(recording)
         rate = float(1.0 / np.median(np.diff(stamps)))
         self.sample_rate_hz_ = rate
         taps = velocity_taps(rate, self.velocity_window_s)
@@ -193,6 +192,24 @@ class GaitNCD(BaseEstimator):
     def _report(self, line: str) -> None:
         if self.progress is not None:
             self.progress(line)
+
+    def _check_trainable(self, recording: Recording) -> None:
+        """Errors that name the problem: too short, or a joint with no finite sample."""
+        joints = recording.joints
+        longest = max(self.windows_s)
+        if len(joints) < 3 or joints.duration < longest:
+            raise InputDataError(
+                f"{recording.source}: the training window holds {len(joints)} samples ({joints.duration:.3f} s), "
+                f"shorter than one analysis window ({longest * 1000:.0f} ms); give a longer window (--duration)"
+            )
+        for column, name in enumerate(joints.joint_names):
+            if not np.isfinite(joints.positions[:, column]).any():
+                raise InputDataError(f"{recording.source}: joint {name!r} has no finite position in the training "
+                                     "window (all NaN/inf): check the encoder or the joint names")
+        if not np.isfinite(joints.positions).all():
+            row = int(np.flatnonzero(~np.isfinite(joints.positions).all(axis=1))[0])
+            raise InputDataError(f"{recording.source}: non-finite joint position at t={joints.stamps[row]:.3f} s in "
+                                 "the training window; train on a window without dropouts")
 
     @staticmethod
     def _check_moving(recording: Recording, velocities: np.ndarray) -> None:

@@ -15,7 +15,7 @@ import hashlib
 import json
 import os
 import zipfile
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -124,7 +124,9 @@ class GaitModel:
 
     @property
     def model_id(self) -> str:
-        return _checksum(*self._payload())[:12]
+        """Hash of what decides the output (not of the training record, which holds e.g. the time it took)."""
+        behaviour = replace(self, training={})
+        return _checksum(*behaviour._payload())[:12]
 
     # --- file format ----------------------------------------------------------------------------------------
     def _payload(self) -> tuple[bytes, dict[str, np.ndarray]]:

@@ -1,0 +1,50 @@
+"""`ncd train`, `ncd evaluate --json --plot` and `ncd info` as a user runs them, and their one-line errors."""
+
+import json
+import subprocess
+import sys
+
+from conftest import REPO
+
+from ncd_ros.metrics import DEFAULT_TOLERANCE_S
+
+
+def ncd(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ncd_ros.cli", *map(str, args)], cwd=REPO,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_train_evaluate_info_end_to_end(walking_dir, tmp_path):
+    model = tmp_path / "model.npz"
+    pre = walking_dir / "moore2015_s15_pre.csv"
+    trained = ncd("train", pre, "-o", model, "--start", 5, "--duration", 20)
+    assert trained.returncode == 0, trained.stderr
+    assert "candidates" in trained.stdout and "left_heel_strike" in trained.stdout
+    assert "cost" in trained.stderr  # the candidates with their scores
+    plot = tmp_path / "segmentation.png"
+    evaluated = ncd("evaluate", pre, "--model", model, "--start", 25, "--json", "--plot", plot)
+    assert evaluated.returncode == 0, evaluated.stderr
+    report = json.loads(evaluated.stdout)
+    assert report["tolerance_ms"] == DEFAULT_TOLERANCE_S * 1000
+    assert set(report["events"]["left_heel_strike"]) >= {
+        "emitted", "truth", "matched", "false_positives", "false_negatives", "offset_ms_mean", "offset_ms_std",
+        "offset_ms_mae", "delay_ms_mean", "delay_ms_p95"}
+    assert abs(report["duration_s"] - 32.0) < 0.1 and report["n_modes"] >= 2
+    assert plot.stat().st_size > 10_000
+    info = ncd("info", model, "--json")
+    assert info.returncode == 0 and json.loads(info.stdout)["joint_names"][0] == "left_hip"
+
+
+def test_errors_are_one_line_with_exit_status_2(walking_dir, tmp_path):
+    truncated = tmp_path / "bad.npz"
+    truncated.write_bytes(b"PK\x03\x04 not really")
+    cases = [
+        ncd("info", truncated),
+        ncd("evaluate", walking_dir / "moore2015_s15_pre.csv", "--model", tmp_path / "missing.npz"),
+        ncd("train", walking_dir / "moore2015_s15_pre.csv", "-o", tmp_path / "m.npz", "--duration", 0.02),
+        ncd("train", walking_dir / "moore2015_s15_pre.csv"),  # -o missing
+    ]
+    for result in cases:
+        assert result.returncode == 2, result.stderr
+        assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert not (tmp_path / "m.npz").exists()

@@ -1,0 +1,92 @@
+"""The causal estimator: streaming == batch, no look-ahead, typed rejection of bad samples, resets on gaps."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ncd_ros.estimator import UNKNOWN_MODE, InvalidSample, ModeFilter, StreamingEstimator
+
+
+def stream(estimator: StreamingEstimator, stamps, positions):
+    modes, events = [], []
+    for stamp, row in zip(stamps, positions, strict=True):
+        out = estimator.update(float(stamp), row)
+        modes.append(out.mode)
+        events.extend(out.events)
+    return np.array(modes), events
+
+
+def test_streaming_and_batch_give_identical_modes_and_events(dev_model, dev_recordings):
+    joints = dev_recordings[1].window(0, 20).joints
+    batch = StreamingEstimator(dev_model).run(joints.stamps, joints.positions)
+    modes, events = stream(StreamingEstimator(dev_model), joints.stamps, joints.positions)
+    np.testing.assert_array_equal(modes, batch.modes)
+    assert events == batch.events
+    assert len(events) > 40 and (modes != UNKNOWN_MODE).mean() > 0.99
+
+
+def test_no_look_ahead_output_up_to_t_ignores_the_future(dev_model, dev_recordings):
+    joints = dev_recordings[0].window(0, 15).joints
+    full = StreamingEstimator(dev_model).run(joints.stamps, joints.positions)
+    cut = 900
+    altered = joints.positions.copy()
+    altered[cut:] = altered[cut:][::-1]  # a different future
+    other = StreamingEstimator(dev_model).run(joints.stamps, altered)
+    np.testing.assert_array_equal(full.modes[:cut], other.modes[:cut])
+    before = joints.stamps[cut]
+    assert [e for e in full.events if e.stamp < before] == [e for e in other.events if e.stamp < before]
+
+
+@pytest.mark.parametrize("bad, reason", [
+    ((0.0, "nan"), "non_finite"),
+    ((0.0, "inf"), "non_finite"),
+    ((0.0, "short"), "wrong_length"),
+    ((-0.005, "ok"), "stamp_not_increasing"),
+])
+def test_bad_samples_are_rejected_with_a_reason_and_leave_the_estimator_untouched(
+        dev_model, dev_recordings, bad, reason):
+    joints = dev_recordings[1].window(0, 6).joints
+    half = len(joints) // 2
+    clean = StreamingEstimator(dev_model)
+    clean_modes, clean_events = stream(clean, joints.stamps, joints.positions)
+    estimator = StreamingEstimator(dev_model)
+    stream(estimator, joints.stamps[:half], joints.positions[:half])
+    stamp_shift, kind = bad
+    row = joints.positions[half].copy()
+    row = {"nan": np.where(np.arange(4) == 1, np.nan, row), "inf": np.where(np.arange(4) == 2, np.inf, row),
+           "short": row[:3], "ok": row}[kind]
+    with pytest.raises(InvalidSample) as raised:
+        estimator.update(float(joints.stamps[half - 1] + stamp_shift), row)
+    assert raised.value.reason == reason
+    modes, events = stream(estimator, joints.stamps[half:], joints.positions[half:])
+    np.testing.assert_array_equal(modes, clean_modes[half:])
+    assert events == [e for e in clean_events if e.stamp >= joints.stamps[half]]
+
+
+def test_a_gap_resets_the_estimator_and_it_recovers(dev_model, dev_recordings):
+    joints = dev_recordings[1].window(0, 10).joints
+    stamps = joints.stamps.copy()
+    stamps[500:] += 1.0  # one second without samples
+    estimator = StreamingEstimator(dev_model, max_gap_s=0.1)
+    outputs = [estimator.update(float(t), q) for t, q in zip(stamps, joints.positions, strict=True)]
+    assert outputs[500].reset and outputs[500].mode == UNKNOWN_MODE
+    batch = StreamingEstimator(dev_model, max_gap_s=0.1).run(stamps, joints.positions)
+    np.testing.assert_array_equal([o.mode for o in outputs], batch.modes)
+    assert all(o.mode != UNKNOWN_MODE for o in outputs[500 + dev_model.velocity_taps:])
+
+
+@settings(max_examples=200, deadline=None)
+@given(raw=st.lists(st.integers(0, 3), min_size=1, max_size=80), dwell=st.integers(1, 4),
+       extra=st.integers(0, 4), edges=st.sets(st.tuples(st.integers(0, 3), st.integers(0, 3))))
+def test_mode_filter_by_runs_equals_the_sample_by_sample_filter(raw, dwell, extra, edges):
+    sample_filter = ModeFilter(dwell, dwell + extra, edges)
+    committed, switches = [], []
+    for index, mode in enumerate(raw):
+        switch = sample_filter.step(index, mode)
+        if switch is not None:
+            switches.append(switch)
+        committed.append(sample_filter.mode)
+    run_committed, run_switches = ModeFilter(dwell, dwell + extra, edges).run(np.array(raw))
+    assert run_committed.tolist() == committed
+    assert run_switches == switches
