@@ -26,6 +26,7 @@ from ncd_ros.features import causal_velocities, velocity_taps
 from ncd_ros.metrics import Event, match_events, score_event_name
 from ncd_ros.model import Channel, GaitModel, Transition
 from ncd_ros.ncd import NCD
+from ncd_ros.presets import PRESETS
 from ncd_ros.recording import SIDES, Recording
 
 TOLERANCE_S = 0.150
@@ -39,13 +40,6 @@ class _AllEdges:
 
 
 ALL_EDGES = _AllEdges()
-# Decompositions like the paper's: per-leg stance/swing (2 modes a leg), or modes of the whole gait.
-PRESETS: dict[str, dict] = {
-    "auto": {"scopes": ("legs", "joint"), "n_modes": None},
-    "2-mode": {"scopes": ("legs",), "n_modes": 2},
-    "4-mode": {"scopes": ("joint",), "n_modes": 4},
-    "6-mode": {"scopes": ("joint",), "n_modes": 6},
-}
 
 
 @dataclass(frozen=True)

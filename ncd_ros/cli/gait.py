@@ -12,6 +12,7 @@ import yaml
 
 from ncd_ros.bag_io import JOINT_TOPIC
 from ncd_ros.errors import InputDataError
+from ncd_ros.presets import PRESETS
 from ncd_ros.recording import JOINT_NAMES
 
 DATA_KEYS = ("joint_names", "joint_topic")
@@ -151,8 +152,6 @@ def _data_options(parser: argparse.ArgumentParser) -> None:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from ncd_ros.gait import PRESETS
-
     train = subparsers.add_parser(
         "train", help="train a gait model on a window of a bag or CSV",
         description="Train an NCD gait model on [START, START+DURATION) s of a recording (times relative to its "
