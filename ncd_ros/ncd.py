@@ -113,8 +113,8 @@ class NCD(BaseEstimator):
         labelled = np.flatnonzero(sample_labels != NOISE)
         if self.max_svm_samples is not None and len(labelled) > self.max_svm_samples:
             labelled = labelled[np.linspace(0, len(labelled) - 1, self.max_svm_samples).astype(int)]
-        self.n_modes_ = int(sample_labels.max()) + 1
-        if self.n_modes_ < 2:
+        classes = np.unique(sample_labels[labelled])
+        if len(classes) < 2:
             raise InputDataError(
                 "the windows' dynamics form a single cluster: no distinct modes to learn "
                 "(is the subject moving in this window?)"
@@ -122,15 +122,15 @@ class NCD(BaseEstimator):
         svm_scaler = StandardScaler().fit(lifted[labelled])
         svm = LinearSVC(C=self.svm_c, random_state=self.random_state, max_iter=20000)
         svm.fit(svm_scaler.transform(lifted[labelled]), sample_labels[labelled])
-        indicator = LinearIndicator.from_svm(svm, svm_scaler, self.n_modes_)
+        indicator = LinearIndicator.from_svm(svm, svm_scaler, len(classes))  # row i is cluster classes[i]
         # A cluster the SVM never predicts has no samples to give it dynamics: drop its row, keep the ids dense.
-        used = np.unique(indicator.predict(lifted))
-        if len(used) < 2:
+        rows = np.unique(indicator.predict(lifted))
+        if len(rows) < 2:
             raise InputDataError("the learned indicator separates no modes (is the subject moving in this window?)")
-        self.indicator_ = LinearIndicator(indicator.weights[used], indicator.bias[used])
-        self.n_modes_ = len(used)
+        self.indicator_ = LinearIndicator(indicator.weights[rows], indicator.bias[rows])
+        self.n_modes_ = len(rows)
         self.labels_ = self.indicator_.predict(lifted)
-        self.mode_operators_ = self._mode_operators(z0, z1, pairs, self.labels_)
+        self.mode_operators_ = self._mode_operators(z0, z1, pairs, self.labels_, classes[rows])
         return self
 
     def _valid_window_starts(self, pairs: np.ndarray) -> np.ndarray:
@@ -164,24 +164,31 @@ class NCD(BaseEstimator):
         return np.array([mapping.get(label, NOISE) for label in labels], dtype=int)
 
     def _propagate(self, n_samples: int, starts: np.ndarray) -> np.ndarray:
-        """Each sample takes the label with the most membership among the windows covering it (noise if none)."""
+        """Each sample takes the label with the most membership among the windows covering it (noise if none).
+
+        Keeps the normalised votes as ``memberships_`` (samples x clusters): the per-mode fits weight by them.
+        """
         n_clusters = int(self.window_labels_.max()) + 1
         votes = np.zeros((n_samples, max(n_clusters, 1)))
         for start, label, weight in zip(starts, self.window_labels_, self.window_probabilities_, strict=True):
             if label != NOISE:
                 votes[start : start + self.window + 1, label] += weight
+        total = votes.sum(axis=1, keepdims=True)
+        self.memberships_ = np.divide(votes, total, out=np.zeros_like(votes), where=total > 0)
         labels = np.argmax(votes, axis=1)
-        labels[votes.max(axis=1) <= 0] = NOISE
+        labels[total[:, 0] <= 0] = NOISE
         return labels
 
     def _mode_operators(
-        self, z0: np.ndarray, z1: np.ndarray, pairs: np.ndarray, labels: np.ndarray
+        self, z0: np.ndarray, z1: np.ndarray, pairs: np.ndarray, labels: np.ndarray, clusters: np.ndarray
     ) -> list[np.ndarray]:
-        """One operator per mode from the pairs that start in it (with control: columns [A | B])."""
+        """One operator per mode (with control: columns [A | B]), each pair weighted by its start sample's
+        membership of that mode; samples no window labelled count fully for the mode the indicator gives them."""
         operators = []
-        for mode in range(self.n_modes_):
-            in_mode = pairs & (labels[:-1] == mode)
-            operators.append(fit_operator(z0[in_mode], z1[in_mode], self.ridge))
+        for mode, cluster in enumerate(clusters):
+            weights = np.where(self.memberships_[:-1].sum(axis=1) > 0, self.memberships_[:-1, cluster],
+                               (labels[:-1] == mode).astype(float)) * pairs
+            operators.append(fit_operator(z0, z1, self.ridge, weights=weights))
         return operators
 
     # --- prediction ----------------------------------------------------------------------------------------

@@ -1,0 +1,17 @@
+# Training configuration for `ncd train --config config/train.yaml` (every key optional; these are the defaults).
+# The search fits each combination of bases x windows_s x cluster_fractions per channel, scores it on the held-out
+# last validation_fraction of the training window, and keeps the best; one value per list means no search.
+preset: auto                      # auto | 2-mode | 4-mode | 6-mode
+bases: [constant+linear, constant+linear+quadratic:squares]   # lifts (terms: constant, linear, quadratic[:squares], cubic[:squares], trig[:freq])
+windows_s: [0.05, 0.08, 0.12]     # local Koopman window lengths (s)
+cluster_fractions: [0.01, 0.02, 0.04]   # HDBSCAN min cluster size as a fraction of the window count
+step_s: 0.02                      # window spacing (s)
+ridge: 0.001                      # ridge of the per-window fits
+velocity_window_s: 0.02           # causal velocity estimate: least-squares slope over this much history
+dwell_options_s: [0.0, 0.01, 0.02]   # minimum dwell before a switch commits (chosen by the search)
+validation_fraction: 0.3
+tolerance_s: 0.15                 # event matching tolerance used for naming and scoring
+random_state: 0
+# joint_names: [left_hip, left_knee, right_hip, right_knee]   # the bag's joint names (left hip/knee, right hip/knee)
+# joint_topic: /joint_states
+# transition_names: {all1->all2: left_heel_strike}            # names when the training window has no contact truth
