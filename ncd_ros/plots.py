@@ -13,7 +13,9 @@ import numpy as np
 from ncd_ros.atomic import atomic_output
 from ncd_ros.estimator import UNKNOWN_MODE
 from ncd_ros.evaluation import Evaluation
+from ncd_ros.metrics import match_events
 from ncd_ros.model import GaitModel
+from ncd_ros.recording import EVENT_NAMES
 
 EVENT_STYLE = {"heel_strike": ("v", "tab:red"), "toe_off": ("^", "tab:blue")}
 
@@ -59,7 +61,7 @@ def plot_segmentation(model: GaitModel, evaluation: Evaluation, path: str | os.P
                 for t in filter(visible, times):
                     axis.axvline(t - origin, color=EVENT_STYLE[kind][1], alpha=0.35, linewidth=1)
         for event in evaluation.output.events:
-            kind = event.name.split("_", 1)[1] if event.name.startswith(side) else None
+            kind = event.name.split("_", 1)[1] if event.name in EVENT_NAMES and event.name.startswith(side) else None
             if kind in EVENT_STYLE and visible(event.time):
                 marker, colour = EVENT_STYLE[kind]
                 axis.plot(event.time - origin, np.interp(event.time, joints.stamps, angle), marker, color=colour,
@@ -73,15 +75,15 @@ def plot_segmentation(model: GaitModel, evaluation: Evaluation, path: str | os.P
 
 
 def plot_offsets(evaluation: Evaluation, path: str | os.PathLike) -> None:
-    """Histogram of the emitted-minus-true time of each matched event type (what the offset statistics summarise)."""
-    from ncd_ros.metrics import match_events
-
-    truth = evaluation.recording.truth.events if evaluation.recording.truth is not None else {}
+    """Histogram of the emitted-minus-true time of each matched event type in the scored window."""
+    start, end = evaluation.report["start_s"], evaluation.report["end_s"]
+    truth = {name: times[(times >= start) & (times < end)] for name, times in
+             (evaluation.recording.truth.events.items() if evaluation.recording.truth is not None else ())}
     names = [n for n in truth if any(e.name == n for e in evaluation.output.events)]
     figure, axes = plt.subplots(1, max(1, len(names)), figsize=(3.2 * max(1, len(names)), 2.8), sharey=True)
     tolerance = evaluation.report["tolerance_ms"] / 1000.0
     for axis, name in zip(np.atleast_1d(axes), names, strict=False):
-        times = np.array([e.time for e in evaluation.output.events if e.name == name])
+        times = np.array([e.time for e in evaluation.output.events if e.name == name and start <= e.time < end])
         pairs = match_events(times, truth[name], tolerance)
         offsets = np.array([times[e] - truth[name][t] for e, t in pairs]) * 1000.0
         axis.hist(offsets, bins=np.arange(-60, 62.5, 5), color="tab:purple")
@@ -106,7 +108,7 @@ def plot_transition_graph(model: GaitModel, path: str | os.PathLike) -> None:
                                       "linewidth": 2 if named else 1, "connectionstyle": "arc3,rad=0.15"})
             label = (f"{transition.event}\n{transition.offset_s * 1000:+.0f} ms" if named
                      else f"n={transition.count}")
-            middle = (start + end) / 2 * 0.95
+            middle = (start + end) / 2 * 1.22  # outside the ring, clear of the arrow
             axis.text(*middle, label, fontsize=7, ha="center", color="tab:red" if named else "0.4")
         for mode, (x, y) in enumerate(xy):
             axis.add_patch(plt.Circle((x, y), 0.13, color=plt.get_cmap("tab10")(mode % 10), alpha=0.8))

@@ -48,3 +48,23 @@ def test_errors_are_one_line_with_exit_status_2(walking_dir, tmp_path):
         assert result.returncode == 2, result.stderr
         assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr, result.stderr
     assert not (tmp_path / "m.npz").exists()
+
+
+def test_the_shipped_training_config_is_the_defaults_and_unknown_keys_are_named(tmp_path):
+    import inspect
+
+    from ncd_ros.cli.gait import _config
+    from ncd_ros.errors import InputDataError
+    from ncd_ros.gait import GaitNCD
+
+    defaults = {name: p.default for name, p in inspect.signature(GaitNCD).parameters.items()}
+    for key, value in _config(str(REPO / "config" / "train.yaml")).items():
+        assert (tuple(value) if isinstance(value, list) else value) == defaults[key], key
+    typo = tmp_path / "typo.yaml"
+    typo.write_text("window_s: [0.1]\n")
+    try:
+        _config(str(typo))
+    except InputDataError as error:
+        assert "window_s" in str(error) and "windows_s" in str(error)
+    else:
+        raise AssertionError("an unknown key must be refused")

@@ -17,7 +17,7 @@ class OneLineArgumentParser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from ncd_ros.cli import data, gait, node_tools
+    from ncd_ros.cli import benchmark, data, demo, gait, node_tools, synth
 
     parser = OneLineArgumentParser(
         prog="ncd",
@@ -25,7 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
                                        parser_class=OneLineArgumentParser)
-    for module in (data, gait, node_tools):
+    for module in (data, gait, synth, demo, node_tools, benchmark):
         module.register(subparsers)
     return parser
 
