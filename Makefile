@@ -11,7 +11,7 @@ export FASTDDS_BUILTIN_TRANSPORTS ?= UDPv4
 
 SOURCES := setup.py setup.cfg package.xml $(shell find ncd_ros config launchers resource -type f -o -type l)
 
-.PHONY: setup test demo bench lint clean
+.PHONY: setup test demo bench bags lint clean
 
 setup: $(VENV)/.installed
 
@@ -29,8 +29,15 @@ test: setup
 demo: setup
 	$(VENV)/bin/ncd demo --out $(OUT)
 
+# Figures, not assertions: speed and memory of training, evaluation and the node.
 bench: setup
+	$(PY) scripts/bench_gait.py --markdown
 	$(PY) -m pytest -q -m benchmark -s
+
+# The data the project generates itself and ships in bags/ (the writers refuse to overwrite).
+bags: setup
+	rm -rf bags/synth_walk
+	$(VENV)/bin/ncd synth-walk bags/synth_walk --seconds 45 --rate 100 --seed 0 --preset normal
 
 lint: setup
 	$(VENV)/bin/ruff check .
