@@ -95,7 +95,7 @@ class GaitNCD(BaseEstimator):
     """Learn a gait model from a recording; ``model_`` is the deployable :class:`GaitModel`.
 
     ``preset``: a decomposition from ``PRESETS``; ``bases``, ``windows_s`` and ``cluster_fractions`` span the
-    search (one value each means no search); ``dwell_options_s``: candidate minimum dwell times;
+    search (None: the preset's; one value each means no search); ``dwell_options_s``: candidate minimum dwell times;
     ``transition_names``: names for transitions when the recording has no truth (``{"left0->left1":
     "left_heel_strike"}``).
     """
@@ -103,9 +103,9 @@ class GaitNCD(BaseEstimator):
     def __init__(
         self,
         preset: str = "auto",
-        bases: Sequence[str] = ("constant+linear", "constant+linear+quadratic:squares"),
-        windows_s: Sequence[float] = (0.05, 0.08, 0.12),
-        cluster_fractions: Sequence[float] = (0.01, 0.02, 0.04),
+        bases: Sequence[str] | None = None,
+        windows_s: Sequence[float] | None = None,
+        cluster_fractions: Sequence[float] | None = None,
         step_s: float = 0.02,
         ridge: float = 1e-3,
         velocity_window_s: float = 0.02,
@@ -158,7 +158,7 @@ class GaitNCD(BaseEstimator):
         groups = self._groups(joints.joint_names, truth)
 
         results: list[Fitted] = []
-        candidates = list(itertools.product(self.bases, self.windows_s, self.cluster_fractions))
+        candidates = list(itertools.product(*self._search_space()))
         total = sum(len(g) for g in groups.values()) * len(candidates)
         for scope, scope_groups in groups.items():
             for group in scope_groups:
@@ -187,10 +187,16 @@ class GaitNCD(BaseEstimator):
         if self.progress is not None:
             self.progress(line)
 
+    def _search_space(self) -> tuple[Sequence[str], Sequence[float], Sequence[float]]:
+        """Bases, window lengths and cluster fractions: the given ones, else the preset's."""
+        preset = PRESETS[self.preset]
+        return (self.bases or preset["bases"], self.windows_s or preset["windows_s"],
+                self.cluster_fractions or preset["cluster_fractions"])
+
     def _check_trainable(self, recording: Recording) -> None:
         """Errors that name the problem: too short, or a joint with no finite sample."""
         joints = recording.joints
-        longest = max(self.windows_s)
+        longest = max(self._search_space()[1])
         if len(joints) < 3 or joints.duration < longest:
             raise InputDataError(
                 f"{recording.source}: the training window holds {len(joints)} samples ({joints.duration:.3f} s), "

@@ -43,7 +43,8 @@ def main() -> None:
     args = parser.parse_args()
     tables = {name: read_walking_table(args.data / f"moore2015_s15_{name}.csv") for name in ("pre", "post")}
     rows = []
-    for rate, preset in ((None, "auto"), (150.0, "auto"), (500.0, "auto"), (None, "2-mode")):
+    for rate, preset in ((None, "auto"), (150.0, "auto"), (500.0, "auto"), (None, "2-mode"), (None, "4-mode"),
+                         (None, "6-mode")):
         pre, post = (t.recording() if rate is None else resample_table(t, rate).recording() for t in tables.values())
         started = time.perf_counter()
         model = GaitNCD(preset=preset).fit(pre.window(5, 20)).model_

@@ -56,8 +56,10 @@ def test_the_shipped_training_config_is_the_defaults_and_unknown_keys_are_named(
     from ncd_ros.cli.gait import _config
     from ncd_ros.errors import InputDataError
     from ncd_ros.gait import GaitNCD
+    from ncd_ros.presets import PRESETS
 
     defaults = {name: p.default for name, p in inspect.signature(GaitNCD).parameters.items()}
+    defaults.update({key: PRESETS["auto"][key] for key in ("bases", "windows_s", "cluster_fractions")})
     for key, value in _config(str(REPO / "config" / "train.yaml")).items():
         assert (tuple(value) if isinstance(value, list) else value) == defaults[key], key
     typo = tmp_path / "typo.yaml"
