@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ncd_ros.errors import InputDataError
-from ncd_ros.features import causal_velocities, slope, state_vector
+from ncd_ros.features import causal_velocities, channel_columns, slope, state_vector
 from ncd_ros.metrics import Event
 from ncd_ros.model import Channel, GaitModel
 
@@ -140,8 +140,7 @@ class StreamingEstimator:
         self._transitions = {(t.channel, t.source, t.target): t for t in model.transitions}
         self._filters = [ModeFilter(dwell, resync, {(t.source, t.target) for t in model.transitions if t.channel == c})
                          for c in range(len(model.channels))]
-        n_joints = len(model.joint_names)
-        self._columns = [[*c.joint_indices, *(n_joints + j for j in c.joint_indices)] for c in model.channels]
+        self._columns = [channel_columns(c.joint_indices, len(model.joint_names)) for c in model.channels]
         self._taps = model.velocity_taps
         self._stamps: deque[float] = deque(maxlen=self._taps)
         self._positions: deque[np.ndarray] = deque(maxlen=self._taps)

@@ -39,3 +39,8 @@ def state_vector(positions: np.ndarray, velocities: np.ndarray, efforts: np.ndar
     """[q, qdot(, effort)] per sample: the state the per-window dynamics are fitted on."""
     parts = [positions, velocities] if efforts is None else [positions, velocities, efforts]
     return np.concatenate(parts, axis=-1)
+
+
+def channel_columns(joint_indices: tuple[int, ...] | list[int], n_joints: int) -> list[int]:
+    """Columns of a channel's joints in a [q, qdot] state of ``n_joints`` joints: its positions, then velocities."""
+    return [*joint_indices, *(n_joints + j for j in joint_indices)]

@@ -22,7 +22,7 @@ from threadpoolctl import threadpool_limits
 
 from ncd_ros.errors import InputDataError
 from ncd_ros.estimator import ModeFilter, StreamingEstimator, filter_lengths
-from ncd_ros.features import causal_velocities, velocity_taps
+from ncd_ros.features import causal_velocities, channel_columns, velocity_taps
 from ncd_ros.metrics import Event, match_events, score_event_name
 from ncd_ros.model import Channel, GaitModel, Transition
 from ncd_ros.ncd import NCD
@@ -85,10 +85,6 @@ def event_cost(score: dict) -> float:
         return rates + 1.0
     lateness = max(0.0, score["delay_ms_p95"] - 15.0) / 20.0
     return rates + 0.02 * score["offset_ms_mae"] / 15.0 + 0.1 * lateness
-
-
-def channel_state_columns(joints: Sequence[int], n_joints: int) -> list[int]:
-    return [*joints, *(n_joints + j for j in joints)]
 
 
 class GaitNCD(BaseEstimator):
@@ -248,7 +244,7 @@ class GaitNCD(BaseEstimator):
 
     def _fit_candidate(self, group, candidate, states, stamps, fit_mask, valid, rate, truth, split
                        ) -> Fitted | None:
-        columns = channel_state_columns(group.joints, states.shape[1] // 2)
+        columns = channel_columns(group.joints, states.shape[1] // 2)
         window = max(2, round(candidate.window_s * rate))
         step = max(1, round(self.step_s * rate))
         n_windows = int(fit_mask.sum()) // step
@@ -277,9 +273,9 @@ class GaitNCD(BaseEstimator):
                                             end=stamps[-1], tolerance_s=self.tolerance_s))
                 for name in group.events
             )
-        if PRESETS[self.preset]["n_modes"] is not None:
-            offby = abs(ncd.n_modes_ - PRESETS[self.preset]["n_modes"]) if True else 0
-            costs = {d: c + 10.0 * offby for d, c in costs.items()}
+        wanted = PRESETS[self.preset]["n_modes"]
+        if wanted is not None:  # a preset's decomposition first, the best events among those second
+            costs = {d: c + 10.0 * abs(ncd.n_modes_ - wanted) for d, c in costs.items()}
         return Fitted(group, candidate, channel, raw, costs, ncd.n_modes_)
 
     def _choose(self, results: list[Fitted], groups: dict[str, list[Group]]) -> tuple[list[Fitted], float]:
