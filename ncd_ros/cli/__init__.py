@@ -17,7 +17,7 @@ class OneLineArgumentParser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from ncd_ros.cli import benchmark, data, demo, gait, node_tools, synth
+    from ncd_ros.cli import benchmark, data, demo, gait, node_tools, slip, synth
 
     parser = OneLineArgumentParser(
         prog="ncd",
@@ -25,7 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
                                        parser_class=OneLineArgumentParser)
-    for module in (data, gait, synth, demo, node_tools, benchmark):
+    for module in (data, gait, synth, demo, node_tools, benchmark, slip):
         module.register(subparsers)
     return parser
 
