@@ -18,6 +18,8 @@ from __future__ import annotations
 import errno
 import os
 import shutil
+import sqlite3
+import struct
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -26,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.errors import ReaderError
+from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
 from ncd_ros.errors import InputDataError, NcdError
@@ -52,6 +55,12 @@ Wrench = TYPESTORE.types["geometry_msgs/msg/Wrench"]
 JointState = TYPESTORE.types[JOINT_STATE]
 WrenchStamped = TYPESTORE.types[WRENCH_STAMPED]
 Bool = TYPESTORE.types[BOOL]
+
+# What rosbags raises on a damaged file: bad records, bad CDR, bad text, lengths that are garbage (a huge
+# "size" read from a flipped byte ends in MemoryError or OverflowError). Each means "not a readable bag".
+CORRUPT_BAG_ERRORS = (ReaderError, SerdeError, UnicodeDecodeError, struct.error, OverflowError, MemoryError,
+                      sqlite3.DatabaseError)
+MAX_STAMP_S = 2**31  # builtin_interfaces/Time.sec is an int32 and a bag's log time an unsigned count of ns
 
 BagMessage = tuple[str, object, int]
 """What :func:`write_bag` takes: (topic, rosbags message instance, log time in ns)."""
@@ -136,6 +145,9 @@ def write_recording_bag(joints: JointSeries, bag_path: str | Path, *,
     (WrenchStamped ``wrench.force.z``) and/or contact (Bool). Messages are logged at their sample time, in
     time order. A :class:`Recording` is written with ``contact=recording.truth.contact``.
     """
+    if len(joints) and not (joints.stamps[0] >= 0 and joints.stamps[-1] < MAX_STAMP_S):
+        raise InputDataError(f"{bag_path}: sample times {joints.stamps[0]:g} .. {joints.stamps[-1]:g} s do not fit "
+                             f"a bag (0 <= t < {MAX_STAMP_S} s); shift the recording's time column")
     streams: list[BagMessage] = list(_joint_messages(joints, joint_topic))
     for side, topic in zip(SIDES, wrench_topics, strict=True):
         if force and side in force:
@@ -158,16 +170,18 @@ def import_walking_csv(csv_path: str | Path, bag_path: str | Path, *, storage: s
 
 @contextmanager
 def _open(path: Path) -> Iterator[Reader]:
-    """An open Reader; a file that is not a bag becomes an InputDataError naming it."""
+    """An open Reader; a file that is not a bag, or is damaged anywhere, becomes an InputDataError naming it."""
     if not path.exists():
         raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
     try:
         reader = Reader(path)
         reader.open()
-    except (ReaderError, FileNotFoundError) as error:
-        raise InputDataError(f"{path}: not a readable rosbag2 bag ({error})") from None
+    except (*CORRUPT_BAG_ERRORS, FileNotFoundError) as error:
+        raise InputDataError(f"{path}: not a readable rosbag2 bag ({type(error).__name__}: {error})") from None
     try:
         yield reader
+    except CORRUPT_BAG_ERRORS as error:
+        raise InputDataError(f"{path}: damaged bag ({type(error).__name__}: {error})") from None
     finally:
         reader.close()
 
@@ -251,6 +265,11 @@ def _read_joints(path: Path, reader: Reader, topic: str, joint_names: Sequence[s
     positions = np.array([message.position[index] for message, index in zip(messages, columns, strict=True)])
     velocities = _optional_field(path, topic, "velocity", [m.velocity for m in messages], columns)
     efforts = _optional_field(path, topic, "effort", [m.effort for m in messages], columns)
+    for field, values in (("position", positions), ("velocity", velocities)):
+        if values is not None and not np.isfinite(values).all():
+            row, column = np.argwhere(~np.isfinite(values))[0]
+            raise InputDataError(f"{path}: topic {topic}: {field} of {joint_names[column]} is {values[row, column]} "
+                                 f"at t={stamps[row]:.6f} s (must be a finite number)")
     return JointSeries(stamps, tuple(joint_names), positions, velocities, efforts)
 
 

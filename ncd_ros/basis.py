@@ -97,20 +97,17 @@ class Basis:
 
     def transform(self, x: np.ndarray) -> np.ndarray:
         """Lift samples ``x`` of shape (T, n) or (n,) to (T, N) or (N,)."""
-        single = x.ndim == 1
-        x2 = np.atleast_2d(x)
-        if x2.shape[1] != self.n_inputs:
-            raise ValueError(f"basis expects {self.n_inputs} inputs, got {x2.shape[1]}")
+        if x.shape[-1] != self.n_inputs:
+            raise ValueError(f"basis expects {self.n_inputs} inputs, got {x.shape[-1]}")
         blocks = []
         for kind, data in self._plan:
             if kind == "constant":
-                blocks.append(np.ones((x2.shape[0], 1)))
+                blocks.append(np.ones((*x.shape[:-1], 1)))
             elif kind == "linear":
-                blocks.append(x2)
+                blocks.append(x)
             elif kind == "monomial":
-                blocks.append(np.prod(x2[:, data], axis=2))
+                blocks.append(np.prod(x[..., data], axis=-1))
             else:
-                blocks.append(np.sin(data * x2))
-                blocks.append(np.cos(data * x2))
-        lifted = np.concatenate(blocks, axis=1)
-        return lifted[0] if single else lifted
+                blocks.append(np.sin(data * x))
+                blocks.append(np.cos(data * x))
+        return np.concatenate(blocks, axis=-1)

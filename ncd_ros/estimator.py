@@ -9,7 +9,6 @@ indicators and feeds the same filters, so it gives the same modes and events as 
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Collection
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -26,7 +25,8 @@ DEFAULT_MAX_GAP_S = 0.1
 
 
 class InvalidSample(InputDataError):
-    """A sample the estimator refuses; ``reason`` is a short key for counting (the estimator state is untouched)."""
+    """A sample the estimator refuses; ``reason`` is a short key for counting (the modes, events and filters are
+    untouched; only a run of stamps from before the last accepted one is remembered, see ``_new_time_base``)."""
 
     def __init__(self, reason: str, message: str) -> None:
         super().__init__(message)
@@ -142,14 +142,17 @@ class StreamingEstimator:
                          for c in range(len(model.channels))]
         self._columns = [channel_columns(c.joint_indices, len(model.joint_names)) for c in model.channels]
         self._taps = model.velocity_taps
-        self._stamps: deque[float] = deque(maxlen=self._taps)
-        self._positions: deque[np.ndarray] = deque(maxlen=self._taps)
+        # The last `taps` samples, in ring order (the slope does not depend on the order of its window).
+        self._stamps = np.empty(self._taps)
+        self._positions = np.empty((self._taps, len(model.joint_names)))
+        self._filled = 0
         self._last_stamp: float | None = None
+        self._backward_run: tuple[float, float] | None = None  # first and last stamp of samples before the last
 
     def reset(self) -> None:
-        self._stamps.clear()
-        self._positions.clear()
+        self._filled = 0
         self._last_stamp = None
+        self._backward_run = None
         for mode_filter in self._filters:
             mode_filter.reset()
 
@@ -167,26 +170,31 @@ class StreamingEstimator:
     ) -> StepOutput:
         """One sample (``efforts`` are accepted for interface symmetry; the current models do not use them)."""
         positions, velocities = self._validate(stamp, positions, velocities)
-        reset = self._last_stamp is not None and stamp - self._last_stamp > self.max_gap_s
+        # a gap, or a stamp from before the last one that _validate accepted as a new time base
+        reset = self._last_stamp is not None and not 0 < stamp - self._last_stamp <= self.max_gap_s
         if reset:
             self.reset()
         self._last_stamp = stamp
-        self._stamps.append(stamp)
-        self._positions.append(positions)
+        self._backward_run = None
+        slot = self._filled % self._taps
+        self._stamps[slot] = stamp
+        self._positions[slot] = positions
+        self._filled += 1
         if velocities is None:
-            if len(self._stamps) < self._taps:
+            if self._filled < self._taps:
                 return StepOutput(UNKNOWN_MODE, reset=reset)
-            velocities = slope(np.array(self._stamps)[None], np.array(self._positions)[None])[0]
-        state = state_vector(positions, velocities)[None]
+            velocities = slope(self._stamps, self._positions)
+        state = state_vector(positions, velocities)
         events = []
         for index, (channel, mode_filter) in enumerate(zip(self.model.channels, self._filters, strict=True)):
-            switch = mode_filter.step(stamp, int(self._channel_modes(index, channel, state)[0]))
+            switch = mode_filter.step(stamp, int(self._channel_modes(index, channel, state)))
             if switch is not None and (event := self._event(index, switch, switch.switch, stamp)) is not None:
                 events.append(event)
         return StepOutput(self.model.mode_id([f.mode for f in self._filters]), tuple(events), reset)
 
     def _channel_modes(self, index: int, channel: Channel, states: np.ndarray) -> np.ndarray:
-        return channel.modes(states[:, self._columns[index]])
+        """Indicator output for states (..., 2J): one sample or a whole segment."""
+        return channel.modes(states[..., self._columns[index]])
 
     def _validate(
         self, stamp: float, positions: np.ndarray, velocities: np.ndarray | None
@@ -197,7 +205,7 @@ class StreamingEstimator:
             raise InvalidSample("wrong_length", f"expected {n} joint positions, got shape {positions.shape}")
         if not (np.isfinite(stamp) and np.isfinite(positions).all()):
             raise InvalidSample("non_finite", f"non-finite stamp or position at t={stamp}")
-        if self._last_stamp is not None and stamp <= self._last_stamp:
+        if self._last_stamp is not None and stamp <= self._last_stamp and not self._new_time_base(stamp):
             raise InvalidSample("stamp_not_increasing", f"stamp {stamp} is not after the previous {self._last_stamp}")
         if velocities is None or self.model.velocity_source != "measured" or len(velocities) == 0:
             return positions, None
@@ -207,6 +215,18 @@ class StreamingEstimator:
         if not np.isfinite(velocities).all():
             raise InvalidSample("non_finite", f"non-finite velocity at t={stamp}")
         return positions, velocities
+
+    def _new_time_base(self, stamp: float) -> bool:
+        """Whether ``stamp``, not after the last accepted one, continues an increasing run of such samples that
+        has lasted longer than ``max_gap_s`` in its own time. A stray stamp is rejected; a run that long means
+        the publisher's clock was reset (or it restarted), and rejecting until the old time came back would
+        give 255 for as long as the clock went back, so the estimator starts over on the new time base instead.
+        """
+        if self._backward_run is None or stamp <= self._backward_run[1]:
+            self._backward_run = (stamp, stamp)
+            return False
+        self._backward_run = (self._backward_run[0], stamp)
+        return stamp - self._backward_run[0] > self.max_gap_s
 
     # --- batch ----------------------------------------------------------------------------------------------
     def run(self, stamps: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None = None) -> BatchOutput:

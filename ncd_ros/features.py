@@ -18,11 +18,15 @@ def velocity_taps(sample_rate_hz: float, window_s: float) -> int:
 
 
 def slope(stamps: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Least-squares slope of ``values`` (..., n, J) against ``stamps`` (..., n), over the window axis."""
-    centred_t = stamps - stamps.mean(axis=-1, keepdims=True)
-    centred_v = values - values.mean(axis=-2, keepdims=True)
-    numerator = np.sum(centred_t[..., :, None] * centred_v, axis=-2)
-    return numerator / np.sum(centred_t * centred_t, axis=-1)[..., None]
+    """Least-squares slope of ``values`` (..., n, J) against ``stamps`` (..., n), over the window axis.
+
+    Written as weights on the values, sum_i w_i v_i with w = (t - mean t) / sum (t - mean t)^2, which is
+    invariant to the order of the window's samples (so the streaming path can keep a ring buffer) and costs
+    one small matrix product per sample.
+    """
+    centred = stamps - stamps.mean(axis=-1, keepdims=True)
+    weights = centred / np.sum(centred * centred, axis=-1, keepdims=True)
+    return np.matmul(weights[..., None, :], values)[..., 0, :]
 
 
 def causal_velocities(stamps: np.ndarray, positions: np.ndarray, taps: int) -> np.ndarray:

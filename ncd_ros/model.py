@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import zipfile
 from dataclasses import asdict, dataclass, field, replace
@@ -28,6 +29,9 @@ from ncd_ros.errors import ModelFileError
 FORMAT = "ncd_ros.gait_model"
 FORMAT_VERSION = 1
 CHANNEL_ARRAYS = ("state_mean", "state_scale", "weights", "bias")
+VELOCITY_SOURCES = ("estimated", "measured")
+MAX_MODES = 255  # mode ids travel as UInt8 and 255 means "unknown"
+MAX_FILE_BYTES = 64 * 2**20  # a gait model is a few kB: anything near this is not one (or is a zip bomb)
 
 
 @dataclass(frozen=True)
@@ -109,7 +113,11 @@ class GaitModel:
         return ids
 
     def mode_id(self, channel_modes: list[int]) -> int:
-        return int(self.mode_ids(np.asarray([channel_modes]))[0])
+        """``mode_ids`` for one sample, in plain integers (it runs for every sample in the node)."""
+        mode = 0
+        for channel, channel_mode in zip(self.channels, channel_modes, strict=True):
+            mode = mode * channel.n_modes + channel_mode
+        return mode
 
     def transition_name(self, transition: Transition) -> str:
         """The event name, or ``mode_a->mode_b`` for a transition that names no event."""
@@ -165,6 +173,7 @@ class GaitModel:
         """Read and validate a model file; ``joint_names`` (the data's) must contain the model's joints."""
         header, arrays = _read_file(Path(path))
         try:
+            _check_header(header)
             channels = tuple(
                 Channel(c["name"], tuple(c["joint_indices"]), c["basis"],
                         *(arrays[f"channel{i}_{name}"] for name in CHANNEL_ARRAYS))
@@ -203,12 +212,23 @@ def _checksum(header: bytes, arrays: dict[str, np.ndarray]) -> str:
 
 
 def _read_file(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Header and arrays of a model file; sizes are checked before numpy allocates anything for them."""
     try:
-        with np.load(path, allow_pickle=False) as archive:
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise ModelFileError(f"{path}: {path.stat().st_size} bytes is not an ncd_ros model file (at most "
+                                 f"{MAX_FILE_BYTES})")
+        archive = np.load(path, allow_pickle=False)
+        if not isinstance(archive, np.lib.npyio.NpzFile):
+            raise ModelFileError(f"{path}: not an ncd_ros model file (a bare array, not an .npz archive)")
+        with archive:
+            unpacked = sum(member.file_size for member in archive.zip.infolist())
+            if unpacked > MAX_FILE_BYTES:
+                raise ModelFileError(f"{path}: the archive unpacks to {unpacked} bytes, not an ncd_ros model file")
             contents = {name: archive[name] for name in archive.files}
     except FileNotFoundError:
         raise
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as error:
+    # RuntimeError: zipfile's "encrypted" and (NotImplementedError) "compression method not supported"
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, MemoryError, RuntimeError) as error:
         raise ModelFileError(
             f"{path}: not a readable ncd_ros model file ({error}); it may be truncated: re-train or copy it again"
         ) from None
@@ -218,7 +238,9 @@ def _read_file(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         header = json.loads(header_bytes)
     except (KeyError, UnicodeDecodeError, json.JSONDecodeError):
         raise ModelFileError(f"{path}: not an ncd_ros model file (no readable header)") from None
-    if not isinstance(header, dict) or header.get("format") != FORMAT:
+    if not isinstance(header, dict):
+        raise ModelFileError(f"{path}: not an ncd_ros model file (its header is not a JSON object)")
+    if header.get("format") != FORMAT:
         raise ModelFileError(f"{path}: not an ncd_ros gait model (format {header.get('format')!r})")
     if header.get("format_version") != FORMAT_VERSION:
         raise ModelFileError(
@@ -230,9 +252,59 @@ def _read_file(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     return header, contents
 
 
+def _is_int(value: Any, low: int, high: float = math.inf) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and low <= value < high
+
+
+def _is_finite(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _check_header(header: dict[str, Any]) -> None:
+    """Types and ranges of every header field. The checksum proves a file intact, not sensible: a file written
+    or edited by another tool must fail here, with its reason, and not later in the estimator or the node."""
+    names, channels, transitions = header["joint_names"], header["channels"], header["transitions"]
+    problems = []
+    if not (isinstance(names, list) and names and all(isinstance(name, str) for name in names)
+            and len(set(names)) == len(names)):
+        problems.append("joint_names must be distinct strings")
+    if not (_is_finite(header["sample_rate_hz"]) and header["sample_rate_hz"] > 0):
+        problems.append("sample_rate_hz must be a positive number")
+    if not _is_int(header["velocity_taps"], 2):
+        problems.append("velocity_taps must be an integer >= 2")
+    if not (_is_finite(header["min_dwell_s"]) and header["min_dwell_s"] >= 0):
+        problems.append("min_dwell_s must be a number >= 0")
+    if header["velocity_source"] not in VELOCITY_SOURCES:
+        problems.append(f"velocity_source must be one of {', '.join(VELOCITY_SOURCES)}")
+    if not (isinstance(channels, list) and channels and all(isinstance(spec, dict) for spec in channels)):
+        raise ValueError(", ".join([*problems, "channels must be a non-empty list"]))
+    for index, spec in enumerate(channels):
+        joints = spec["joint_indices"]
+        if not (isinstance(spec["name"], str) and isinstance(spec["basis"], str) and _is_int(spec["n_modes"], 1)
+                and isinstance(joints, list) and joints and len(set(joints)) == len(joints)
+                and all(_is_int(joint, 0, len(names)) for joint in joints)):
+            problems.append(f"channel {index}: name, basis, n_modes or joint_indices")
+    if problems:
+        raise ValueError(", ".join(problems))
+    if math.prod(spec["n_modes"] for spec in channels) > MAX_MODES:
+        problems.append(f"more than {MAX_MODES} combined modes")
+    if not isinstance(transitions, list) or not all(
+            isinstance(t, dict) and _is_int(t.get("channel"), 0, len(channels))
+            and _is_int(t.get("source"), 0, channels[t["channel"]]["n_modes"])
+            and _is_int(t.get("target"), 0, channels[t["channel"]]["n_modes"])
+            and isinstance(t.get("event", ""), str) and _is_finite(t.get("offset_s", 0.0))
+            for t in transitions):
+        problems.append("transitions must name a channel and two of its modes, an event name and a finite offset")
+    if problems:
+        raise ValueError(", ".join(problems))
+
+
 def _check_channel_shapes(index: int, channel: Channel, spec: dict[str, Any], n_joints: int) -> None:
     n_state = len(channel.state_mean)
     problems = []
+    if not all(getattr(channel, name).dtype.kind == "f" and np.isfinite(getattr(channel, name)).all()
+               for name in CHANNEL_ARRAYS):
+        problems.append("arrays must hold finite floats")
     if any(not 0 <= j < n_joints for j in channel.joint_indices):
         problems.append("joint index out of range")
     if channel.state_scale.shape != (n_state,) or not np.all(channel.state_scale > 0):

@@ -54,10 +54,11 @@ def ros_context() -> Iterator[Context]:
         rclpy.try_shutdown(context=context)
 
 
-@pytest.fixture
-def context() -> Iterator[Context]:
-    with ros_context() as ctx:
-        yield ctx
+@pytest.fixture(name="ros_test_context")
+def ros_test_context_fixture() -> Iterator[Context]:
+    """pytest fixture ``ros_test_context``: :func:`ros_context` for one test."""
+    with ros_context() as context:
+        yield context
 
 
 def joint_state(stamp: float, names: Sequence[str], positions: Sequence[float],
@@ -133,13 +134,14 @@ class NodeHarness:
         self.node.destroy_node()
 
 
-@pytest.fixture
-def start_node(context: Context) -> Iterator[Callable[..., NodeHarness]]:
-    """Factory: ``start_node(model_path=..., stale_timeout_ms=...)`` -> a running :class:`NodeHarness`."""
+@pytest.fixture(name="start_node")
+def start_node_fixture(ros_test_context: Context) -> Iterator[Callable[..., NodeHarness]]:
+    """pytest fixture ``start_node``, a factory: ``start_node(model_path=..., stale_timeout_ms=...)`` -> a
+    running :class:`NodeHarness`; import it together with ``ros_test_context_fixture``."""
     started: list[NodeHarness] = []
 
     def start(**parameters: Any) -> NodeHarness:
-        harness = NodeHarness(context, parameters)
+        harness = NodeHarness(ros_test_context, parameters)
         started.append(harness)
         return harness
 

@@ -1,0 +1,85 @@
+"""Node tools: ``ncd replay`` (a bag onto its topics) and ``ncd bench-node`` (the gait-phase node under load).
+
+rclpy is imported inside the run functions, so the other subcommands never load ROS.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.node import Node
+
+    from ncd_ros.nodes.bag_player import BagPlayer
+
+    rclpy.init()
+    try:
+        node = Node("bag_player")
+        player = BagPlayer(node, args.bag, args.topics)
+        if not player.wait_for_subscribers(args.wait):
+            node.get_logger().warning(f"not every topic has a subscriber after {args.wait:g} s; playing anyway")
+        sent = player.play(args.rate, passes=None if args.loop else 1)
+        print(f"ncd replay: {sent} messages from {args.bag} on {', '.join(sorted(player.publishers))}")
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
+def run_bench_node(args: argparse.Namespace) -> int:
+    from ncd_ros.nodes.bench import run_bench
+
+    report = run_bench(args.model, args.recording, args.rate, args.seconds, ramp=not args.no_ramp,
+                       ramp_seconds=args.ramp_seconds, executor=args.executor)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        latency = report["latency_us"] or {}
+        print(f"{report['rate_hz']:g} Hz for {report['seconds']:g} s: sent {report['sent']}, received "
+              f"{report['received']} (lost {report['lost']}); end-to-end p50/p99/max {latency.get('p50')}/"
+              f"{latency.get('p99')}/{latency.get('max')} us; callback {report['callback_us']}; node CPU "
+              f"{report['node_cpu_percent']} %; highest rate with no loss {report['max_rate_no_loss_hz']} Hz")
+    return 0
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, not {text}")
+    return value
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    replay = subparsers.add_parser(
+        "replay", help="publish a bag's topics with their recorded timing (ros2 bag is not on PyPI)",
+        description="Publish the messages of a bag (JointState, wrench, contact, ...) on their topics at real "
+                    "time x --rate. Looping shifts the stamps of later passes so they keep increasing.")
+    replay.add_argument("bag", metavar="BAG", help="bag folder, .mcap or .db3")
+    replay.add_argument("--rate", type=_positive, default=1.0, help="speed factor (default 1 = real time; "
+                                                                    "inf = as fast as possible)")
+    replay.add_argument("--loop", action="store_true", help="repeat until interrupted")
+    replay.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics (default: all)")
+    replay.add_argument("--wait", type=float, default=2.0, metavar="S",
+                        help="wait up to S seconds for a subscriber on every topic first (default 2)")
+    replay.set_defaults(run=run_replay)
+
+    bench = subparsers.add_parser(
+        "bench-node", help="measure the gait-phase node: loss, latency, compute, CPU at a JointState rate",
+        description="Start the gait-phase node in its own process, send a real recording resampled to --rate "
+                    "from another process, and measure sent/received, end-to-end latency (publish -> mode "
+                    "received), in-callback compute, node CPU and memory; then ramp the rate up to find the "
+                    "highest rate held with no lost sample.")
+    bench.add_argument("--model", required=True, help="gait model file (`ncd train` output)")
+    bench.add_argument("--recording", required=True, metavar="BAG_OR_CSV",
+                       help="recording whose joint positions are sent (bag or canonical CSV)")
+    bench.add_argument("--rate", type=_positive, default=500.0, help="JointState rate in Hz (default 500)")
+    bench.add_argument("--seconds", type=_positive, default=20.0, help="measured duration (default 20)")
+    bench.add_argument("--no-ramp", action="store_true", help="skip the rate ramp (e.g. for a memory soak)")
+    bench.add_argument("--ramp-seconds", type=_positive, default=3.0,
+                       help="duration of each ramp step (default 3)")
+    bench.add_argument("--executor", choices=("events", "single"), default="events",
+                       help="the node's executor (default: events)")
+    bench.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    bench.set_defaults(run=run_bench_node)

@@ -1,0 +1,109 @@
+"""Bag replay (``BagPlayer``, ``ncd replay``): every message of every topic, in order, with its content and
+stamps; later passes of a loop shifted so stamps keep increasing; paced by the recorded timing."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import REPO
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from ros_harness import TIMEOUT_S, ros_context
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+
+from ncd_ros.bag_io import write_recording_bag
+from ncd_ros.errors import InputDataError
+from ncd_ros.nodes.bag_player import BagPlayer, message_class
+from ncd_ros.nodes.gait_phase_node import create_executor, stamp_seconds
+
+CONTACT_TOPICS = ("/left_foot/contact", "/right_foot/contact")
+RECEIVE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+@pytest.fixture(scope="module")
+def short_bag(dev_recordings, tmp_path_factory) -> tuple[Path, object]:
+    """Two seconds of the post recording with its contact truth: JointState and two Bool topics."""
+    recording = dev_recordings[1].window(10, 2)
+    path = tmp_path_factory.mktemp("bags") / "short"
+    write_recording_bag(recording.joints, path, contact=recording.truth.contact)
+    return path, recording
+
+
+def _replay(bag: Path, passes: int, rate: float = math.inf) -> tuple[dict[str, list], BagPlayer, float]:
+    """Play ``bag`` into a subscriber on every topic, waiting for each message; returns what it got."""
+    received: dict[str, list] = {"/joint_states": [], **{topic: [] for topic in CONTACT_TOPICS}}
+    with ros_context() as context:
+        node = Node("replay_test", context=context)
+        for topic, cls in (("/joint_states", JointState), *((t, Bool) for t in CONTACT_TOPICS)):
+            node.create_subscription(cls, topic, received[topic].append, RECEIVE_QOS)
+        player = BagPlayer(node, bag)
+        executor = create_executor("events", context)
+        executor.add_node(node)
+        assert player.wait_for_subscribers(TIMEOUT_S)
+        count = [0]
+
+        def delivered(_topic: str) -> None:
+            count[0] += 1
+            deadline = time.monotonic() + TIMEOUT_S
+            while sum(map(len, received.values())) < count[0] and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.01)
+
+        started = time.monotonic()
+        assert player.play(rate, passes=passes, after_publish=delivered) == passes * len(player.messages)
+        elapsed = time.monotonic() - started
+        executor.shutdown()
+        node.destroy_node()
+    return received, player, elapsed
+
+
+def test_every_message_of_every_topic_arrives_in_order_with_its_content(short_bag):
+    bag, recording = short_bag
+    received, _, _ = _replay(bag, passes=1)
+
+    joints = received["/joint_states"]
+    np.testing.assert_allclose([stamp_seconds(m.header.stamp) for m in joints], recording.joints.stamps, atol=1e-9)
+    assert all(list(m.name) == list(recording.joints.joint_names) for m in joints)
+    np.testing.assert_allclose([list(m.position) for m in joints], recording.joints.positions)
+    for side, topic in zip(("left", "right"), CONTACT_TOPICS, strict=True):
+        assert [m.data for m in received[topic]] == recording.truth.contact[side][1].tolist()
+
+
+def test_a_loop_shifts_later_passes_so_stamps_keep_increasing(short_bag):
+    bag, recording = short_bag
+    received, player, _ = _replay(bag, passes=2)
+
+    stamps = np.array([stamp_seconds(m.header.stamp) for m in received["/joint_states"]])
+    n = len(recording.joints.stamps)
+    assert len(stamps) == 2 * n
+    assert np.all(np.diff(stamps) > 0)
+    np.testing.assert_allclose(stamps[n:] - stamps[:n], player.loop_shift_ns / 1e9, atol=1e-9)
+    # the shift is one bag length plus one sample period: the seam looks like any other sample step
+    np.testing.assert_allclose(stamps[n] - stamps[n - 1], np.median(np.diff(recording.joints.stamps)), atol=1e-6)
+
+
+def test_replay_follows_the_recorded_timing_scaled_by_the_rate(short_bag):
+    bag, recording = short_bag
+    rate = 4.0
+    _, _, elapsed = _replay(bag, passes=1, rate=rate)
+    assert elapsed >= recording.joints.duration / rate  # sleeps never end early; no upper bound asserted
+
+
+def test_message_classes_come_from_the_type_string():
+    assert message_class("sensor_msgs/msg/JointState") is JointState
+    with pytest.raises(InputDataError, match="no_such_msgs/msg/Thing"):
+        message_class("no_such_msgs/msg/Thing")
+
+
+def test_ncd_replay_of_a_missing_bag_is_one_line_and_status_2(tmp_path):
+    missing = tmp_path / "no_bag"
+    result = subprocess.run([sys.executable, "-m", "ncd_ros.cli", "replay", str(missing)],
+                            cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1 and str(missing) in result.stderr

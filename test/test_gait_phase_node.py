@@ -1,0 +1,262 @@
+"""The gait-phase node in-process (ros_harness): the same output as the batch estimator, bad input survived,
+stale input reported, model swaps validated, parameters as declared and documented."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from conftest import REPO
+from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_context)
+    TIMEOUT_S,
+    diagnostic_values,
+    joint_state,
+    ros_test_context_fixture,
+    start_node_fixture,
+)
+
+from ncd_ros.bag_io import import_walking_csv, load_recording
+from ncd_ros.estimator import UNKNOWN_MODE, StreamingEstimator
+from ncd_ros.model import GaitModel
+from ncd_ros.nodes.bag_player import BagPlayer
+from ncd_ros.nodes.gait_phase_node import DESCRIPTORS
+from ncd_ros.recording import event_source
+
+DIAGNOSTICS_PERIOD_S = 0.1  # the shortest allowed, so tests see a status soon
+# Lock-step tests pair each sample with the next mode; a stale 255 in between (a stall of the loaded test
+# machine longer than the timeout) would break the pairing, so the stale timer is kept out of their way.
+NO_STALE_MS = 60000
+
+
+@pytest.fixture(scope="module")
+def stream(dev_recordings):
+    """Four seconds of real walking (post recording, outside the training data): stamps, names, positions."""
+    joints = dev_recordings[1].window(20, 4).joints
+    return joints.stamps, list(joints.joint_names), joints.positions
+
+
+def _expected_modes(model: GaitModel, stamps, positions) -> list[int]:
+    estimator = StreamingEstimator(model)
+    return [estimator.update(stamp, row).mode for stamp, row in zip(stamps, positions, strict=True)]
+
+
+def test_replaying_a_bag_through_the_node_gives_exactly_the_batch_estimators_modes_and_events(
+        start_node, dev_model_path, dev_model, walking_dir, tmp_path):
+    bag = import_walking_csv(walking_dir / "moore2015_s15_post.csv", tmp_path / "post")
+    joints = load_recording(bag).joints
+    expected = StreamingEstimator(dev_model).run(joints.stamps, joints.positions)
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE_MS)
+    player = BagPlayer(harness.probe, bag, topics=["/joint_states"])
+    assert player.wait_for_subscribers(TIMEOUT_S)
+
+    def answered(_topic: str) -> None:  # lock-step: the next sample only once the node has answered
+        expected_count = len(harness.probe.modes) + 1
+        assert harness.spin_until(lambda: len(harness.probe.modes) >= expected_count)
+
+    assert player.play(rate=math.inf, after_publish=answered) == len(joints.stamps)
+    assert harness.spin_until(lambda: len(harness.probe.events) >= len(expected.events))
+
+    assert harness.probe.modes == expected.modes.tolist()
+    received = harness.probe.event_list()
+    assert [source for source, _, _ in received] == [event_source(e.name) for e in expected.events]
+    np.testing.assert_allclose([t for _, t, _ in received], [e.time for e in expected.events], atol=1e-6)
+    np.testing.assert_allclose([s for _, _, s in received], [e.stamp for e in expected.events], atol=1e-6)
+    assert len(expected.events) > 0
+    # forecasts are about the model's own events and carry the stamp of the sample they were made at
+    assert harness.probe.forecasts
+    assert {f.source for f in harness.probe.forecasts} <= {event_source(n) for n in dev_model.event_names}
+
+
+def _nan(stamp, names, row):
+    return joint_state(stamp, names, [math.nan, *row[1:]])
+
+
+def _inf(stamp, names, row):
+    return joint_state(stamp, names, [*row[:-1], math.inf])
+
+
+def _missing_joint(stamp, names, row):
+    return joint_state(stamp, names[1:], row[1:])
+
+
+def _wrong_length(stamp, names, row):
+    return joint_state(stamp, names, row[:-1])
+
+
+def _velocity_wrong_length(stamp, names, row):
+    return joint_state(stamp, names, row, velocities=[0.0])
+
+
+def _stamp_backwards(stamp, names, row):
+    return joint_state(stamp - 0.5, names, row)
+
+
+@pytest.mark.parametrize(("bad_message", "reason"), [
+    (_nan, "non_finite"), (_inf, "non_finite"), (_missing_joint, "missing_joint"),
+    (_wrong_length, "wrong_length"), (_velocity_wrong_length, "wrong_length"),
+    (_stamp_backwards, "stamp_not_increasing"),
+])
+def test_a_bad_sample_is_rejected_counted_answered_with_255_and_the_node_goes_on_unchanged(
+        start_node, dev_model_path, dev_model, stream, bad_message: Callable, reason: str):
+    stamps, names, positions = stream
+    harness = start_node(model_path=str(dev_model_path), diagnostics_period_s=DIAGNOSTICS_PERIOD_S,
+                         stale_timeout_ms=NO_STALE_MS)
+    bad_at = len(stamps) // 2
+    modes = []
+    for index, (stamp, row) in enumerate(zip(stamps, positions, strict=True)):
+        if index == bad_at:
+            # in the middle of the stream, with the previous sample's stamp + a little: only the content is bad
+            assert harness.send(bad_message(stamps[index - 1] + 1e-4, names, list(row))) == UNKNOWN_MODE
+        modes.append(harness.send(joint_state(stamp, names, row)))
+
+    assert modes == _expected_modes(dev_model, stamps, positions)  # as if the bad sample never came
+    assert harness.spin_until(lambda: any(diagnostic_values(s).get(f"rejected_{reason}") == "1"
+                                          for s in harness.probe.diagnostics))
+
+
+def test_a_gap_restarts_the_estimator_and_the_node_answers_like_a_fresh_estimator(
+        start_node, dev_model_path, dev_model, stream):
+    stamps, names, positions = stream
+    stamps = stamps.copy()
+    stamps[len(stamps) // 2:] += 1.0  # one second without samples
+    harness = start_node(model_path=str(dev_model_path), diagnostics_period_s=DIAGNOSTICS_PERIOD_S,
+                         stale_timeout_ms=NO_STALE_MS)
+    modes = [harness.send(joint_state(stamp, names, row)) for stamp, row in zip(stamps, positions, strict=True)]
+
+    assert modes == _expected_modes(dev_model, stamps, positions)
+    assert modes[len(stamps) // 2] == UNKNOWN_MODE  # warming up again after the gap
+    assert harness.spin_until(lambda: any(diagnostic_values(s).get("estimator_resets") == "1"
+                                          for s in harness.probe.diagnostics))
+
+
+def test_stale_input_gives_255_and_a_warning_then_the_node_answers_again(
+        start_node, dev_model_path, dev_model, stream):
+    stamps, names, positions = stream
+    harness = start_node(model_path=str(dev_model_path), diagnostics_period_s=DIAGNOSTICS_PERIOD_S,
+                         stale_timeout_ms=300)
+    half = len(stamps) // 2
+    modes = [harness.send(joint_state(s, names, row)) for s, row in zip(stamps[:half], positions[:half], strict=True)]
+    assert modes[-1] != UNKNOWN_MODE
+    answers = len(harness.probe.modes)
+
+    assert harness.spin_until(lambda: len(harness.probe.modes) > answers)  # no sample in: 255 anyway
+    assert harness.probe.modes[answers:] == [UNKNOWN_MODE]
+    assert harness.spin_until(lambda: harness.probe.diagnostics[-1].message.startswith("stale")
+                              if harness.probe.diagnostics else False)
+    # the stream resumes with its own stamps (no gap in them): the estimator state carries on
+    modes += [harness.send(joint_state(s, names, row)) for s, row in zip(stamps[half:], positions[half:], strict=True)]
+    assert modes == _expected_modes(dev_model, stamps, positions)
+    assert harness.spin_until(lambda: harness.probe.diagnostics[-1].message == "ok")
+
+
+@pytest.fixture(scope="module")
+def second_model_path(dev_recordings, tmp_path_factory) -> Path:
+    """Another real model (trained on the post recording), to swap in at run time."""
+    from ncd_ros.gait import GaitNCD
+
+    path = tmp_path_factory.mktemp("models") / "post_5_25.npz"
+    GaitNCD().fit(dev_recordings[1].window(5, 20)).model_.save(path)
+    return path
+
+
+def test_a_good_model_file_set_at_run_time_replaces_the_running_model(
+        start_node, dev_model_path, second_model_path, stream):
+    stamps, names, positions = stream
+    second = GaitModel.load(second_model_path)
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE_MS)
+    harness.send(joint_state(stamps[0], names, positions[0]))
+
+    [result] = harness.set_parameters(model_path=str(second_model_path))
+
+    assert result.successful, result.reason
+    assert harness.node.get_parameter("mode_names").value == list(second.mode_names)
+    modes = [harness.send(joint_state(s, names, row)) for s, row in zip(stamps[1:], positions[1:], strict=True)]
+    assert modes == _expected_modes(second, stamps[1:], positions[1:])
+
+
+@pytest.mark.parametrize("damage", ["truncated", "missing"])
+def test_a_bad_model_file_set_at_run_time_is_refused_and_the_running_model_kept(
+        start_node, dev_model_path, dev_model, stream, tmp_path, damage: str):
+    stamps, names, positions = stream
+    bad = tmp_path / "bad.npz"
+    if damage == "truncated":
+        data = Path(dev_model_path).read_bytes()
+        bad.write_bytes(data[: len(data) // 2])
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE_MS)
+    half = len(stamps) // 2
+    modes = [harness.send(joint_state(s, names, row)) for s, row in zip(stamps[:half], positions[:half], strict=True)]
+
+    [result] = harness.set_parameters(model_path=str(bad))
+
+    assert not result.successful
+    assert str(bad) in result.reason
+    assert harness.node.get_parameter("model_path").value == str(dev_model_path)
+    modes += [harness.send(joint_state(s, names, row)) for s, row in zip(stamps[half:], positions[half:], strict=True)]
+    assert modes == _expected_modes(dev_model, stamps, positions)  # the estimator was not even restarted
+
+
+def test_mode_names_is_read_only_and_names_the_models_modes(start_node, dev_model_path, dev_model):
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE_MS)
+
+    [result] = harness.set_parameters(mode_names=["a", "b"])
+
+    assert not result.successful
+    assert harness.node.describe_parameter("mode_names").read_only
+    assert harness.node.get_parameter("mode_names").value == list(dev_model.mode_names)
+
+
+def test_out_of_range_parameters_are_refused(start_node, dev_model_path):
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE_MS)
+    results = harness.set_parameters(stale_timeout_ms=0, min_dwell_ms=5000.0)
+    assert [r.successful for r in results] == [False, False]
+    [renamed] = harness.set_parameters(joint_names=["only_one"])
+    assert not renamed.successful and "joint_names" in renamed.reason
+
+
+def test_the_params_file_sets_every_declared_parameter_and_nothing_else():
+    with open(REPO / "config" / "gait_phase.yaml") as stream:
+        parameters = yaml.safe_load(stream)["/**"]["ros__parameters"]
+    assert set(parameters) == set(DESCRIPTORS) - {"mode_names"}  # mode_names comes from the model
+
+
+def test_the_node_refuses_to_start_without_a_usable_model_with_one_line_and_status_2(tmp_path):
+    missing = tmp_path / "no_such_model.npz"
+    result = subprocess.run(
+        [sys.executable, "-m", "ncd_ros.nodes.gait_phase_node", "--ros-args", "-p", f"model_path:={missing}"],
+        cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert str(missing) in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def _bench_node(model: Path, recording: Path, *options: str) -> dict:
+    result = subprocess.run(
+        [sys.executable, "-m", "ncd_ros.cli", "bench-node", "--model", str(model), "--recording", str(recording),
+         "--json", *options], cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)
+
+
+def test_bench_node_sends_a_real_recording_to_the_node_process_and_counts_what_comes_back(
+        dev_model_path, walking_dir):
+    report = _bench_node(dev_model_path, walking_dir / "moore2015_s15_pre.csv",
+                         "--rate", "200", "--seconds", "1", "--no-ramp")
+    assert report["sent"] == 200
+    assert report["received"] + report["lost"] == report["sent"]
+    assert 0 < report["node_received"] <= report["sent"]
+    assert (report["latency_us"] is None) == (report["lost"] > 0)
+    assert report["ramp"] == []
+
+
+@pytest.mark.benchmark
+def test_bench_node_at_500_hz_for_20_s_with_the_rate_ramp(dev_model_path, walking_dir):
+    report = _bench_node(dev_model_path, walking_dir / "moore2015_s15_pre.csv", "--rate", "500", "--seconds", "20")
+    print(json.dumps(report, indent=2))
+    assert report["sent"] == 500 * 20
