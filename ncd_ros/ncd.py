@@ -63,6 +63,8 @@ class NCD(BaseEstimator):
     ``n_components`` of the PCA summary that HDBSCAN clusters, HDBSCAN's ``min_cluster_size`` /
     ``min_samples`` (None: HDBSCAN's default), and the SVM's ``svm_c``. The SVM trains on at most
     ``max_svm_samples`` evenly spaced labelled samples: at 500 Hz neighbouring samples add little but time.
+    ``model_basis`` (None: ``basis``) is the lift of the indicator and the per-mode operators: a short window
+    supports only a few regressors, while the guard and the per-mode dynamics may need a richer lift.
     """
 
     def __init__(
@@ -77,6 +79,7 @@ class NCD(BaseEstimator):
         svm_c: float = 1.0,
         max_svm_samples: int | None = 4000,
         random_state: int = 0,
+        model_basis: str | None = None,
     ) -> None:
         self.basis = basis
         self.window = window
@@ -88,6 +91,7 @@ class NCD(BaseEstimator):
         self.svm_c = svm_c
         self.max_svm_samples = max_svm_samples
         self.random_state = random_state
+        self.model_basis = model_basis
 
     # --- fitting -------------------------------------------------------------------------------------------
     def fit(self, X: np.ndarray, U: np.ndarray | None = None, segments: np.ndarray | None = None) -> NCD:
@@ -97,6 +101,7 @@ class NCD(BaseEstimator):
             raise InputDataError("NCD needs a finite 2-D array of samples (time x state)")
         self.scaler_ = StandardScaler().fit(X)
         self.lift_ = Basis.from_spec(self.basis, X.shape[1])
+        self.model_lift_ = Basis.from_spec(self.model_basis or self.basis, X.shape[1])
         lifted = self.lift_.transform(self.scaler_.transform(X))
         pairs = pair_mask(segments, len(X))
         starts = self._valid_window_starts(pairs)
@@ -114,6 +119,9 @@ class NCD(BaseEstimator):
         if self.max_svm_samples is not None and len(labelled) > self.max_svm_samples:
             labelled = labelled[np.linspace(0, len(labelled) - 1, self.max_svm_samples).astype(int)]
         classes = np.unique(sample_labels[labelled])
+        if self.model_basis is not None:
+            lifted = self.model_lift_.transform(self.scaler_.transform(X))
+            z0, z1 = self._snapshot_pairs(lifted, U)
         if len(classes) < 2:
             raise InputDataError(
                 "the windows' dynamics form a single cluster: no distinct modes to learn "
@@ -194,7 +202,7 @@ class NCD(BaseEstimator):
     # --- prediction ----------------------------------------------------------------------------------------
     def lift(self, X: np.ndarray) -> np.ndarray:
         """Psi of standardised states, as the indicator and the mode operators see them."""
-        return self.lift_.transform(self.scaler_.transform(np.atleast_2d(X)))
+        return self.model_lift_.transform(self.scaler_.transform(np.atleast_2d(X)))
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """Mode of each state by the learned indicator."""

@@ -1,0 +1,81 @@
+"""Control: the true-model data controller hops; the MPC hops on the learned model alone."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+from ncd_ros.slip.control import (
+    CostWeights,
+    RaibertController,
+    SamplingMPC,
+    SequentialActionController,
+    run_closed_loop,
+)
+from ncd_ros.slip.dynamics import SlipSimulator
+from ncd_ros.slip.learn import simulate_raibert, train
+
+
+@pytest.fixture(scope="module")
+def model():
+    return train(simulate_raibert(30.0, seed=0))
+
+
+def test_raibert_controller_hops_forward_at_the_commanded_sign() -> None:
+    simulator, controller = SlipSimulator(), RaibertController()
+    for _ in range(1000):
+        simulator.advance(controller(simulator.state, 0.5, 1.6))
+    assert not simulator.fallen and simulator.state[0] > 1.5
+
+
+def test_mpc_sequences_respect_the_actuator_limits(model) -> None:
+    mpc = SamplingMPC(model, n_samples=16, horizon=20)
+    u = mpc(np.array([0.0, 1.5, -1.0, 0.0]))
+    assert np.all(np.abs(u) <= [30.0, 5.0])
+    assert mpc.plan.shape == (20, 2)
+
+
+def test_short_closed_loop_run_stays_up_and_moves_forward(model) -> None:
+    run = run_closed_loop(SamplingMPC(model, CostWeights()), 8.0)  # from z_m = 2 m at rest
+    figures = run.summary()
+    assert not run.fell and figures["min_height"] > 0.5
+    assert 0.2 < figures["mean_speed"] < 0.6  # hopping forward at about the target of 0.4 m/s
+
+
+def test_sequential_action_control_hops_on_the_learned_model(model) -> None:
+    run = run_closed_loop(SequentialActionController(model, CostWeights()), 8.0)
+    assert not run.fell and run.states[-1, 0] > 1.0
+
+
+def test_cli_train_control_evaluate(tmp_path: Path) -> None:
+    model_path, bag = tmp_path / "slip.npz", tmp_path / "train_bag"
+
+    def ncd(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "ncd_ros.cli", "slip", *args], cwd=REPO,
+                              capture_output=True, text=True, timeout=300)
+
+    assert ncd("train", "-o", str(model_path), "--bag", str(bag)).returncode == 0
+    assert model_path.is_file() and bag.is_dir()
+    scores = json.loads(ncd("evaluate", "--model", str(model_path), "--json").stdout)
+    assert set(scores) == {"accuracy_constant", "accuracy_varying"} and min(scores.values()) >= 0.995
+    result = ncd("control", "--model", str(model_path), "--seconds", "2", "--json", "--push", "1:0.2",
+                 "--plot", str(tmp_path / "run.png"))
+    figures = json.loads(result.stdout)
+    assert {"mean_speed", "target_speed", "min_height", "fell", "step_ms_p50", "step_ms_p99"} <= set(figures)
+    assert (tmp_path / "run.png").is_file()
+    bad = ncd("control", "--model", str(tmp_path / "run.png"), "--seconds", "1")
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "run.png" in bad.stderr
+
+
+@pytest.mark.benchmark
+def test_benchmark_sixty_seconds_from_two_metres(model) -> None:
+    """The issue's acceptance run: 60 s from z_m = 2 m at rest, target 0.4 m/s; prints the figures."""
+    figures = run_closed_loop(SamplingMPC(model, CostWeights()), 60.0).summary()
+    print("\nslip control 60 s, target 0.4 m/s:", json.dumps(figures))
+    assert not figures["fell"] and 0.392 <= figures["mean_speed"] <= 0.408
