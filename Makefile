@@ -36,8 +36,10 @@ bench: setup
 
 # The data the project generates itself and ships in bags/ (the writers refuse to overwrite).
 bags: setup
-	rm -rf bags/synth_walk
+	mkdir -p $(OUT)
+	rm -rf bags/synth_walk bags/slip_train
 	$(VENV)/bin/ncd synth-walk bags/synth_walk --seconds 45 --rate 100 --seed 0 --preset normal
+	$(VENV)/bin/ncd slip train -o $(OUT)/slip_model.npz --bag bags/slip_train --seconds 30 --seed 0
 
 lint: setup
 	$(VENV)/bin/ruff check .

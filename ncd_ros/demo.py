@@ -4,6 +4,7 @@ For each walking recording: train on [5, 25) s, evaluate on [25 s, end) with the
 model, the evaluation JSON and the figures (segmentation, offset histograms, transition graph); for the dev pair
 also Protocol B. Then the SLIP chain briefly: the learned guard's accuracy and a closed-loop hop on the learned
 model. Everything lands in one folder with a ``summary.md`` (Table-I style) that says what each file is.
+The SLIP training run is simulated with the seed of the bundled ``bags/slip_train`` bag, so it is that run.
 """
 
 from __future__ import annotations
@@ -91,7 +92,37 @@ def walking_cases(bags: Path, walking_dir: Path | None, out: Path) -> list[Walki
     return cases
 
 
-def run_demo(out: Path, bags: Path, walking_dir: Path | None, say: Callable[[str], None] = print) -> Path:
+def run_slip(out: Path, say: Callable[[str], None], seconds: float = 20.0) -> list[str]:
+    """The SLIP chain, briefly: train on 30 s of true-model hopping (the run in ``bags/slip_train``), score the
+    learned guard on held-out runs, hop ``seconds`` with the MPC on the learned model only, plot it."""
+    from ncd_ros.slip.control import CostWeights, SamplingMPC, run_closed_loop
+    from ncd_ros.slip.learn import evaluation_trajectories, indicator_accuracy, simulate_raibert, train
+    from ncd_ros.slip.plots import plot_run
+
+    folder = out / "slip"
+    folder.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    model = train(simulate_raibert(30.0, seed=0))
+    model.save(folder / "model.npz")
+    accuracy = {f"accuracy_{name}": indicator_accuracy(model, run) for name, run in evaluation_trajectories().items()}
+    run = run_closed_loop(SamplingMPC(model, CostWeights(target=(0.0, 0.4, 1.6, 0.0, 0.0))), seconds)
+    summary = {**accuracy, **run.summary()}
+    _write_json(folder / "control.json", summary)
+    plot_run(run, folder / "trajectory.png")
+    say(f"  slip: guard accuracy {100 * accuracy['accuracy_constant']:.2f} % / "
+        f"{100 * accuracy['accuracy_varying']:.2f} % (constant / varying speed), {seconds:g} s hop at "
+        f"{summary['mean_speed']:.3f} m/s, fell: {summary['fell']} ({time.perf_counter() - started:.1f} s)")
+    return ["### SLIP hopper", "",
+            f"Learned guard vs the analytic one on held-out runs: {100 * accuracy['accuracy_constant']:.2f} % at "
+            f"constant speed, {100 * accuracy['accuracy_varying']:.2f} % at varying speed. MPC on the learned model "
+            f"only, {seconds:g} s from z = 2 m at rest, target 0.4 m/s: mean speed after 5 s "
+            f"{summary['mean_speed']:.3f} m/s, lowest height {summary['min_height']:.2f} m, fell: {summary['fell']}, "
+            f"controller step p50 / p99 {summary['step_ms_p50']:.2f} / {summary['step_ms_p99']:.2f} ms. Figure: "
+            "`slip/trajectory.png` (trajectory coloured by mode, control history); numbers: `slip/control.json`.", ""]
+
+
+def run_demo(out: Path, bags: Path, walking_dir: Path | None, say: Callable[[str], None] = print,
+             slip_seconds: float = 20.0) -> Path:
     """Run everything into ``out``; returns the summary's path."""
     started = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
@@ -103,6 +134,8 @@ def run_demo(out: Path, bags: Path, walking_dir: Path | None, say: Callable[[str
         say(f"  no walking recordings: neither {bags / 'synth_walk'} nor the dev data in {walking_dir}")
     for case in cases:
         lines += run_walking_case(case, out, say)
+    if slip_seconds > 0:
+        lines += run_slip(out, say, slip_seconds)
     summary = out / "summary.md"
     lines.append(f"Total time: {time.perf_counter() - started:.1f} s.")
     summary.write_text("\n".join(lines) + "\n")

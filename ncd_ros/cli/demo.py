@@ -10,7 +10,7 @@ def run_demo(args: argparse.Namespace) -> int:
     from ncd_ros.demo import run_demo as demo
 
     walking = None if args.no_dev_data else Path(args.data)
-    summary = demo(Path(args.out), Path(args.bags), walking)
+    summary = demo(Path(args.out), Path(args.bags), walking, slip_seconds=args.slip_seconds)
     print(f"ncd demo: results in {Path(args.out).resolve()} (start with {summary.resolve()})")
     return 0
 
@@ -26,4 +26,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--data", default="../shared/data/walking",
                         help="dev walking CSVs, used when present (default: ../shared/data/walking)")
     parser.add_argument("--no-dev-data", action="store_true", help="only the bundled bags")
+    parser.add_argument("--slip-seconds", type=float, default=20.0,
+                        help="length of the SLIP closed-loop run (default 20; 0 skips the SLIP chain)")
     parser.set_defaults(run=run_demo)
