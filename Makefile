@@ -11,7 +11,7 @@ export FASTDDS_BUILTIN_TRANSPORTS ?= UDPv4
 
 SOURCES := setup.py setup.cfg package.xml $(shell find ncd_ros config launchers resource -type f -o -type l)
 
-.PHONY: setup test demo bench bags lint clean
+.PHONY: setup test demo bench bags figures lint clean
 
 setup: $(VENV)/.installed
 
@@ -40,6 +40,15 @@ bags: setup
 	rm -rf bags/synth_walk bags/slip_train
 	$(VENV)/bin/ncd synth-walk bags/synth_walk --seconds 45 --rate 100 --seed 0 --preset normal
 	$(VENV)/bin/ncd slip train -o $(OUT)/slip_model.npz --bag bags/slip_train --seconds 30 --seed 0
+
+# The README's figures (docs/figures) are copies from a demo run.
+figures: demo
+	mkdir -p docs/figures
+	cp $(OUT)/dev/protocol_a_segmentation.png docs/figures/segmentation_protocol_a.png
+	cp $(OUT)/dev/protocol_a_offsets.png docs/figures/offsets_protocol_a.png
+	cp $(OUT)/dev/transitions.png docs/figures/transitions_dev.png
+	cp $(OUT)/synthetic/test_segmentation.png docs/figures/segmentation_synthetic.png
+	cp $(OUT)/slip/trajectory.png docs/figures/slip_trajectory.png
 
 lint: setup
 	$(VENV)/bin/ruff check .
