@@ -25,6 +25,7 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
+import apsw
 import numpy as np
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.errors import ReaderError
@@ -57,9 +58,10 @@ WrenchStamped = TYPESTORE.types[WRENCH_STAMPED]
 Bool = TYPESTORE.types[BOOL]
 
 # What rosbags raises on a damaged file: bad records, bad CDR, bad text, lengths that are garbage (a huge
-# "size" read from a flipped byte ends in MemoryError or OverflowError). Each means "not a readable bag".
+# "size" read from a flipped byte ends in MemoryError or OverflowError), a damaged database (rosbags reads
+# .db3 with apsw). Each means "not a readable bag".
 CORRUPT_BAG_ERRORS = (ReaderError, SerdeError, UnicodeDecodeError, struct.error, OverflowError, MemoryError,
-                      sqlite3.DatabaseError)
+                      sqlite3.DatabaseError, apsw.Error)
 MAX_STAMP_S = 2**31  # builtin_interfaces/Time.sec is an int32 and a bag's log time an unsigned count of ns
 
 BagMessage = tuple[str, object, int]
@@ -176,7 +178,7 @@ def _open(path: Path) -> Iterator[Reader]:
     try:
         reader = Reader(path)
         reader.open()
-    except (*CORRUPT_BAG_ERRORS, FileNotFoundError) as error:
+    except (*CORRUPT_BAG_ERRORS, FileNotFoundError, TypeError) as error:  # TypeError: rosbags on an empty MCAP
         raise InputDataError(f"{path}: not a readable rosbag2 bag ({type(error).__name__}: {error})") from None
     try:
         yield reader

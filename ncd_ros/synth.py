@@ -192,11 +192,17 @@ def _contact_force(times: np.ndarray, contact: np.ndarray, params: WalkerParams,
     return force + params.force_noise_n * rng.standard_normal(times.size)
 
 
+MAX_SAMPLES = 10**7  # about 5.5 h at 500 Hz; a bag of many more samples is not held in memory to be written
+
+
 def synthesize_walk(seconds: float = 60.0, rate_hz: float = 100.0, seed: int = 0,
                     params: WalkerParams | None = None) -> SyntheticWalk:
     """Generate ``seconds`` of walking sampled at ``rate_hz``; the same seed gives the same walk."""
-    if not seconds > 0 or not rate_hz > 0:
-        raise InputDataError(f"synthetic walk needs positive duration and rate (got {seconds} s at {rate_hz} Hz)")
+    if not (seconds > 0 and rate_hz > 0 and seconds * rate_hz <= MAX_SAMPLES):
+        raise InputDataError(f"synthetic walk needs positive duration and rate and at most {MAX_SAMPLES} samples "
+                             f"(got {seconds} s at {rate_hz} Hz)")
+    if seed < 0:
+        raise InputDataError(f"synthetic walk needs a seed >= 0 (got {seed})")
     params = params or PRESETS["normal"]
     rng = np.random.default_rng(seed)
     # Simulate a margin on both sides so that contacts cut by the recording's ends still get a full force hump.

@@ -1,0 +1,193 @@
+"""A model file from elsewhere cannot run code, write files or exhaust memory, and damage is reported clearly.
+
+``GaitModel.load`` reads with ``allow_pickle=False`` (numpy reads npz members in memory, never extracting
+them), bounds the file and its unpacked size before numpy allocates, and validates every header field even
+when the checksum is right, since the checksum proves integrity, not origin.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import pickle
+import re
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ncd_ros.errors import ModelFileError
+from ncd_ros.model import MAX_FILE_BYTES, MAX_MODES, GaitModel, _checksum
+
+
+class TouchOnUnpickle:
+    """Unpickling this creates ``marker``: the canary for code run from a file."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        return Path.touch, (self.marker,)
+
+
+def tree(folder: Path) -> set[Path]:
+    return set(folder.rglob("*"))
+
+
+def npy_bytes(array: np.ndarray, allow_pickle: bool = False) -> bytes:
+    buffer = io.BytesIO()
+    np.save(buffer, array, allow_pickle=allow_pickle)
+    return buffer.getvalue()
+
+
+def test_a_pickle_that_would_run_code_is_refused_and_runs_nothing(tmp_path):
+    marker = tmp_path / "pwned"
+    bare = tmp_path / "bare_pickle.npz"
+    bare.write_bytes(pickle.dumps(TouchOnUnpickle(marker)))
+    inside = tmp_path / "pickle_inside.npz"
+    with zipfile.ZipFile(inside, "w") as archive:  # an object array: numpy stores it as a pickle
+        archive.writestr("header.npy", npy_bytes(np.array([TouchOnUnpickle(marker)], dtype=object), True))
+        archive.writestr("checksum.npy", npy_bytes(np.zeros(3, dtype=np.uint8)))
+    for path in (bare, inside):
+        with pytest.raises(ModelFileError, match=re.escape(str(path))):
+            GaitModel.load(path)
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("member", ["../../escaped.npy", "/tmp/ncd_absolute_escape.npy", "sub/../../up.npy"])
+def test_member_names_that_point_outside_write_nothing_anywhere(member, dev_model_path, tmp_path):
+    """With a valid checksum over every member, the model loads and the extra member is only an array in memory."""
+    folder = tmp_path / "a" / "b"
+    folder.mkdir(parents=True)
+    with np.load(dev_model_path, allow_pickle=False) as archive:
+        contents = {name: archive[name] for name in archive.files}
+    header = contents.pop("header").tobytes()
+    contents.pop("checksum")
+    arrays = {**contents, member.removesuffix(".npy"): np.arange(3.0)}
+    path = folder / "model.npz"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("header.npy", npy_bytes(np.frombuffer(header, dtype=np.uint8)))
+        archive.writestr("checksum.npy", npy_bytes(np.frombuffer(_checksum(header, arrays).encode(), np.uint8)))
+        for name, array in arrays.items():
+            archive.writestr(f"{name}.npy", npy_bytes(array))
+    before = tree(tmp_path)
+    model = GaitModel.load(path)
+    assert model.model_id == GaitModel.load(dev_model_path).model_id
+    assert tree(tmp_path) == before
+    assert not Path("/tmp/ncd_absolute_escape.npy").exists() and not (tmp_path / "escaped.npy").exists()
+
+
+def test_a_huge_declared_array_is_refused_without_allocating_it(tmp_path):
+    buffer = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buffer, {"descr": "<f8", "fortran_order": False, "shape": (10**13,)})
+    path = tmp_path / "huge.npz"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("header.npy", buffer.getvalue() + bytes(64))  # 80 TB declared, 64 bytes given
+    with pytest.raises(ModelFileError, match=r"huge\.npz: not a readable ncd_ros model file"):
+        GaitModel.load(path)
+
+
+def test_a_zip_bomb_is_refused_before_it_is_unpacked(tmp_path):
+    path = tmp_path / "bomb.npz"
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("header.npy", bytes(MAX_FILE_BYTES + 1))
+    assert path.stat().st_size < MAX_FILE_BYTES // 100
+    with pytest.raises(ModelFileError, match="unpacks to"):
+        GaitModel.load(path)
+
+
+def test_a_bare_npy_array_is_not_a_model(tmp_path):
+    path = tmp_path / "array.npy"
+    np.save(path, np.arange(4.0))
+    with pytest.raises(ModelFileError, match=r"not an \.npz archive"):
+        GaitModel.load(path)
+
+
+def test_a_flipped_byte_anywhere_is_a_clear_model_file_error(dev_model_path, tmp_path):
+    """Every byte of the first member's header and of the central directory, every 16th byte elsewhere (a flip
+    in the compression-method field once raised NotImplementedError)."""
+    data = dev_model_path.read_bytes()
+    for at in sorted({*range(64), *range(0, len(data), 16), *range(len(data) - 512, len(data))}):
+        damaged = bytearray(data)
+        damaged[at] ^= 0xFF
+        path = tmp_path / "flipped.npz"
+        path.write_bytes(bytes(damaged))
+        try:
+            GaitModel.load(path)
+        except ModelFileError as error:
+            assert "flipped.npz" in str(error) and "\n" not in str(error)
+        # a flip in zip padding or an unused header field may leave a loadable file: that is fine
+
+
+def crafted(dev_model_path: Path, path: Path, header_change=None, array_change=None) -> Path:
+    """The dev model with a change and a checksum recomputed over it: what a foreign or edited file looks like."""
+    with np.load(dev_model_path, allow_pickle=False) as archive:
+        contents = {name: archive[name] for name in archive.files}
+    header = json.loads(contents.pop("header").tobytes())
+    contents.pop("checksum")
+    if header_change:
+        header_change(header)
+    if array_change:
+        array_change(contents)
+    header_bytes = json.dumps(header).encode()
+    np.savez(path, header=np.frombuffer(header_bytes, dtype=np.uint8),
+             checksum=np.frombuffer(_checksum(header_bytes, contents).encode(), dtype=np.uint8), **contents)
+    return path
+
+
+def _set(*keys_and_value):
+    *keys, value = keys_and_value
+
+    def change(header):
+        target = header
+        for key in keys[:-1]:
+            target = target[key]
+        target[keys[-1]] = value
+    return change
+
+
+# Each of these loaded before and then crashed the estimator (ValueError, IndexError, ZeroDivisionError, ...)
+# or the loader itself (AttributeError): a node given such a file on a parameter swap would have died.
+CRAFTED_HEADERS = {
+    "sample rate NaN": (_set("sample_rate_hz", float("nan")), "sample_rate_hz"),
+    "velocity taps 0": (_set("velocity_taps", 0), "velocity_taps"),
+    "velocity taps negative": (_set("velocity_taps", -2), "velocity_taps"),
+    "dwell infinite": (_set("min_dwell_s", float("inf")), "min_dwell_s"),
+    "fractional joint index": (_set("channels", 0, "joint_indices", [0.0, 1.5, 2, 3]), "joint_indices"),
+    "no joint indices": (_set("channels", 0, "joint_indices", []), "joint_indices"),
+    "basis not text": (_set("channels", 0, "basis", 5), "basis"),
+    "no channels": (_set("channels", []), "channels"),
+    "transition of a channel that does not exist": (_set("transitions", 0, "channel", 5), "transitions"),
+    "unknown velocity source": (_set("velocity_source", "psychic"), "velocity_source"),
+    "more modes than UInt8 holds": (_set("channels", 0, "n_modes", MAX_MODES + 1), "modes"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CRAFTED_HEADERS))
+def test_a_crafted_header_with_a_valid_checksum_is_refused_naming_the_field(case, dev_model_path, tmp_path):
+    change, field = CRAFTED_HEADERS[case]
+    path = crafted(dev_model_path, tmp_path / "crafted.npz", header_change=change)
+    with pytest.raises(ModelFileError, match=field):
+        GaitModel.load(path)
+
+
+def test_a_header_that_is_not_a_json_object_is_refused(tmp_path):
+    path = tmp_path / "list.npz"
+    header = b"[1, 2]"
+    np.savez(path, header=np.frombuffer(header, dtype=np.uint8),
+             checksum=np.frombuffer(_checksum(header, {}).encode(), dtype=np.uint8))
+    with pytest.raises(ModelFileError, match="header is not a JSON object"):
+        GaitModel.load(path)
+
+
+@pytest.mark.filterwarnings("ignore::numpy.exceptions.ComplexWarning")  # the checksum of a complex array
+@pytest.mark.parametrize("bad", ["nan", "inf", "text", "complex"])
+def test_crafted_arrays_with_a_valid_checksum_are_refused(bad, dev_model_path, tmp_path):
+    def change(arrays):
+        weights = arrays["channel0_weights"]
+        arrays["channel0_weights"] = {"nan": np.full_like(weights, np.nan), "inf": np.full_like(weights, np.inf),
+                                      "text": weights.astype("<U8"), "complex": weights.astype(np.complex128)}[bad]
+    path = crafted(dev_model_path, tmp_path / "arrays.npz", array_change=change)
+    with pytest.raises(ModelFileError, match="finite floats"):
+        GaitModel.load(path)
