@@ -43,6 +43,8 @@ def test_errors_are_one_line_with_exit_status_2(walking_dir, tmp_path):
         ncd("evaluate", walking_dir / "moore2015_s15_pre.csv", "--model", tmp_path / "missing.npz"),
         ncd("train", walking_dir / "moore2015_s15_pre.csv", "-o", tmp_path / "m.npz", "--duration", 0.02),
         ncd("train", walking_dir / "moore2015_s15_pre.csv"),  # -o missing
+        ncd("evaluate", walking_dir / "moore2015_s15_pre.csv", "--model", "m.npz", "--tolerance-ms", "-1"),
+        ncd("bench-node", "--model", "m.npz", "--recording", "r.csv", "--rate", "inf"),
     ]
     for result in cases:
         assert result.returncode == 2, result.stderr

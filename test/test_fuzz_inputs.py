@@ -471,7 +471,11 @@ def test_a_sqlite3_bag_with_any_block_overwritten_reads_or_is_an_input_data_erro
 
 @pytest.mark.parametrize("option", [["--seconds", "1e308"], ["--rate", "inf"], ["--seed", "-1"]])
 def test_synth_walk_refuses_sizes_it_cannot_hold_with_one_line(option, scratch, capsys):
-    assert main(["synth-walk", str(scratch / "never"), *option]) == 2
+    try:
+        code = main(["synth-walk", str(scratch / "never"), *option])
+    except SystemExit as exit_:  # refused by the argument type, at parse time
+        code = exit_.code
+    assert code == 2
     assert capsys.readouterr().err.count("\n") == 1
     assert not (scratch / "never").exists()
 

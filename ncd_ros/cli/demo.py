@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ncd_ros.cli.arguments import non_negative
+
 
 def run_demo(args: argparse.Namespace) -> int:
     from ncd_ros.demo import run_demo as demo
@@ -26,6 +28,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--data", default="../shared/data/walking",
                         help="dev walking CSVs, used when present (default: ../shared/data/walking)")
     parser.add_argument("--no-dev-data", action="store_true", help="only the bundled bags")
-    parser.add_argument("--slip-seconds", type=float, default=20.0,
+    parser.add_argument("--slip-seconds", type=non_negative, default=20.0,
                         help="length of the SLIP closed-loop run (default 20; 0 skips the SLIP chain)")
     parser.set_defaults(run=run_demo)

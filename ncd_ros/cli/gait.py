@@ -11,6 +11,7 @@ from pathlib import Path
 import yaml
 
 from ncd_ros.bag_io import JOINT_TOPIC
+from ncd_ros.cli.arguments import non_negative, positive
 from ncd_ros.errors import InputDataError
 from ncd_ros.presets import PRESETS
 from ncd_ros.recording import JOINT_NAMES
@@ -161,8 +162,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (.npz)")
     train.add_argument("--config", metavar="YAML", help="training parameters (see config/train.yaml)")
     train.add_argument("--preset", choices=tuple(PRESETS), help="decomposition preset (default: auto)")
-    train.add_argument("--start", type=float, default=0.0, metavar="S", help="window start, s (default 0)")
-    train.add_argument("--duration", type=float, metavar="D", help="window length, s (default: to the end)")
+    train.add_argument("--start", type=non_negative, default=0.0, metavar="S", help="window start, s (default 0)")
+    train.add_argument("--duration", type=positive, metavar="D", help="window length, s (default: to the end)")
     train.add_argument("--quiet", action="store_true", help="no per-candidate progress lines")
     _data_options(train)
     train.set_defaults(run=run_train)
@@ -173,9 +174,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "recording's contact truth (false positives, false negatives, offset, delay).")
     evaluate.add_argument("bag", metavar="BAG", help="bag (folder, .mcap, .db3) or canonical CSV")
     evaluate.add_argument("--model", required=True, metavar="MODEL", help="model file from `ncd train`")
-    evaluate.add_argument("--start", type=float, default=0.0, metavar="S", help="window start, s (default 0)")
-    evaluate.add_argument("--end", type=float, metavar="E", help="window end, s (default: the end)")
-    evaluate.add_argument("--tolerance-ms", type=float, default=150.0, help="matching tolerance (default 150)")
+    evaluate.add_argument("--start", type=non_negative, default=0.0, metavar="S", help="window start, s (default 0)")
+    evaluate.add_argument("--end", type=positive, metavar="E", help="window end, s (default: the end)")
+    evaluate.add_argument("--tolerance-ms", type=positive, default=150.0, help="matching tolerance (default 150)")
     evaluate.add_argument("--cold-start", action="store_true",
                           help="start the estimator at START (default: it runs from the first sample, as a node "
                                "that was already running, and only [START, END) is scored)")

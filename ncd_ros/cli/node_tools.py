@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from ncd_ros.cli.arguments import non_negative, positive, positive_or_inf
+
 
 def run_replay(args: argparse.Namespace) -> int:
     import rclpy
@@ -44,24 +46,17 @@ def run_bench_node(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be positive, not {text}")
-    return value
-
-
 def register(subparsers: argparse._SubParsersAction) -> None:
     replay = subparsers.add_parser(
         "replay", help="publish a bag's topics with their recorded timing (ros2 bag is not on PyPI)",
         description="Publish the messages of a bag (JointState, wrench, contact, ...) on their topics at real "
                     "time x --rate. Looping shifts the stamps of later passes so they keep increasing.")
     replay.add_argument("bag", metavar="BAG", help="bag folder, .mcap or .db3")
-    replay.add_argument("--rate", type=_positive, default=1.0, help="speed factor (default 1 = real time; "
+    replay.add_argument("--rate", type=positive_or_inf, default=1.0, help="speed factor (default 1 = real time; "
                                                                     "inf = as fast as possible)")
     replay.add_argument("--loop", action="store_true", help="repeat until interrupted")
     replay.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics (default: all)")
-    replay.add_argument("--wait", type=float, default=2.0, metavar="S",
+    replay.add_argument("--wait", type=non_negative, default=2.0, metavar="S",
                         help="wait up to S seconds for a subscriber on every topic first (default 2)")
     replay.set_defaults(run=run_replay)
 
@@ -74,10 +69,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bench.add_argument("--model", required=True, help="gait model file (`ncd train` output)")
     bench.add_argument("--recording", required=True, metavar="BAG_OR_CSV",
                        help="recording whose joint positions are sent (bag or canonical CSV)")
-    bench.add_argument("--rate", type=_positive, default=500.0, help="JointState rate in Hz (default 500)")
-    bench.add_argument("--seconds", type=_positive, default=20.0, help="measured duration (default 20)")
+    bench.add_argument("--rate", type=positive, default=500.0, help="JointState rate in Hz (default 500)")
+    bench.add_argument("--seconds", type=positive, default=20.0, help="measured duration (default 20)")
     bench.add_argument("--no-ramp", action="store_true", help="skip the rate ramp (e.g. for a memory soak)")
-    bench.add_argument("--ramp-seconds", type=_positive, default=3.0,
+    bench.add_argument("--ramp-seconds", type=positive, default=3.0,
                        help="duration of each ramp step (default 3)")
     bench.add_argument("--executor", choices=("events", "single"), default="events",
                        help="the node's executor (default: events)")

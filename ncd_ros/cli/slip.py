@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from ncd_ros.cli.arguments import positive
 from ncd_ros.errors import InputDataError
 
 
@@ -17,13 +18,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train = commands.add_parser("train", help="simulate training data with a true-model controller, fit NCD")
     train.add_argument("-o", "--output", required=True, type=Path, help="model file to write (.npz)")
     train.add_argument("--bag", type=Path, help="also save the training trajectory as this rosbag2 bag")
-    train.add_argument("--seconds", type=float, default=30.0, help="training data length (default 30)")
+    train.add_argument("--seconds", type=positive, default=30.0, help="training data length (default 30)")
     train.add_argument("--seed", type=int, default=0, help="seed of commands and exploration (default 0)")
     train.set_defaults(run=run_train)
 
     control = commands.add_parser("control", help="hop the true hopper with the MPC on the learned model")
     control.add_argument("--model", required=True, type=Path)
-    control.add_argument("--seconds", type=float, default=60.0)
+    control.add_argument("--seconds", type=positive, default=60.0)
     control.add_argument("--target-speed", type=float, default=0.4)
     control.add_argument("--push", action="append", default=[], metavar="T:DV",
                          help="at time T (s) add DV (m/s) to the forward speed; repeatable")

@@ -5,14 +5,8 @@ from __future__ import annotations
 import argparse
 
 from ncd_ros.bag_io import STORAGES, write_recording_bag
+from ncd_ros.cli.arguments import positive
 from ncd_ros.synth import PRESETS, synthesize_walk, walker_params
-
-
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
-    return value
 
 
 def run_synth_walk(args: argparse.Namespace) -> int:
@@ -29,8 +23,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "leg-and-foot geometry, written as vertical force on /<side>_foot/wrench. Deterministic "
                     "for a seed.")
     parser.add_argument("bag", metavar="OUT_BAG", help="bag folder to create (must not exist)")
-    parser.add_argument("--seconds", type=_positive, default=60.0, help="duration in s (default: 60)")
-    parser.add_argument("--rate", type=_positive, default=100.0, help="sample rate in Hz (default: 100)")
+    parser.add_argument("--seconds", type=positive, default=60.0, help="duration in s (default: 60)")
+    parser.add_argument("--rate", type=positive, default=100.0, help="sample rate in Hz (default: 100)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     parser.add_argument("--preset", choices=tuple(PRESETS), default="normal", help="walker (default: normal)")
     parser.add_argument("--storage", choices=tuple(STORAGES), default="mcap", help="bag storage (default: mcap)")
