@@ -20,13 +20,12 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from ncd_ros.bag_io import load_recording
 from ncd_ros.errors import InputDataError
 from ncd_ros.estimator import StreamingEstimator
+from ncd_ros.evaluation import score_window
 from ncd_ros.gait import GaitNCD
-from ncd_ros.metrics import DEFAULT_TOLERANCE_S, Event, evaluation_report
+from ncd_ros.metrics import DEFAULT_TOLERANCE_S, Event
 from ncd_ros.peers.base import PeerDetector
 from ncd_ros.peers.hmm import GaussianHMMEvents
 from ncd_ros.peers.kinematic import KinematicRules
@@ -129,13 +128,8 @@ def plan_protocols(recordings: Mapping[str, Recording], *, train_start: float = 
 
 def score(events: list[Event], recording: Recording, test_start: float, model_events: tuple[str, ...],
           tolerance_s: float) -> dict:
-    """``evaluation_report`` over [test_start, end) s, with the window edges ``ncd evaluate`` uses."""
-    scored = recording.window(test_start)
-    return evaluation_report(
-        model="", bag=recording.source, samples=len(scored.joints), duration_s=scored.joints.duration,
-        n_modes=0, emitted=events, truth=dict(scored.truth.events), start=float(scored.joints.stamps[0]),
-        end=float(np.nextafter(scored.joints.stamps[-1], np.inf)), tolerance_s=tolerance_s,
-        model_events=model_events)
+    """The report over [test_start, end) s, scored exactly as ``ncd evaluate`` scores its window."""
+    return score_window(events, recording.window(test_start), model_events=model_events, tolerance_s=tolerance_s)
 
 
 def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], PeerDetector]] | None = None,

@@ -8,7 +8,7 @@ import numpy as np
 
 from ncd_ros.errors import InputDataError
 from ncd_ros.estimator import BatchOutput, StreamingEstimator
-from ncd_ros.metrics import DEFAULT_TOLERANCE_S, evaluation_report
+from ncd_ros.metrics import DEFAULT_TOLERANCE_S, Event, evaluation_report
 from ncd_ros.model import GaitModel
 from ncd_ros.recording import Recording
 
@@ -37,14 +37,22 @@ def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", st
     joints = fed.joints
     output = StreamingEstimator(model, min_dwell_s=min_dwell_s).run(joints.stamps, joints.positions,
                                                                    joints.velocities)
-    truth = {} if scored.truth is None else dict(scored.truth.events)
-    report = evaluation_report(
-        model=model_path, bag=recording.source, samples=len(scored.joints), duration_s=scored.joints.duration,
-        n_modes=model.n_modes, emitted=output.events, truth=truth, start=float(scored.joints.stamps[0]),
-        end=float(np.nextafter(scored.joints.stamps[-1], np.inf)), tolerance_s=tolerance_s,
-        model_events=model.event_names,
-    )
+    report = score_window(output.events, scored, model_path=model_path, n_modes=model.n_modes,
+                          model_events=model.event_names, tolerance_s=tolerance_s)
     return Evaluation(fed, output, report)
+
+
+def score_window(emitted: list[Event], scored: Recording, *, model_path: str = "", n_modes: int = 0,
+                 model_events: tuple[str, ...] | None = None, tolerance_s: float = DEFAULT_TOLERANCE_S) -> dict:
+    """The ``ncd evaluate --json`` report of ``emitted`` over the scored window, from its first sample to (and
+    including) its last."""
+    joints = scored.joints
+    truth = {} if scored.truth is None else dict(scored.truth.events)
+    return evaluation_report(
+        model=model_path, bag=scored.source, samples=len(joints), duration_s=joints.duration, n_modes=n_modes,
+        emitted=emitted, truth=truth, start=float(joints.stamps[0]), end=float(np.nextafter(joints.stamps[-1], np.inf)),
+        tolerance_s=tolerance_s, model_events=model_events,
+    )
 
 
 def table_rows(report: dict) -> list[str]:

@@ -264,10 +264,7 @@ class GaitNCD(BaseEstimator):
             dwell, resync = filter_lengths(dwell_s, rate)
             naming = channel_switches(stamps, raw, valid & (stamps < split), ModeFilter(dwell, dwell, ALL_EDGES))
             transitions = name_transitions(0, naming, {e: truth[e] for e in group.events}, self.tolerance_s)
-            named = {(t.source, t.target): t for t in transitions if t.event}
-            graph = ModeFilter(dwell, resync, {(t.source, t.target) for t in transitions})
-            events = [Event(named[(a, b)].event, s + named[(a, b)].offset_s, c)
-                      for a, b, s, c in channel_switches(stamps, raw, valid, graph) if (a, b) in named]
+            events = transition_events(stamps, raw, valid, transitions, dwell, resync)
             costs[dwell_s] = sum(
                 event_cost(score_event_name([e for e in events if e.name == name], truth[name], start=split,
                                             end=stamps[-1], tolerance_s=self.tolerance_s))
@@ -338,6 +335,15 @@ def channel_switches(stamps: np.ndarray, raw: np.ndarray, mask: np.ndarray, mode
     _, switches = mode_filter.run(raw[rows])
     return [(s.source, s.target, float(stamps[rows[int(s.switch)]]), float(stamps[rows[int(s.commit)]]))
             for s in switches]
+
+
+def transition_events(stamps: np.ndarray, raw: np.ndarray, mask: np.ndarray, transitions: Sequence[Transition],
+                      dwell: int, resync: int) -> list[Event]:
+    """The named events the estimator's filter (dwell, the transitions' graph) commits on ``raw[mask]``."""
+    named = {(t.source, t.target): t for t in transitions if t.event}
+    graph = ModeFilter(dwell, resync, {(t.source, t.target) for t in transitions})
+    return [Event(named[(a, b)].event, switch + named[(a, b)].offset_s, commit)
+            for a, b, switch, commit in channel_switches(stamps, raw, mask, graph) if (a, b) in named]
 
 
 def name_transitions(channel: int, switches: list[tuple[int, int, float, float]], truth: dict[str, np.ndarray],

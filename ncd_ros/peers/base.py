@@ -20,7 +20,7 @@ from sklearn.base import BaseEstimator
 from ncd_ros.errors import InputDataError
 from ncd_ros.estimator import ModeFilter, filter_lengths
 from ncd_ros.features import causal_velocities, velocity_taps
-from ncd_ros.gait import ALL_EDGES, channel_switches, event_cost, name_transitions
+from ncd_ros.gait import ALL_EDGES, channel_switches, event_cost, name_transitions, transition_events
 from ncd_ros.metrics import DEFAULT_TOLERANCE_S, Event, match_events, score_event_name
 from ncd_ros.model import Transition
 from ncd_ros.recording import SIDES, Recording
@@ -158,10 +158,7 @@ def mode_switch_events(stamps: np.ndarray, modes: np.ndarray, valid: np.ndarray,
                        min_dwell_s: float, sample_rate_hz: float) -> list[Event]:
     """Events of the named transitions in a mode sequence, filtered like NCD's estimator (dwell, learned graph)."""
     dwell, resync = filter_lengths(min_dwell_s, sample_rate_hz)
-    named = {(t.source, t.target): t for t in transitions if t.event}
-    graph = ModeFilter(dwell, resync, {(t.source, t.target) for t in transitions})
-    return [Event(named[(a, b)].event, switch + named[(a, b)].offset_s, commit)
-            for a, b, switch, commit in channel_switches(stamps, modes, valid, graph) if (a, b) in named]
+    return transition_events(stamps, modes, valid, transitions, dwell, resync)
 
 
 def events_cost(events: Sequence[Event], truth: dict[str, np.ndarray], tolerance_s: float) -> float:
