@@ -95,6 +95,25 @@ class Basis:
                 names.extend(f"cos({data:g}*{n})" for n in input_names)
         return names
 
+    def powers(self) -> list[tuple[int, int]] | None:
+        """(input, exponent) of each lifted coordinate when every one is a power of a single input (the
+        constant is (0, 0)), as in ``constant+linear+quadratic:squares``; None for cross products and trig.
+
+        Such a lift of a rescaled input ``(x - m) / s`` is a polynomial in each raw input, so a linear map
+        on it can be rewritten on raw powers of ``x`` (``model.PowerIndicator``).
+        """
+        powers: list[tuple[int, int]] = []
+        for kind, data in self._plan:
+            if kind == "constant":
+                powers.append((0, 0))
+            elif kind == "linear":
+                powers.extend((i, 1) for i in range(self.n_inputs))
+            elif kind == "monomial" and all(len(set(row)) == 1 for row in data.tolist()):
+                powers.extend((row[0], len(row)) for row in data.tolist())
+            else:
+                return None
+        return powers
+
     def transform(self, x: np.ndarray) -> np.ndarray:
         """Lift samples ``x`` of shape (T, n) or (n,) to (T, N) or (N,)."""
         if x.shape[-1] != self.n_inputs:

@@ -4,21 +4,25 @@ This is the code the node runs and ``ncd evaluate`` scores, so offline numbers a
 channel's indicator gives a raw mode per sample; a ``ModeFilter`` commits a switch only after it has held for
 the dwell time and only along the learned transition graph (a switch the graph does not know is taken silently
 after a longer hold, so the estimator cannot lock up). The batch path ``run`` vectorises velocities and
-indicators and feeds the same filters, so it gives the same modes and events as ``update`` sample by sample.
+indicators and feeds the same filters, so it gives the same modes and events as ``update`` sample by sample;
+``update`` itself works in plain floats (``window_slope``, ``Channel.mode``), which at one sample costs a
+fraction of the numpy calls.
 """
 
 from __future__ import annotations
 
-from collections.abc import Collection
+import math
+from collections import deque
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from ncd_ros.errors import InputDataError
-from ncd_ros.features import causal_velocities, channel_columns, slope, state_vector
+from ncd_ros.features import causal_velocities, channel_columns, state_vector, window_slope
 from ncd_ros.metrics import Event
-from ncd_ros.model import Channel, GaitModel
+from ncd_ros.model import GaitModel
 
 UNKNOWN_MODE = 255
 DEFAULT_MAX_GAP_S = 0.1
@@ -33,8 +37,7 @@ class InvalidSample(InputDataError):
         self.reason = reason
 
 
-@dataclass(frozen=True)
-class StepOutput:
+class StepOutput(NamedTuple):
     mode: int
     events: tuple[Event, ...] = ()
     reset: bool = False
@@ -129,6 +132,18 @@ class ModeFilter:
         return committed, switches
 
 
+def _sample_values(values: Sequence[float], n: int, what: str) -> list[float]:
+    """One sample's ``n`` joint values as a list; InvalidSample("wrong_length") for any other shape."""
+    if isinstance(values, np.ndarray):
+        if values.shape != (n,):
+            raise InvalidSample("wrong_length", f"expected {n} joint {what}, got shape {values.shape}")
+        return values.tolist()
+    values = list(values)
+    if len(values) != n:
+        raise InvalidSample("wrong_length", f"expected {n} joint {what}, got {len(values)}")
+    return values
+
+
 class StreamingEstimator:
     """Gait mode and events from joint samples, with no look-ahead. ``positions`` follow ``model.joint_names``."""
 
@@ -141,16 +156,17 @@ class StreamingEstimator:
         self._filters = [ModeFilter(dwell, resync, {(t.source, t.target) for t in model.transitions if t.channel == c})
                          for c in range(len(model.channels))]
         self._columns = [channel_columns(c.joint_indices, len(model.joint_names)) for c in model.channels]
+        self._channels = tuple(zip(range(len(model.channels)), model.channels, self._columns, self._filters,
+                                   strict=True))
         self._taps = model.velocity_taps
-        # The last `taps` samples, in ring order (the slope does not depend on the order of its window).
-        self._stamps = np.empty(self._taps)
-        self._positions = np.empty((self._taps, len(model.joint_names)))
-        self._filled = 0
+        self._stamps: deque[float] = deque(maxlen=self._taps)  # the last `taps` samples, oldest first
+        self._positions: deque[list[float]] = deque(maxlen=self._taps)
         self._last_stamp: float | None = None
         self._backward_run: tuple[float, float] | None = None  # first and last stamp of samples before the last
 
     def reset(self) -> None:
-        self._filled = 0
+        self._stamps.clear()
+        self._positions.clear()
         self._last_stamp = None
         self._backward_run = None
         for mode_filter in self._filters:
@@ -163,10 +179,10 @@ class StreamingEstimator:
             return None
         return Event(self.model.transition_name(transition), switch_stamp + transition.offset_s, commit_stamp)
 
-    # --- one sample -----------------------------------------------------------------------------------------
+    # --- one sample ---------------------------------------------------------------------------------------
     def update(
-        self, stamp: float, positions: np.ndarray, velocities: np.ndarray | None = None,
-        efforts: np.ndarray | None = None,
+        self, stamp: float, positions: Sequence[float], velocities: Sequence[float] | None = None,
+        efforts: Sequence[float] | None = None,
     ) -> StepOutput:
         """One sample (``efforts`` are accepted for interface symmetry; the current models do not use them)."""
         positions, velocities = self._validate(stamp, positions, velocities)
@@ -176,43 +192,33 @@ class StreamingEstimator:
             self.reset()
         self._last_stamp = stamp
         self._backward_run = None
-        slot = self._filled % self._taps
-        self._stamps[slot] = stamp
-        self._positions[slot] = positions
-        self._filled += 1
+        self._stamps.append(stamp)
+        self._positions.append(positions)
         if velocities is None:
-            if self._filled < self._taps:
+            if len(self._stamps) < self._taps:
                 return StepOutput(UNKNOWN_MODE, reset=reset)
-            velocities = slope(self._stamps, self._positions)
-        state = state_vector(positions, velocities)
+            velocities = window_slope(self._stamps, self._positions)
+        state = positions + velocities
         events = []
-        for index, (channel, mode_filter) in enumerate(zip(self.model.channels, self._filters, strict=True)):
-            switch = mode_filter.step(stamp, int(self._channel_modes(index, channel, state)))
+        for index, channel, columns, mode_filter in self._channels:
+            switch = mode_filter.step(stamp, channel.mode([state[column] for column in columns]))
             if switch is not None and (event := self._event(index, switch, switch.switch, stamp)) is not None:
                 events.append(event)
         return StepOutput(self.model.mode_id([f.mode for f in self._filters]), tuple(events), reset)
 
-    def _channel_modes(self, index: int, channel: Channel, states: np.ndarray) -> np.ndarray:
-        """Indicator output for states (..., 2J): one sample or a whole segment."""
-        return channel.modes(states[..., self._columns[index]])
-
     def _validate(
-        self, stamp: float, positions: np.ndarray, velocities: np.ndarray | None
-    ) -> tuple[np.ndarray, np.ndarray | None]:
+        self, stamp: float, positions: Sequence[float], velocities: Sequence[float] | None
+    ) -> tuple[list[float], list[float] | None]:
         n = len(self.model.joint_names)
-        positions = np.asarray(positions, dtype=float)
-        if positions.shape != (n,):
-            raise InvalidSample("wrong_length", f"expected {n} joint positions, got shape {positions.shape}")
-        if not (np.isfinite(stamp) and np.isfinite(positions).all()):
+        positions = _sample_values(positions, n, "positions")
+        if not (math.isfinite(stamp) and all(map(math.isfinite, positions))):
             raise InvalidSample("non_finite", f"non-finite stamp or position at t={stamp}")
         if self._last_stamp is not None and stamp <= self._last_stamp and not self._new_time_base(stamp):
             raise InvalidSample("stamp_not_increasing", f"stamp {stamp} is not after the previous {self._last_stamp}")
         if velocities is None or self.model.velocity_source != "measured" or len(velocities) == 0:
             return positions, None
-        velocities = np.asarray(velocities, dtype=float)
-        if velocities.shape != (n,):
-            raise InvalidSample("wrong_length", f"expected {n} joint velocities, got shape {velocities.shape}")
-        if not np.isfinite(velocities).all():
+        velocities = _sample_values(velocities, n, "velocities")
+        if not all(map(math.isfinite, velocities)):
             raise InvalidSample("non_finite", f"non-finite velocity at t={stamp}")
         return positions, velocities
 
@@ -253,8 +259,8 @@ class StreamingEstimator:
                 continue
             states = state_vector(positions[rows], seg_velocities[np.isfinite(seg_velocities).all(axis=1)])
             channel_modes = []
-            for index, (channel, mode_filter) in enumerate(zip(self.model.channels, self._filters, strict=True)):
-                committed, switches = mode_filter.run(self._channel_modes(index, channel, states))
+            for index, channel, columns, mode_filter in self._channels:
+                committed, switches = mode_filter.run(channel.modes(states[:, columns]))
                 channel_modes.append(committed)
                 for switch in switches:
                     commit_row = rows[int(switch.commit)]

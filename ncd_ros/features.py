@@ -2,11 +2,16 @@
 
 Encoders give positions; the paper's state also held velocities. They are estimated as the least-squares
 slope over the last ``n`` samples (a causal, low-delay differentiator that tolerates encoder noise better than a
-two-point difference). The same ``slope`` function serves the vectorised batch path and the one-sample-at-a-time
-streaming path, so both produce the same numbers.
+two-point difference). ``slope`` is the vectorised form (training, ``ncd evaluate``), ``window_slope`` the same
+formula on one window in plain floats (the node, one sample at a time); both take times relative to the window's
+first stamp, so epoch stamps (1.7e9 s, 0.2 us resolution) cost no precision and both give the same numbers to
+the last bits.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from operator import mul
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -20,13 +25,28 @@ def velocity_taps(sample_rate_hz: float, window_s: float) -> int:
 def slope(stamps: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Least-squares slope of ``values`` (..., n, J) against ``stamps`` (..., n), over the window axis.
 
-    Written as weights on the values, sum_i w_i v_i with w = (t - mean t) / sum (t - mean t)^2, which is
-    invariant to the order of the window's samples (so the streaming path can keep a ring buffer) and costs
-    one small matrix product per sample.
+    Written as weights on the values, sum_i w_i v_i with w = (t - mean t) / sum (t - mean t)^2: one small
+    matrix product per window.
     """
-    centred = stamps - stamps.mean(axis=-1, keepdims=True)
+    shifted = stamps - stamps[..., :1]
+    centred = shifted - shifted.mean(axis=-1, keepdims=True)
     weights = centred / np.sum(centred * centred, axis=-1, keepdims=True)
     return np.matmul(weights[..., None, :], values)[..., 0, :]
+
+
+def window_slope(stamps: Sequence[float], rows: Sequence[Sequence[float]]) -> list[float]:
+    """``slope`` of one window (n stamps, n rows of J values) in plain floats, oldest sample first.
+
+    One sample's worth of work is a few dozen multiplications: as numpy calls it costs several times more,
+    most of all on a core that idled since the last sample (see ``Channel.mode``).
+    """
+    first = stamps[0]
+    shifted = [stamp - first for stamp in stamps]
+    mean = sum(shifted) / len(shifted)
+    centred = [value - mean for value in shifted]
+    norm = sum(map(mul, centred, centred))
+    weights = [value / norm for value in centred]
+    return [sum(map(mul, weights, column)) for column in zip(*rows, strict=True)]
 
 
 def causal_velocities(stamps: np.ndarray, positions: np.ndarray, taps: int) -> np.ndarray:

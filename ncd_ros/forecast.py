@@ -13,6 +13,7 @@ or a model: a forecast exists once an anchor -> target delay has been seen ``min
 
 from __future__ import annotations
 
+import statistics
 from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Literal
@@ -73,7 +74,7 @@ class EventForecaster:
         for anchor in candidates:
             delays = self._delays.get((anchor, target))
             if anchor in pending and delays is not None and len(delays) >= self.min_count:
-                return pending[anchor] + float(np.median(delays))
+                return pending[anchor] + statistics.median(delays)
         return None
 
     def forecast(self, now: float) -> dict[str, float]:

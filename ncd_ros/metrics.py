@@ -18,7 +18,6 @@ from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from ncd_ros.recording import event_source
 
@@ -50,6 +49,9 @@ def match_events(emitted: np.ndarray, truth: np.ndarray, tolerance_s: float) -> 
     Maximises the number of pairs first, then minimises the summed ``|dt|``: each feasible pair costs
     ``|dt| - bonus`` with a bonus larger than any possible total of ``|dt|``, infeasible pairs cost 0.
     """
+    # imported here: the node imports Event from this module, and scipy.optimize would be a third of its start-up
+    from scipy.optimize import linear_sum_assignment
+
     emitted = np.asarray(emitted, dtype=np.float64)
     truth = np.asarray(truth, dtype=np.float64)
     if emitted.size == 0 or truth.size == 0:

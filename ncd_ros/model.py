@@ -17,6 +17,8 @@ import math
 import os
 import zipfile
 from dataclasses import asdict, dataclass, field, replace
+from functools import cached_property
+from operator import mul
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +34,49 @@ CHANNEL_ARRAYS = ("state_mean", "state_scale", "weights", "bias")
 VELOCITY_SOURCES = ("estimated", "measured")
 MAX_MODES = 255  # mode ids travel as UInt8 and 255 means "unknown"
 MAX_FILE_BYTES = 64 * 2**20  # a gait model is a few kB: anything near this is not one (or is a zip bomb)
+
+
+@dataclass(frozen=True)
+class PowerIndicator:
+    """A channel's indicator rewritten on raw powers of its state: ``scores = offset + [x, x^2, ..] @ matrix``.
+
+    For a lift whose coordinates are powers of single inputs (``Basis.powers``), ``W Psi((x - mean) / scale)
+    + b`` expands by the binomial theorem into this form, so a sample costs no standardisation and no lift:
+    the node's per-sample path is a few plain-float dot products (see ``Channel.mode``).
+    """
+
+    degree: int
+    matrix: np.ndarray  # (degree * n, modes); row (k - 1) * n + i multiplies x_i ** k
+    offset: np.ndarray  # (modes,)
+
+    @classmethod
+    def fold(cls, powers: list[tuple[int, int]], mean: np.ndarray, scale: np.ndarray, weights: np.ndarray,
+             bias: np.ndarray) -> PowerIndicator:
+        n, degree = len(mean), max([1, *(exponent for _, exponent in powers)])
+        matrix = np.zeros((degree * n, len(bias)))
+        offset = np.array(bias, dtype=float)
+        for column, (i, exponent) in enumerate(powers):
+            # ((x - m) / s) ** d = sum_k C(d, k) x ** k (-m) ** (d - k) / s ** d
+            for k in range(exponent + 1):
+                coefficient = math.comb(exponent, k) * (-mean[i]) ** (exponent - k) / scale[i] ** exponent
+                term = coefficient * weights[:, column]
+                if k == 0:
+                    offset += term
+                else:
+                    matrix[(k - 1) * n + i] += term
+        return cls(degree, matrix, offset)
+
+    def features(self, states: np.ndarray) -> np.ndarray:
+        """[x, x^2, ..., x^degree] along the last axis."""
+        powers = [states]
+        for _ in range(self.degree - 1):
+            powers.append(powers[-1] * states)
+        return np.concatenate(powers, axis=-1)
+
+    @cached_property
+    def rows(self) -> tuple[tuple[tuple[float, ...], float], ...]:
+        """(weights, offset) of each mode in plain floats, for ``Channel.mode``."""
+        return tuple(zip(map(tuple, self.matrix.T.tolist()), self.offset.tolist(), strict=True))
 
 
 @dataclass(frozen=True)
@@ -57,10 +102,39 @@ class Channel:
     def mode_name(self, mode: int) -> str:
         return f"{self.name}{mode}"
 
+    @cached_property
+    def power_indicator(self) -> PowerIndicator | None:
+        """The indicator on raw powers of the state, when the lift allows it (built on first use, after
+        ``GaitModel.load`` has checked the shapes)."""
+        powers = self.lift.powers()
+        if powers is None:
+            return None
+        return PowerIndicator.fold(powers, self.state_mean, self.state_scale, self.weights, self.bias)
+
     def modes(self, states: np.ndarray) -> np.ndarray:
         """Indicator output for channel states (..., n): argmax of the linear scores on Psi(standardised x)."""
-        lifted = self.lift.transform((states - self.state_mean) / self.state_scale)
-        return np.argmax(lifted @ self.weights.T + self.bias, axis=-1)
+        folded = self.power_indicator
+        if folded is None:
+            lifted = self.lift.transform((states - self.state_mean) / self.state_scale)
+            return np.argmax(lifted @ self.weights.T + self.bias, axis=-1)
+        return np.argmax(folded.features(states) @ folded.matrix + folded.offset, axis=-1)
+
+    def mode(self, state: list[float]) -> int:
+        """``modes`` of one state, in plain floats where the lift allows.
+
+        At one sample, numpy's per-call overhead dominates, and on a core that idled since the last sample
+        (as at 500 Hz) each numpy call costs tens of microseconds: plain-float dot products take a fraction
+        of that. Rounding differs from ``modes`` only in the last bits (tests compare the two on recordings).
+        """
+        folded = self.power_indicator
+        if folded is None:
+            return int(self.modes(np.asarray(state)))
+        features, power = list(state), state
+        for _ in range(folded.degree - 1):
+            power = list(map(mul, power, state))
+            features += power
+        scores = [sum(map(mul, weights, features), offset) for weights, offset in folded.rows]
+        return scores.index(max(scores))
 
 
 @dataclass(frozen=True)
@@ -112,11 +186,16 @@ class GaitModel:
             ids = ids * channel.n_modes + channel_modes[:, column]
         return ids
 
+    @cached_property
+    def channel_sizes(self) -> tuple[int, ...]:
+        """Modes per channel."""
+        return tuple(channel.n_modes for channel in self.channels)
+
     def mode_id(self, channel_modes: list[int]) -> int:
         """``mode_ids`` for one sample, in plain integers (it runs for every sample in the node)."""
         mode = 0
-        for channel, channel_mode in zip(self.channels, channel_modes, strict=True):
-            mode = mode * channel.n_modes + channel_mode
+        for size, channel_mode in zip(self.channel_sizes, channel_modes, strict=True):
+            mode = mode * size + channel_mode
         return mode
 
     def transition_name(self, transition: Transition) -> str:

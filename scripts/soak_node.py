@@ -30,8 +30,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 DEV_RECORDING = REPO.parent / "shared" / "data" / "walking" / "moore2015_s15_pre.csv"
-COLUMNS = ("minute", "sent", "node got", "answered", "lost", "e2e p50 us", "e2e p99 us", "e2e max us", "cb p99 us",
-           "cpu %", "rss MB", "rejected", "dropped", "events", "load 1m")
+COLUMNS = ("minute", "sent", "node got", "answered", "lost", "e2e p50 us", "e2e p99 us", "e2e max us", "cmp p99 us",
+           "cb p99 us", "cpu %", "rss MB", "rejected", "dropped", "events", "load 1m")
 
 
 def train_dev_model(recording: Path, folder: Path) -> Path:
@@ -71,6 +71,7 @@ def soak(model: Path, recording: Path, minutes: float, rate_hz: float, phase_s: 
                 "answered": phase["received"],
                 "lost": phase["lost"], "e2e p50 us": latency.get("p50"), "e2e p99 us": latency.get("p99"),
                 "e2e max us": latency.get("max"),
+                "cmp p99 us": (phase["compute_us"] or {}).get("p99"),
                 "cb p99 us": (phase["callback_us"] or {}).get("p99_worst_period"),
                 "cpu %": phase["node_cpu_percent"], "rss MB": round(phase["node_rss_kb"]["end"] / 1024, 2),
                 "rejected": _diagnostics_delta(bench, since, "rejected"),

@@ -1,11 +1,15 @@
-"""The causal estimator: streaming == batch, no look-ahead, typed rejection of bad samples, resets on gaps."""
+"""The causal estimator: streaming == batch (also its plain-float arithmetic), no look-ahead, typed rejection of bad
+samples, resets on gaps."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ncd_ros.basis import Basis
 from ncd_ros.estimator import UNKNOWN_MODE, InvalidSample, ModeFilter, StreamingEstimator
+from ncd_ros.features import causal_velocities, state_vector, window_slope
+from ncd_ros.model import Channel, PowerIndicator
 
 
 def stream(estimator: StreamingEstimator, stamps, positions):
@@ -90,3 +94,62 @@ def test_mode_filter_by_runs_equals_the_sample_by_sample_filter(raw, dwell, extr
     run_committed, run_switches = ModeFilter(dwell, dwell + extra, edges).run(np.array(raw))
     assert run_committed.tolist() == committed
     assert run_switches == switches
+
+
+# --- the per-sample arithmetic: plain floats, the same numbers as the vectorised path ---------------------------
+def real_states(recording, taps: int) -> np.ndarray:
+    joints = recording.joints
+    velocities = causal_velocities(joints.stamps, joints.positions, taps)
+    return state_vector(joints.positions, velocities)[taps - 1:]
+
+
+@pytest.mark.parametrize("spec", ["constant+linear", "constant+linear+quadratic:squares", "linear+cubic:squares"])
+def test_the_power_indicator_scores_equal_the_standardised_lift(spec):
+    rng = np.random.default_rng(3)
+    lift = Basis.from_spec(spec, 4)
+    mean, scale = rng.normal(size=4), rng.uniform(0.2, 3.0, size=4)
+    weights, bias = rng.normal(size=(5, lift.n_features)), rng.normal(size=5)
+    folded = PowerIndicator.fold(lift.powers(), mean, scale, weights, bias)
+    x = rng.normal(size=(200, 4)) * 2
+    expected = lift.transform((x - mean) / scale) @ weights.T + bias
+    np.testing.assert_allclose(folded.features(x) @ folded.matrix + folded.offset, expected, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("spec", ["constant+linear+quadratic", "linear+trig"])
+def test_lifts_that_are_not_powers_of_single_inputs_keep_the_standardised_path(spec):
+    assert Basis.from_spec(spec, 3).powers() is None
+
+
+@pytest.mark.parametrize("spec", ["constant+linear+quadratic:squares", "constant+linear+trig"])
+def test_one_sample_mode_equals_the_batch_modes_on_real_states(dev_model, dev_recordings, spec):
+    """Both lift kinds: folded (plain floats) and not (numpy on one row); every sample of 20 s of walking."""
+    states = real_states(dev_recordings[1].window(0, 20), dev_model.velocity_taps)
+    lift = Basis.from_spec(spec, states.shape[1])
+    rng = np.random.default_rng(4)
+    channel = Channel("all", (0, 1, 2, 3), spec, states.mean(axis=0), states.std(axis=0),
+                      rng.normal(size=(6, lift.n_features)), rng.normal(size=6))
+    batch = channel.modes(states)
+    assert len(set(batch.tolist())) > 2  # the states visit several modes
+    assert [channel.mode(row) for row in states.tolist()] == batch.tolist()
+
+
+def test_window_slope_equals_the_vectorised_slope_even_on_epoch_stamps(dev_recordings):
+    joints = dev_recordings[0].window(0, 5).joints
+    taps = 5
+    for offset in (0.0, 1.7e9):
+        stamps = joints.stamps + offset
+        windows = causal_velocities(stamps, joints.positions, taps)[taps - 1:]
+        one_by_one = [window_slope(stamps[i - taps:i].tolist(), joints.positions[i - taps:i].tolist())
+                      for i in range(taps, len(stamps) + 1)]
+        np.testing.assert_allclose(one_by_one, windows, rtol=1e-9, atol=1e-9)
+
+
+def test_streaming_and_batch_agree_on_epoch_stamps(dev_model, dev_recordings):
+    """ROS stamps are seconds since 1970: the velocity windows must not lose their precision to the offset."""
+    joints = dev_recordings[1].window(0, 20).joints
+    stamps = joints.stamps + 1.7e9
+    batch = StreamingEstimator(dev_model).run(stamps, joints.positions)
+    modes, events = stream(StreamingEstimator(dev_model), stamps, joints.positions)
+    np.testing.assert_array_equal(modes, batch.modes)
+    assert events == batch.events
+    np.testing.assert_array_equal(modes, StreamingEstimator(dev_model).run(joints.stamps, joints.positions).modes)

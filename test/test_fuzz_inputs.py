@@ -15,6 +15,7 @@ import math
 import os
 import re
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -316,7 +317,7 @@ REASONS = {"wrong_length", "non_finite", "stamp_not_increasing"}
 @given(kinds=st.lists(st.sampled_from(SAMPLE_KINDS), min_size=1, max_size=60), measured=st.booleans())
 def test_rejected_samples_leave_the_estimator_as_if_they_had_never_come(kinds, measured, dev_model, stream):
     """Every sample gives a valid mode or an InvalidSample; the rejected ones change nothing after them."""
-    model = GaitModel(**{**dev_model.__dict__, "velocity_source": "measured" if measured else "estimated"})
+    model = replace(dev_model, velocity_source="measured" if measured else "estimated")
     fuzzed, clean = StreamingEstimator(model), StreamingEstimator(model)
     stamp = 0.0
     for index, kind in enumerate(kinds):

@@ -121,6 +121,25 @@ def test_a_bad_sample_is_rejected_counted_answered_with_255_and_the_node_goes_on
                                           for s in harness.probe.diagnostics))
 
 
+def test_diagnostics_report_the_estimators_compute_time_within_the_callback_time(
+        start_node, dev_model_path, stream):
+    stamps, names, positions = stream
+    harness = start_node(model_path=str(dev_model_path), diagnostics_period_s=DIAGNOSTICS_PERIOD_S,
+                         stale_timeout_ms=NO_STALE_MS)
+    sent_before = len(harness.probe.diagnostics)
+    for stamp, row in zip(stamps[:200], positions[:200], strict=True):
+        harness.send(joint_state(stamp, names, row))
+
+    def timed() -> list[dict[str, str]]:
+        return [values for values in map(diagnostic_values, harness.probe.diagnostics[sent_before:])
+                if values["compute_p50_us"] != "nan"]
+
+    assert harness.spin_until(lambda: bool(timed()))
+    for values in timed():  # every sample's compute is a part of its callback
+        assert 0 < float(values["compute_p50_us"]) <= float(values["callback_p50_us"])
+        assert 0 < float(values["compute_p99_us"]) <= float(values["callback_p99_us"])
+
+
 def test_a_gap_restarts_the_estimator_and_the_node_answers_like_a_fresh_estimator(
         start_node, dev_model_path, dev_model, stream):
     stamps, names, positions = stream
@@ -244,10 +263,14 @@ def _bench_node(model: Path, recording: Path, *options: str) -> dict:
     return json.loads(result.stdout)
 
 
+@pytest.mark.parametrize("baseline", [False, True])
 def test_bench_node_sends_a_real_recording_to_the_node_process_and_counts_what_comes_back(
-        dev_model_path, walking_dir):
+        dev_model_path, walking_dir, baseline):
     report = _bench_node(dev_model_path, walking_dir / "moore2015_s15_pre.csv",
-                         "--rate", "200", "--seconds", "1", "--no-ramp")
+                         "--rate", "200", "--seconds", "1", "--no-ramp", *(["--baseline"] if baseline else []))
+    assert report["node"] == ("bench_relay" if baseline else "gait_phase_node")
+    assert (report["compute_us"] is None) == baseline  # the relay computes nothing
+    assert report["callback_us"]["p50"] > 0
     assert report["sent"] == 200
     assert report["received"] + report["lost"] == report["sent"]
     assert 0 < report["node_received"] <= report["sent"]

@@ -34,14 +34,16 @@ def run_bench_node(args: argparse.Namespace) -> int:
     from ncd_ros.nodes.bench import run_bench
 
     report = run_bench(args.model, args.recording, args.rate, args.seconds, ramp=not args.no_ramp,
-                       ramp_seconds=args.ramp_seconds, executor=args.executor)
+                       ramp_seconds=args.ramp_seconds, executor=args.executor, baseline=args.baseline)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         latency = report["latency_us"] or {}
-        print(f"{report['rate_hz']:g} Hz for {report['seconds']:g} s: sent {report['sent']}, received "
+        print(f"{report['node']}: {report['rate_hz']:g} Hz for {report['seconds']:g} s: sent {report['sent']}, "
+              f"received "
               f"{report['received']} (lost {report['lost']}); end-to-end p50/p99/max {latency.get('p50')}/"
-              f"{latency.get('p99')}/{latency.get('max')} us; callback {report['callback_us']}; node CPU "
+              f"{latency.get('p99')}/{latency.get('max')} us; compute {report['compute_us']}, callback "
+              f"{report['callback_us']} us; node CPU "
               f"{report['node_cpu_percent']} %; highest rate with no loss {report['max_rate_no_loss_hz']} Hz")
     return 0
 
@@ -76,5 +78,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="duration of each ramp step (default 3)")
     bench.add_argument("--executor", choices=("events", "single"), default="events",
                        help="the node's executor (default: events)")
+    bench.add_argument("--baseline", action="store_true",
+                       help="measure a relay node instead (same QoS and executor, no estimator, mode 0 per "
+                            "sample): the floor the middleware sets on this machine")
     bench.add_argument("--json", action="store_true", help="print the report as one JSON object")
     bench.set_defaults(run=run_bench_node)

@@ -8,12 +8,17 @@ reliable and the stale timer is pushed out of the way), and DDS keeps one writer
 got as many modes as were sent, the k-th mode answers the k-th sample and latency = receive - publish on
 ``CLOCK_MONOTONIC``, which all processes share. A phase with loss reports the loss and no latency.
 
-In-callback compute comes from the node's own diagnostics (per-period p50/p99 of its callback durations);
-CPU share and memory from ``/proc/<pid>``.
+In-callback times come from the node's own diagnostics (per-period p50/p99): ``compute`` from the message to
+the mode (translation and estimator), ``callback`` the whole callback including publishing; CPU share and
+memory from ``/proc/<pid>``. ``baseline`` (``--baseline``) puts ``RelayNode`` in the node's place, which answers
+each sample with a constant mode: the same figures with no estimator, the floor this machine's middleware sets.
+``python -m ncd_ros.nodes.bench`` runs that relay.
 """
 
 from __future__ import annotations
 
+import argparse
+import math
 import multiprocessing
 import os
 import queue
@@ -26,17 +31,26 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8
 
 from ncd_ros.bag_io import load_recording
 from ncd_ros.errors import InputDataError
 from ncd_ros.model import GaitModel
-from ncd_ros.nodes.gait_phase_node import create_executor, time_message
+from ncd_ros.nodes.gait_phase_node import (
+    EXECUTORS,
+    INPUT_QOS,
+    MODE_QOS,
+    NODE_NAME,
+    create_executor,
+    spin,
+    time_message,
+)
 
 PUBLISH_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)  # like joint_state_broadcaster
 # The probe's queue is deep, so a probe slowed down by the load it measures does not lose modes itself (the
@@ -46,6 +60,7 @@ RAMP_RATES_HZ = (1000, 2000, 3000, 4000, 6000, 8000)
 WARMUP_S = 2.0
 SETTLE_S = 1.5  # after a phase: remaining modes drain and one more diagnostics period passes
 READY_TIMEOUT_S = 30.0
+RELAY_NAME = "bench_relay"
 
 
 def resampled_positions(recording_path: str | Path, joint_names: Sequence[str], rate_hz: float,
@@ -88,10 +103,54 @@ def _publisher_process(domain_id: int, topic: str, names: list[str], commands, r
     rclpy.try_shutdown(context=context)
 
 
+class RelayNode(Node):
+    """The floor under the gait-phase node's figures (``ncd bench-node --baseline``): the node's input and
+    ``mode`` QoS and executor with no estimator behind them (mode 0 for every sample), and the diagnostics
+    keys the bench reads. Whatever it costs, the middleware and the interpreter cost on this machine."""
+
+    def __init__(self) -> None:
+        super().__init__(RELAY_NAME)
+        topic = self.declare_parameter("input_topic", "/joint_states").value
+        self._mode_publisher = self.create_publisher(UInt8, "mode", MODE_QOS)
+        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._mode = UInt8()
+        self._received = 0
+        self._window_start = (time.monotonic(), 0)
+        self._callback_ns: list[int] = []
+        self.create_subscription(JointState, topic, self._on_joint_state, INPUT_QOS)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    def _on_joint_state(self, _msg: JointState) -> None:
+        started = time.perf_counter_ns()
+        self._received += 1
+        self._mode_publisher.publish(self._mode)
+        self._callback_ns.append(time.perf_counter_ns() - started)
+
+    def _publish_diagnostics(self) -> None:
+        now, (started, received_before) = time.monotonic(), self._window_start
+        self._window_start = (now, self._received)
+        p50, p99 = np.percentile(self._callback_ns, [50, 99]) / 1000.0 if self._callback_ns else (math.nan,) * 2
+        self._callback_ns = []
+        values = {"received": self._received, "input_rate_hz": (self._received - received_before) / (now - started),
+                  "compute_p50_us": math.nan, "compute_p99_us": math.nan,
+                  "callback_p50_us": p50, "callback_p99_us": p99}
+        self._diagnostics_publisher.publish(DiagnosticArray(status=[DiagnosticStatus(
+            name=f"{RELAY_NAME}: transport floor", values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]))
+
+
+def relay_main(args: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog=RELAY_NAME, description=RelayNode.__doc__.split("\n")[0])
+    parser.add_argument("--executor", choices=tuple(EXECUTORS), default="events")
+    options = parser.parse_args(remove_ros_args(sys.argv if args is None else args)[1:])
+    rclpy.init(args=args)
+    spin(RelayNode(), options.executor)
+
+
 @dataclass
 class _Probe:
-    """Receive times of ``mode`` and the node's diagnostics values, filled by a background executor."""
+    """Receive times of ``mode`` and the diagnostics values of node ``source``, filled by a background executor."""
 
+    source: str
     mode_ns: list[int] = field(default_factory=list)
     diagnostics: list[tuple[int, dict[str, str]]] = field(default_factory=list)
 
@@ -100,7 +159,7 @@ class _Probe:
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if status.name.startswith("gait_phase_node"):
+            if status.name.startswith(self.source):
                 self.diagnostics.append((time.monotonic_ns(), {v.key: v.value for v in status.values}))
 
 
@@ -121,10 +180,22 @@ def _percentiles_us(values_ns: np.ndarray) -> dict[str, float]:
     return {"p50": round(float(p50), 1), "p99": round(float(p99), 1), "max": round(float(values_ns.max()) / 1000, 1)}
 
 
+def _period_summary(diagnostics: list[dict[str, str]], kind: str) -> dict[str, float] | None:
+    """The node's per-period ``{kind}_p50_us`` / ``{kind}_p99_us``: medians over the periods, and the worst p99."""
+    periods = [(float(values[f"{kind}_p50_us"]), float(values[f"{kind}_p99_us"])) for values in diagnostics]
+    periods = [period for period in periods if not np.isnan(period[0])]
+    if not periods:
+        return None
+    p50s, p99s = zip(*periods, strict=True)
+    return {"p50": round(float(np.median(p50s)), 1), "p99": round(float(np.median(p99s)), 1),
+            "p99_worst_period": round(max(p99s), 1)}
+
+
 class NodeBench:
     """One node process, one publisher process and the probe; :meth:`phase` measures one rate."""
 
-    def __init__(self, model_path: str, recording_path: str, executor: str = "events") -> None:
+    def __init__(self, model_path: str, recording_path: str, executor: str = "events", baseline: bool = False
+                 ) -> None:
         self.model = GaitModel.load(model_path)
         self.recording_path = recording_path
         self.domain_id = int(os.environ.get("ROS_DOMAIN_ID", 101 + os.getpid() % 100))
@@ -133,13 +204,15 @@ class NodeBench:
         env = {**os.environ, "ROS_DOMAIN_ID": str(self.domain_id)}
         package_root = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [package_root, env.get("PYTHONPATH")]))
+        module, source = (("ncd_ros.nodes.bench", RELAY_NAME) if baseline
+                          else ("ncd_ros.nodes.gait_phase_node", NODE_NAME))
         self.node_process = subprocess.Popen(
-            [sys.executable, "-m", "ncd_ros.nodes.gait_phase_node", "--executor", executor, "--ros-args",
+            [sys.executable, "-m", module, "--executor", executor, "--ros-args",
              "-r", f"__ns:={namespace}", "-p", f"model_path:={model_path}", "-p", f"input_topic:={self.topic}",
              "-p", "stale_timeout_ms:=60000", "--log-level", "warn"], env=env)
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id)
-        self.probe = _Probe()
+        self.probe = _Probe(source)
         self.probe_node = Node("bench_probe", context=self.context)
         self.probe_node.create_subscription(UInt8, f"{namespace}/mode", self.probe.on_mode, PROBE_QOS)
         self.probe_node.create_subscription(DiagnosticArray, "/diagnostics", self.probe.on_diagnostics, 10)
@@ -153,7 +226,7 @@ class NodeBench:
         ready = self._spin_until_result(READY_TIMEOUT_S + 5)
         if not ready or not self._spin_until(lambda: bool(self.probe.diagnostics), READY_TIMEOUT_S):
             self.close()
-            raise InputDataError(f"the gait-phase node did not come up (model {model_path})")
+            raise InputDataError(f"the {source} node did not come up (model {model_path})")
 
     def _spin_until(self, condition: Callable[[], bool], timeout_s: float) -> bool:
         """Run the probe (in this thread) until ``condition()`` or the timeout; the node must stay alive."""
@@ -196,8 +269,7 @@ class NodeBench:
         phase_diagnostics = [values for stamp, values in self.probe.diagnostics
                              if sent_ns[0] < stamp <= sent_ns[-1] + SETTLE_S * 1e9]
         node_received = int(self.probe.diagnostics[-1][1]["received"]) - received_before
-        windows = [(float(v["callback_p50_us"]), float(v["callback_p99_us"])) for v in phase_diagnostics
-                   if float(v["input_rate_hz"]) > 0]
+        active = [values for values in phase_diagnostics if float(values["input_rate_hz"]) > 0]
         report = {
             "rate_hz": rate_hz,
             "seconds": seconds,
@@ -207,8 +279,8 @@ class NodeBench:
             "received": len(mode_ns),
             "lost": len(sent_ns) - len(mode_ns),
             "latency_us": _percentiles_us(mode_ns - sent_ns) if len(mode_ns) == len(sent_ns) else None,
-            "callback_us": {"p50": float(np.median([w[0] for w in windows])),
-                            "p99_worst_period": max(w[1] for w in windows)} if windows else None,
+            "compute_us": _period_summary(active, "compute"),
+            "callback_us": _period_summary(active, "callback"),
             "node_cpu_percent": round(100 * (cpu_after - cpu_before) / (wall_after - wall_before), 1),
             "node_rss_kb": {"start": rss_before, "end": _rss_kb(pid)},
         }
@@ -225,10 +297,10 @@ class NodeBench:
 
 
 def run_bench(model_path: str, recording_path: str, rate_hz: float, seconds: float, *, ramp: bool,
-              ramp_seconds: float, executor: str) -> dict:
+              ramp_seconds: float, executor: str, baseline: bool = False) -> dict:
     """The ``ncd bench-node`` report: the main phase at ``rate_hz`` and, with ``ramp``, the highest rate
-    (from ``RAMP_RATES_HZ``) held with no lost sample."""
-    bench = NodeBench(model_path, recording_path, executor)
+    (from ``RAMP_RATES_HZ``) held with no lost sample; with ``baseline``, of the ``RelayNode`` instead."""
+    bench = NodeBench(model_path, recording_path, executor, baseline)
     try:
         bench.phase(rate_hz, WARMUP_S)
         main = bench.phase(rate_hz, seconds)
@@ -241,5 +313,10 @@ def run_bench(model_path: str, recording_path: str, rate_hz: float, seconds: flo
             highest = rate
     finally:
         bench.close()
-    return {"model": str(model_path), "recording": str(recording_path), "executor": executor, **main,
+    return {"model": str(model_path), "recording": str(recording_path), "executor": executor,
+            "node": RELAY_NAME if baseline else NODE_NAME, **main,
             "ramp": ramp_reports, "max_rate_no_loss_hz": highest}
+
+
+if __name__ == "__main__":
+    relay_main()

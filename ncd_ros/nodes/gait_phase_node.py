@@ -17,8 +17,10 @@ import math
 import sys
 import time
 import traceback
+from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from itertools import islice
 from typing import Any
 
 import numpy as np
@@ -53,7 +55,7 @@ from ncd_ros.recording import event_source
 NODE_NAME = "gait_phase_node"
 DEFAULT_NAMESPACE = "/gait"
 MODEL_DEFAULT = -1.0  # min_dwell_ms / max_gap_ms: "use the model's (estimator's) own value"
-LATENCY_BUFFER = 8192  # callback durations kept for the diagnostics percentiles (> 1 s at 4 kHz)
+LATENCY_BUFFER = 8192  # per-sample durations kept for the diagnostics percentiles (> 1 s at 4 kHz)
 
 # Sensor-data QoS (best effort: it matches reliable and best-effort publishers), but 100 samples deep
 # instead of 5: 5 is 10 ms at 500 Hz, shorter than the executor stalls of a loaded 2-core machine, and a
@@ -139,29 +141,33 @@ class _Pipeline:
     input_names: tuple[str, ...]  # JointState name of each model joint, in model order
     estimator: StreamingEstimator
     forecaster: EventForecaster
-    layouts: dict[tuple[str, ...], np.ndarray | None] = field(default_factory=dict)
+    layouts: dict[tuple[str, ...], tuple[int, ...] | None] = field(default_factory=dict)
 
-    def select(self, msg: JointState) -> tuple[np.ndarray, np.ndarray | None]:
-        """Positions (and velocities, if given for every joint) in model joint order; InvalidSample if not."""
+    def select(self, msg: JointState) -> tuple[list[float], list[float] | None]:
+        """Positions (and velocities, if given for every joint) in model joint order; InvalidSample if not.
+
+        Plain lists, not numpy: the estimator's per-sample path works in plain floats (see ``Channel.mode``).
+        """
         names = tuple(msg.name)
         columns = self.layouts.get(names, False)
         if columns is False:
             index = {name: column for column, name in reversed(list(enumerate(names)))}
-            columns = (np.array([index[name] for name in self.input_names], dtype=np.intp)
+            columns = (tuple(index[name] for name in self.input_names)
                        if all(name in index for name in self.input_names) else None)
             self.layouts[names] = columns
         if columns is None:
             missing = [name for name in self.input_names if name not in names]
             raise InvalidSample("missing_joint", f"joint {', '.join(missing)} missing (message has "
                                                  f"{', '.join(names) or 'no names'})")
-        if len(msg.position) != len(names):
-            raise InvalidSample("wrong_length", f"{len(msg.position)} positions for {len(names)} names")
-        positions = np.frombuffer(msg.position, dtype=np.float64)[columns]
-        if len(msg.velocity) == 0:
+        position, velocity = msg.position, msg.velocity
+        if len(position) != len(names):
+            raise InvalidSample("wrong_length", f"{len(position)} positions for {len(names)} names")
+        positions = [position[column] for column in columns]
+        if len(velocity) == 0:
             return positions, None
-        if len(msg.velocity) != len(names):
-            raise InvalidSample("wrong_length", f"{len(msg.velocity)} velocities for {len(names)} names")
-        return positions, np.frombuffer(msg.velocity, dtype=np.float64)[columns]
+        if len(velocity) != len(names):
+            raise InvalidSample("wrong_length", f"{len(velocity)} velocities for {len(names)} names")
+        return positions, [velocity[column] for column in columns]
 
 
 def load_model(path: str) -> GaitModel:
@@ -213,7 +219,9 @@ class GaitPhaseNode(Node):
         self._events = 0
         self._mode = UNKNOWN_MODE
         self._published_forecasts: dict[str, float] = {}
-        self._latencies_ns = np.zeros(LATENCY_BUFFER, dtype=np.int64)
+        # per sample: message to mode computed (translation + estimator), and the whole callback
+        self._compute_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
+        self._callback_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
         self._window_start = (time.monotonic(), 0, 0)  # (time, received, rejected) at the last diagnostics
         self._last_arrival = time.monotonic()
         self._stale = False
@@ -292,6 +300,7 @@ class GaitPhaseNode(Node):
         try:
             positions, velocities = pipeline.select(msg)
             output = pipeline.estimator.update(stamp, positions, velocities)
+            self._compute_ns.append(time.perf_counter_ns() - started)
         except InvalidSample as rejected:
             self._rejected[rejected.reason] = self._rejected.get(rejected.reason, 0) + 1
             self.get_logger().warning(f"sample at t={stamp:.6f} rejected ({rejected.reason}): {rejected}",
@@ -317,7 +326,7 @@ class GaitPhaseNode(Node):
                 pipeline.forecaster.observe(event.name, event.time)
             self._events += len(output.events)
             self._publish_forecasts(msg, pipeline.forecaster.forecast(stamp))
-        self._latencies_ns[(self._received - 1) % LATENCY_BUFFER] = time.perf_counter_ns() - started
+        self._callback_ns.append(time.perf_counter_ns() - started)
 
     def _on_message_lost(self, info: QoSMessageLostInfo) -> None:
         self._dropped += info.total_count_change
@@ -353,9 +362,8 @@ class GaitPhaseNode(Node):
         rejected = sum(self._rejected.values())
         window = self._received - received_before
         self._window_start = (now, self._received, rejected)
-        recent = (self._received - 1 - np.arange(min(window, LATENCY_BUFFER))) % LATENCY_BUFFER
-        latencies_us = self._latencies_ns[recent] / 1000.0
-        p50, p99 = np.percentile(latencies_us, [50, 99]) if window else (math.nan, math.nan)
+        compute_p50, compute_p99 = _recent_percentiles_us(self._compute_ns, window - (rejected - rejected_before))
+        callback_p50, callback_p99 = _recent_percentiles_us(self._callback_ns, window)
         model = self._pipeline.model
         mode_name = model.mode_names[self._mode] if self._mode < len(model.mode_names) else "unknown"
         if self._stale:
@@ -372,8 +380,10 @@ class GaitPhaseNode(Node):
             **{f"rejected_{reason}": count for reason, count in sorted(self._rejected.items())},
             "estimator_resets": self._resets,
             "events": self._events,
-            "callback_p50_us": f"{p50:.1f}",
-            "callback_p99_us": f"{p99:.1f}",
+            "compute_p50_us": f"{compute_p50:.1f}",
+            "compute_p99_us": f"{compute_p99:.1f}",
+            "callback_p50_us": f"{callback_p50:.1f}",
+            "callback_p99_us": f"{callback_p99:.1f}",
             "model_id": model.model_id,
             "model_path": self._pipeline.model_path,
             "mode": self._mode,
@@ -384,6 +394,15 @@ class GaitPhaseNode(Node):
             values=[KeyValue(key=key, value=str(value)) for key, value in values.items()])
         self._diagnostics_publisher.publish(
             DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[status]))
+
+
+def _recent_percentiles_us(durations_ns: deque[int], count: int) -> tuple[float, float]:
+    """p50 and p99 (us) of the last ``count`` durations (NaN when there are none)."""
+    recent = list(islice(reversed(durations_ns), max(0, min(count, len(durations_ns)))))
+    if not recent:
+        return math.nan, math.nan
+    p50, p99 = np.percentile(recent, [50, 99]) / 1000.0
+    return float(p50), float(p99)
 
 
 EXECUTORS = {"events": EventsExecutor, "single": SingleThreadedExecutor}
@@ -407,7 +426,12 @@ def main(args: list[str] | None = None) -> None:
         print(f"{NODE_NAME}: error: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(2)
-    executor = create_executor(options.executor)
+    spin(node, options.executor)
+
+
+def spin(node: Node, executor_kind: str) -> None:
+    """Run ``node`` on the default context until SIGINT/SIGTERM, then shut down cleanly."""
+    executor = create_executor(executor_kind)
     executor.add_node(node)
     try:
         # Not executor.spin(): rclpy 7.1.6's EventsExecutor.spin() does not return when a signal shuts the
@@ -420,7 +444,6 @@ def main(args: list[str] | None = None) -> None:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-
 
 if __name__ == "__main__":
     main()
