@@ -5,8 +5,8 @@ channel's indicator gives a raw mode per sample; a ``ModeFilter`` commits a swit
 the dwell time and only along the learned transition graph (a switch the graph does not know is taken silently
 after a longer hold, so the estimator cannot lock up). The batch path ``run`` vectorises velocities and
 indicators and feeds the same filters, so it gives the same modes and events as ``update`` sample by sample;
-``update`` itself works in plain floats (``window_slope``, ``Channel.mode``), which at one sample costs a
-fraction of the numpy calls.
+``update`` itself computes in plain floats (``window_slope``, ``Channel.mode``): at one sample that costs a
+fraction of numpy's per-call overhead.
 """
 
 from __future__ import annotations
@@ -179,7 +179,7 @@ class StreamingEstimator:
             return None
         return Event(self.model.transition_name(transition), switch_stamp + transition.offset_s, commit_stamp)
 
-    # --- one sample ---------------------------------------------------------------------------------------
+    # --- one sample -----------------------------------------------------------------------------------------
     def update(
         self, stamp: float, positions: Sequence[float], velocities: Sequence[float] | None = None,
         efforts: Sequence[float] | None = None,
