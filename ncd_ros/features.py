@@ -4,8 +4,8 @@ Encoders give positions; the paper's state also held velocities. They are estima
 slope over the last ``n`` samples (a causal, low-delay differentiator that tolerates encoder noise better than a
 two-point difference). ``slope`` is the vectorised form (training, ``ncd evaluate``), ``window_slope`` the same
 formula on one window in plain floats (the node, one sample at a time); both take times relative to the window's
-first stamp, so epoch stamps (1.7e9 s, 0.2 us resolution) cost no precision and both give the same numbers to
-the last bits.
+first stamp, so epoch stamps (1.7e9 s, 0.2 us resolution) cost no precision and both give the same numbers up
+to rounding.
 """
 
 from __future__ import annotations
