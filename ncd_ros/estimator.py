@@ -133,15 +133,25 @@ class ModeFilter:
 
 
 def _sample_values(values: Sequence[float], n: int, what: str) -> list[float]:
-    """One sample's ``n`` joint values as a list; InvalidSample("wrong_length") for any other shape."""
+    """One sample's ``n`` joint values as a list; InvalidSample("wrong_length") for anything but n numbers."""
     if isinstance(values, np.ndarray):
         if values.shape != (n,):
             raise InvalidSample("wrong_length", f"expected {n} joint {what}, got shape {values.shape}")
         return values.tolist()
-    values = list(values)
+    try:
+        values = list(values)
+    except TypeError:
+        raise InvalidSample("wrong_length", f"expected {n} joint {what}, got {type(values).__name__}") from None
     if len(values) != n:
         raise InvalidSample("wrong_length", f"expected {n} joint {what}, got {len(values)}")
     return values
+
+
+def _all_finite(values: list[float], what: str) -> bool:
+    try:
+        return all(map(math.isfinite, values))
+    except TypeError:
+        raise InvalidSample("wrong_length", f"joint {what} must be numbers, got {values!r:.120}") from None
 
 
 class StreamingEstimator:
@@ -185,6 +195,7 @@ class StreamingEstimator:
         efforts: Sequence[float] | None = None,
     ) -> StepOutput:
         """One sample (``efforts`` are accepted for interface symmetry; the current models do not use them)."""
+        stamp = float(stamp)  # a numpy scalar (float32, say) computes like the batch path's float64
         positions, velocities = self._validate(stamp, positions, velocities)
         # a gap, or a stamp from before the last one that _validate accepted as a new time base
         reset = self._last_stamp is not None and not 0 < stamp - self._last_stamp <= self.max_gap_s
@@ -211,14 +222,14 @@ class StreamingEstimator:
     ) -> tuple[list[float], list[float] | None]:
         n = len(self.model.joint_names)
         positions = _sample_values(positions, n, "positions")
-        if not (math.isfinite(stamp) and all(map(math.isfinite, positions))):
+        if not (math.isfinite(stamp) and _all_finite(positions, "positions")):
             raise InvalidSample("non_finite", f"non-finite stamp or position at t={stamp}")
         if self._last_stamp is not None and stamp <= self._last_stamp and not self._new_time_base(stamp):
             raise InvalidSample("stamp_not_increasing", f"stamp {stamp} is not after the previous {self._last_stamp}")
         if velocities is None or self.model.velocity_source != "measured" or len(velocities) == 0:
             return positions, None
         velocities = _sample_values(velocities, n, "velocities")
-        if not all(map(math.isfinite, velocities)):
+        if not _all_finite(velocities, "velocities"):
             raise InvalidSample("non_finite", f"non-finite velocity at t={stamp}")
         return positions, velocities
 

@@ -134,6 +134,8 @@ class Channel:
             power = list(map(mul, power, state))
             features += power
         scores = [sum(map(mul, weights, features), offset) for weights, offset in folded.rows]
+        if any(score != score for score in scores):  # NaN (an overflowing state): np.argmax picks the first one
+            return next(index for index, score in enumerate(scores) if score != score)
         return scores.index(max(scores))
 
 
@@ -390,7 +392,7 @@ def _check_channel_shapes(index: int, channel: Channel, spec: dict[str, Any], n_
         problems.append("state scale")
     if channel.weights.shape != (spec["n_modes"], channel.lift.n_features) or channel.bias.shape != (spec["n_modes"],):
         problems.append(f"indicator shape {channel.weights.shape}")
-    if n_state % len(channel.joint_indices):
+    if n_state != 2 * len(channel.joint_indices):  # [positions, velocities] of the channel's joints
         problems.append("state size")
     if problems:
         raise ValueError(f"channel {index}: {', '.join(problems)}")

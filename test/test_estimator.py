@@ -120,17 +120,26 @@ def test_lifts_that_are_not_powers_of_single_inputs_keep_the_standardised_path(s
     assert Basis.from_spec(spec, 3).powers() is None
 
 
-@pytest.mark.parametrize("spec", ["constant+linear+quadratic:squares", "constant+linear+trig"])
+@pytest.mark.parametrize("spec", ["constant+linear+quadratic:squares", "linear+cubic:squares"])
 def test_one_sample_mode_equals_the_batch_modes_on_real_states(dev_model, dev_recordings, spec):
-    """Both lift kinds: folded (plain floats) and not (numpy on one row); every sample of 20 s of walking."""
+    """Every sample of 20 s of walking, and states so large that their powers overflow (NaN scores)."""
     states = real_states(dev_recordings[1].window(0, 20), dev_model.velocity_taps)
     lift = Basis.from_spec(spec, states.shape[1])
     rng = np.random.default_rng(4)
     channel = Channel("all", (0, 1, 2, 3), spec, states.mean(axis=0), states.std(axis=0),
                       rng.normal(size=(6, lift.n_features)), rng.normal(size=6))
-    batch = channel.modes(states)
+    states[100:110, :3] = 1e200
+    with np.errstate(over="ignore", invalid="ignore"):
+        batch = channel.modes(states)
     assert len(set(batch.tolist())) > 2  # the states visit several modes
     assert [channel.mode(row) for row in states.tolist()] == batch.tolist()
+
+
+@pytest.mark.parametrize("positions", [[[0.1, 0.2]] * 4, [None, 0.1, 0.2, 0.3], 0.5, ["a", "b", "c", "d"]])
+def test_values_that_are_not_joint_numbers_are_rejected_as_wrong_length(dev_model, positions):
+    with pytest.raises(InvalidSample) as raised:
+        StreamingEstimator(dev_model).update(1.0, positions)
+    assert raised.value.reason == "wrong_length"
 
 
 def test_window_slope_equals_the_vectorised_slope_even_on_epoch_stamps(dev_recordings):

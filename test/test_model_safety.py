@@ -156,6 +156,8 @@ CRAFTED_HEADERS = {
     "dwell infinite": (_set("min_dwell_s", float("inf")), "min_dwell_s"),
     "fractional joint index": (_set("channels", 0, "joint_indices", [0.0, 1.5, 2, 3]), "joint_indices"),
     "no joint indices": (_set("channels", 0, "joint_indices", []), "joint_indices"),
+    "state not the positions and velocities of the channel's joints": (
+        _set("channels", 0, "joint_indices", [0, 1]), "state size"),
     "basis not text": (_set("channels", 0, "basis", 5), "basis"),
     "no channels": (_set("channels", []), "channels"),
     "transition of a channel that does not exist": (_set("transitions", 0, "channel", 5), "transitions"),
