@@ -33,10 +33,10 @@ from ncd_ros.nodes.gait_phase_node import (
     FORECASTS_QOS,
     MODE_QOS,
     GaitPhaseNode,
-    create_executor,
     stamp_seconds,
     time_message,
 )
+from ncd_ros.nodes.runtime import create_executor
 
 # ROS domain ids 1..100 (valid for every RMW), one per test process, so pytest-xdist workers stay apart.
 DOMAIN_ID = 1 + os.getpid() % 100

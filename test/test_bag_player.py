@@ -21,7 +21,8 @@ from std_msgs.msg import Bool
 from ncd_ros.bag_io import write_recording_bag
 from ncd_ros.errors import InputDataError
 from ncd_ros.nodes.bag_player import BagPlayer, message_class
-from ncd_ros.nodes.gait_phase_node import create_executor, stamp_seconds
+from ncd_ros.nodes.gait_phase_node import stamp_seconds
+from ncd_ros.nodes.runtime import create_executor
 
 CONTACT_TOPICS = ("/left_foot/contact", "/right_foot/contact")
 RECEIVE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)

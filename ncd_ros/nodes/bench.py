@@ -25,6 +25,7 @@ import queue
 import subprocess
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,15 +43,8 @@ from std_msgs.msg import UInt8
 from ncd_ros.bag_io import load_recording
 from ncd_ros.errors import InputDataError
 from ncd_ros.model import GaitModel
-from ncd_ros.nodes.gait_phase_node import (
-    EXECUTORS,
-    INPUT_QOS,
-    MODE_QOS,
-    NODE_NAME,
-    create_executor,
-    spin,
-    time_message,
-)
+from ncd_ros.nodes.gait_phase_node import INPUT_QOS, LATENCY_BUFFER, MODE_QOS, NODE_NAME, time_message
+from ncd_ros.nodes.runtime import EXECUTORS, create_executor, recent_percentiles_us, spin
 
 PUBLISH_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)  # like joint_state_broadcaster
 # The probe's queue is deep, so a probe slowed down by the load it measures does not lose modes itself (the
@@ -116,7 +110,7 @@ class RelayNode(Node):
         self._mode = UInt8()
         self._received = 0
         self._window_start = (time.monotonic(), 0)
-        self._callback_ns: list[int] = []
+        self._callback_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
         self.create_subscription(JointState, topic, self._on_joint_state, INPUT_QOS)
         self.create_timer(1.0, self._publish_diagnostics)
 
@@ -129,8 +123,7 @@ class RelayNode(Node):
     def _publish_diagnostics(self) -> None:
         now, (started, received_before) = time.monotonic(), self._window_start
         self._window_start = (now, self._received)
-        p50, p99 = np.percentile(self._callback_ns, [50, 99]) / 1000.0 if self._callback_ns else (math.nan,) * 2
-        self._callback_ns = []
+        p50, p99 = recent_percentiles_us(self._callback_ns, self._received - received_before)
         values = {"received": self._received, "input_rate_hz": (self._received - received_before) / (now - started),
                   "compute_p50_us": math.nan, "compute_p99_us": math.nan,
                   "callback_p50_us": p50, "callback_p99_us": p99}

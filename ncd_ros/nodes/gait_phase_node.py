@@ -13,17 +13,14 @@ Start: ``ros2 run ncd_ros gait_phase_node --ros-args --params-file config/gait_p
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 import traceback
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from itertools import islice
 from typing import Any
 
-import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -34,10 +31,7 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
-from rclpy.context import Context
 from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -50,6 +44,7 @@ from ncd_ros.errors import ModelFileError, NcdError
 from ncd_ros.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
 from ncd_ros.forecast import EventForecaster
 from ncd_ros.model import GaitModel
+from ncd_ros.nodes.runtime import EXECUTORS, create_node_or_exit, recent_percentiles_us, spin
 from ncd_ros.recording import event_source
 
 NODE_NAME = "gait_phase_node"
@@ -362,8 +357,8 @@ class GaitPhaseNode(Node):
         rejected = sum(self._rejected.values())
         window = self._received - received_before
         self._window_start = (now, self._received, rejected)
-        compute_p50, compute_p99 = _recent_percentiles_us(self._compute_ns, window - (rejected - rejected_before))
-        callback_p50, callback_p99 = _recent_percentiles_us(self._callback_ns, window)
+        compute_p50, compute_p99 = recent_percentiles_us(self._compute_ns, window - (rejected - rejected_before))
+        callback_p50, callback_p99 = recent_percentiles_us(self._callback_ns, window)
         model = self._pipeline.model
         mode_name = model.mode_names[self._mode] if self._mode < len(model.mode_names) else "unknown"
         if self._stale:
@@ -396,54 +391,14 @@ class GaitPhaseNode(Node):
             DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[status]))
 
 
-def _recent_percentiles_us(durations_ns: deque[int], count: int) -> tuple[float, float]:
-    """p50 and p99 (us) of the last ``count`` durations (NaN when there are none)."""
-    recent = list(islice(reversed(durations_ns), max(0, min(count, len(durations_ns)))))
-    if not recent:
-        return math.nan, math.nan
-    p50, p99 = np.percentile(recent, [50, 99]) / 1000.0
-    return float(p50), float(p99)
-
-
-EXECUTORS = {"events": EventsExecutor, "single": SingleThreadedExecutor}
-
-
-def create_executor(kind: str = "events", context: Context | None = None) -> Executor:
-    """``events``: rclpy's EventsExecutor, the default (a fraction of the CPU of the other at 500 Hz, see
-    the README); ``single``: the SingleThreadedExecutor, the fallback should the experimental one fail."""
-    return EXECUTORS[kind](context=context)
-
-
 def main(args: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog=NODE_NAME, description=__doc__.split("\n\n")[0])
     parser.add_argument("--executor", choices=tuple(EXECUTORS), default="events",
                         help="rclpy executor (default: events)")
     options = parser.parse_args(remove_ros_args(sys.argv if args is None else args)[1:])
     rclpy.init(args=args)
-    try:
-        node = GaitPhaseNode()
-    except (NcdError, OSError) as error:
-        print(f"{NODE_NAME}: error: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    spin(node, options.executor)
+    spin(create_node_or_exit(NODE_NAME, GaitPhaseNode), options.executor)
 
-
-def spin(node: Node, executor_kind: str) -> None:
-    """Run ``node`` on the default context until SIGINT/SIGTERM, then shut down cleanly."""
-    executor = create_executor(executor_kind)
-    executor.add_node(node)
-    try:
-        # Not executor.spin(): rclpy 7.1.6's EventsExecutor.spin() does not return when a signal shuts the
-        # context down, spin_once() raises ExternalShutdownException then.
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.5)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
 
 if __name__ == "__main__":
     main()

@@ -17,7 +17,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ncd_ros.errors import NcdError
-from ncd_ros.nodes.slip_sim_node import CONTROL_TOPIC, STATE_TOPIC, spin
+from ncd_ros.nodes.runtime import create_node_or_exit, spin
+from ncd_ros.nodes.slip_sim_node import CONTROL_TOPIC, STATE_TOPIC
 from ncd_ros.slip.control import CONTROLLERS, CostWeights
 from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, observation
 from ncd_ros.slip.learn import HybridKoopmanModel
@@ -52,13 +53,7 @@ class SlipMpcNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=sys.argv if args is None else args)
-    try:
-        node = SlipMpcNode()
-    except (NcdError, OSError) as error:
-        print(f"slip_mpc_node: error: {error}", file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    spin(node)
+    spin(create_node_or_exit("slip_mpc_node", SlipMpcNode), "single")
 
 
 if __name__ == "__main__":

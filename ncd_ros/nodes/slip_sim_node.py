@@ -16,11 +16,11 @@ import sys
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8
 
+from ncd_ros.nodes.runtime import spin
 from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, SlipSimulator, initial_state
 
 STATE_TOPIC = "/slip/state"
@@ -73,20 +73,9 @@ class SlipSimNode(Node):
         self.mode_publisher.publish(UInt8(data=self.simulator.mode))
 
 
-def spin(node: Node) -> None:
-    """Spin until shutdown (Ctrl-C or a signal), then clean up."""
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-
-
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=sys.argv if args is None else args)
-    spin(SlipSimNode())
+    spin(SlipSimNode(), "single")
 
 
 if __name__ == "__main__":
