@@ -29,7 +29,7 @@ setup(
     entry_points={
         "console_scripts": [
             "ncd = ncd_ros.cli:main",
-            *[f"{node} = ncd_ros.nodes.{node}:main" for node in NODES],
+            *[f"{node} = ncd_ros.ros.{node}:main" for node in NODES],
         ],
     },
 )

@@ -2,7 +2,7 @@
 # The search fits each combination of bases x windows_s x cluster_fractions per channel, scores it on the held-out
 # last validation_fraction of the training window, and keeps the best; one value per list means no search.
 preset: auto                      # auto | 2-mode | 4-mode | 6-mode (each with its own search space, below)
-# The search space defaults to the preset's (ncd_ros/presets.py); the values of `auto` are:
+# The search space defaults to the preset's (ncd_ros/gait/presets.py); the values of `auto` are:
 # bases: [constant+linear, constant+linear+quadratic:squares]   # lifts (terms: constant, linear, quadratic[:squares], cubic[:squares], trig[:freq])
 # windows_s: [0.05, 0.08, 0.12]     # local Koopman window lengths (s)
 # cluster_fractions: [0.01, 0.02, 0.04]   # HDBSCAN min cluster size as a fraction of the window count

@@ -4,7 +4,7 @@
     .venv/bin/python scripts/bench_gait.py [--data ../shared/data/walking] [--markdown]
 
 Protocol A: train on [5, 25) s of moore2015_s15_pre, evaluate on [25 s, end) of it; Protocol B: the same model
-on all of moore2015_s15_post. The 150 and 500 Hz rows use both files resampled (ncd_ros.resample). Same
+on all of moore2015_s15_post. The 150 and 500 Hz rows use both files resampled (ncd_ros.data.resample). Same
 command, no per-file or per-rate setting. Prints figures; asserts nothing.
 """
 
@@ -18,10 +18,10 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from ncd_ros.evaluation import evaluate  # noqa: E402
-from ncd_ros.gait import GaitNCD  # noqa: E402
-from ncd_ros.resample import resample_table  # noqa: E402
-from ncd_ros.walking_csv import read_walking_table  # noqa: E402
+from ncd_ros.data.resample import resample_table  # noqa: E402
+from ncd_ros.data.walking_csv import read_walking_table  # noqa: E402
+from ncd_ros.evaluation.evaluation import evaluate  # noqa: E402
+from ncd_ros.gait.training import GaitNCD  # noqa: E402
 
 
 def worst(report: dict) -> dict:

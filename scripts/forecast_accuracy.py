@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ncd_ros.bag_io import load_recording
-from ncd_ros.estimator import StreamingEstimator
-from ncd_ros.forecast import forecast_errors
-from ncd_ros.gait import GaitNCD
-from ncd_ros.model import GaitModel
+from ncd_ros.data.bag_io import load_recording
+from ncd_ros.gait.estimator import StreamingEstimator
+from ncd_ros.gait.forecast import forecast_errors
+from ncd_ros.gait.model import GaitModel
+from ncd_ros.gait.training import GaitNCD
 
 WALKING = Path(os.environ.get("NCD_WALKING_DIR", Path(__file__).resolve().parents[2] / "shared/data/walking"))
 LEADS_S = (0.05, 0.10)

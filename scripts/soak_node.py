@@ -3,7 +3,7 @@
 
 The node runs as its own process (the real executable), a publisher process sends the recording resampled to
 the rate on a fixed schedule, and this process counts every ``mode`` answer: the tooling of ``ncd bench-node``
-(:class:`ncd_ros.nodes.bench.NodeBench`), one measured phase per minute. Per minute it prints the samples
+(:class:`ncd_ros.ros.bench.NodeBench`), one measured phase per minute. Per minute it prints the samples
 sent, received by the node and answered (so a loss shows on which side it happened), end-to-end latency
 (publish -> mode received) p50/p99/max, the node's in-callback p99, CPU share and RSS (from /proc), what the
 node's own /diagnostics said (samples rejected, messages dropped, events emitted) and the machine's load
@@ -36,8 +36,8 @@ COLUMNS = ("minute", "sent", "node got", "answered", "lost", "e2e p50 us", "e2e 
 
 def train_dev_model(recording: Path, folder: Path) -> Path:
     """The dev model of the tests: the default search on [5, 25) s of the recording."""
-    from ncd_ros.bag_io import load_recording
-    from ncd_ros.gait import GaitNCD
+    from ncd_ros.data.bag_io import load_recording
+    from ncd_ros.gait.training import GaitNCD
 
     path = folder / "soak_model.npz"
     GaitNCD().fit(load_recording(recording).window(5, 20)).model_.save(path)
@@ -54,7 +54,7 @@ def _diagnostics_delta(bench, since_ns: int, key: str) -> int:
 def soak(model: Path, recording: Path, minutes: float, rate_hz: float, phase_s: float = 60.0,
          report=print) -> dict:
     """Run the soak; ``report`` gets each table line as it is measured. Returns rows and the summary."""
-    from ncd_ros.nodes.bench import NodeBench
+    from ncd_ros.ros.bench import NodeBench
 
     bench = NodeBench(str(model), str(recording))
     rows = []

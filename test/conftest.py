@@ -25,7 +25,7 @@ def walking_dir() -> Path:
 @pytest.fixture(scope="session")
 def dev_recordings(walking_dir: Path):
     """The two dev recordings (pre, post) as Recordings, read once per test session."""
-    from ncd_ros.bag_io import load_recording
+    from ncd_ros.data.bag_io import load_recording
 
     return (load_recording(walking_dir / "moore2015_s15_pre.csv"),
             load_recording(walking_dir / "moore2015_s15_post.csv"))
@@ -34,7 +34,7 @@ def dev_recordings(walking_dir: Path):
 @pytest.fixture(scope="session")
 def dev_model_path(dev_recordings, tmp_path_factory) -> Path:
     """A model trained by the default search on Protocol A's window ([5, 25) s of pre), saved once per session."""
-    from ncd_ros.gait import GaitNCD
+    from ncd_ros.gait.training import GaitNCD
 
     path = tmp_path_factory.mktemp("models") / "pre_5_25.npz"
     GaitNCD().fit(dev_recordings[0].window(5, 20)).model_.save(path)
@@ -43,6 +43,6 @@ def dev_model_path(dev_recordings, tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def dev_model(dev_model_path):
-    from ncd_ros.model import GaitModel
+    from ncd_ros.gait.model import GaitModel
 
     return GaitModel.load(dev_model_path)

@@ -27,16 +27,9 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState, TimeReference
 from std_msgs.msg import UInt8
 
-from ncd_ros.nodes.gait_phase_node import (
-    DEFAULT_NAMESPACE,
-    EVENTS_QOS,
-    FORECASTS_QOS,
-    MODE_QOS,
-    GaitPhaseNode,
-    stamp_seconds,
-    time_message,
-)
-from ncd_ros.nodes.runtime import create_executor
+from ncd_ros.ros.gait_phase_node import DEFAULT_NAMESPACE, GaitPhaseNode
+from ncd_ros.ros.messages import EVENTS_QOS, FORECASTS_QOS, MODE_QOS, stamp_seconds, time_message
+from ncd_ros.ros.runtime import create_executor
 
 # ROS domain ids 1..100 (valid for every RMW), one per test process, so pytest-xdist workers stay apart.
 DOMAIN_ID = 1 + os.getpid() % 100

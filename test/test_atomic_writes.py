@@ -1,6 +1,6 @@
 """Interrupted writes leave the old file or nothing: never half a model, half a bag or half a CSV.
 
-Each writer stages beside the target and renames at the end (``ncd_ros.atomic``, ``bag_io.write_bag``). The
+Each writer stages beside the target and renames at the end (``ncd_ros.data.atomic``, ``bag_io.write_bag``). The
 writers are made to fail midway (an exception after part of the data is out) or the writing process is
 SIGKILLed midway; then the target must hold exactly what it held before.
 """
@@ -17,12 +17,11 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-import ncd_ros.model
-import ncd_ros.resample
-from ncd_ros.bag_io import read_recording, write_bag, write_recording_bag
-from ncd_ros.model import GaitModel
-from ncd_ros.resample import write_walking_csv
-from ncd_ros.walking_csv import read_walking_table
+import ncd_ros.data.walking_csv
+import ncd_ros.gait.model
+from ncd_ros.data.bag_io import read_recording, write_bag, write_recording_bag
+from ncd_ros.data.walking_csv import read_walking_table, write_walking_csv
+from ncd_ros.gait.model import GaitModel
 
 
 class DiskFull(OSError):
@@ -45,7 +44,7 @@ def test_a_model_save_that_fails_midway_keeps_the_old_model(existing, dev_model,
         real_savez(stream, **dict(list(arrays.items())[:2]))
         raise DiskFull(28, "No space left on device")
 
-    monkeypatch.setattr(ncd_ros.model.np, "savez", half_then_fail)
+    monkeypatch.setattr(ncd_ros.gait.model.np, "savez", half_then_fail)
     with pytest.raises(DiskFull):
         dev_model.save(target)
     monkeypatch.undo()
@@ -73,7 +72,7 @@ def test_a_bag_write_that_fails_midway_leaves_no_bag(storage, dev_recordings, tm
 
 
 def _messages(bag: Path):
-    from ncd_ros.bag_io import TYPESTORE, iter_bag_messages
+    from ncd_ros.data.bag_io import TYPESTORE, iter_bag_messages
 
     for topic, msgtype, log_time_ns, raw in iter_bag_messages(bag):
         yield topic, TYPESTORE.deserialize_cdr(raw, msgtype), log_time_ns
@@ -83,7 +82,7 @@ def test_a_csv_write_that_fails_midway_keeps_the_old_csv(walking_dir, tmp_path, 
     table = read_walking_table(walking_dir / "moore2015_s15_pre.csv")
     target = tmp_path / "out.csv"
     target.write_text("the old content\n")
-    real_writer = ncd_ros.resample.csv.writer
+    real_writer = ncd_ros.data.walking_csv.csv.writer
 
     class HalfWriter:
         def __init__(self, stream, **options):
@@ -96,7 +95,7 @@ def test_a_csv_write_that_fails_midway_keeps_the_old_csv(walking_dir, tmp_path, 
             self._writer.writerows(rows[: len(rows) // 2])
             raise DiskFull(28, "No space left on device")
 
-    monkeypatch.setattr(ncd_ros.resample.csv, "writer", HalfWriter)
+    monkeypatch.setattr(ncd_ros.data.walking_csv.csv, "writer", HalfWriter)
     with pytest.raises(DiskFull):
         write_walking_csv(table, target)
     assert target.read_text() == "the old content\n"
@@ -107,8 +106,8 @@ def test_a_csv_write_that_fails_midway_keeps_the_old_csv(walking_dir, tmp_path, 
 MODEL_WRITER = """
 import sys, time
 import numpy as np
-import ncd_ros.model
-from ncd_ros.model import GaitModel
+import ncd_ros.gait.model
+from ncd_ros.gait.model import GaitModel
 
 real_savez = np.savez
 def slow_savez(stream, **arrays):
@@ -116,13 +115,13 @@ def slow_savez(stream, **arrays):
     stream.flush()
     print("writing", flush=True)
     time.sleep(60)
-ncd_ros.model.np.savez = slow_savez
+ncd_ros.gait.model.np.savez = slow_savez
 GaitModel.load(sys.argv[1]).save(sys.argv[2])
 """
 
 BAG_WRITER = """
 import sys, time
-from ncd_ros.bag_io import _joint_messages, read_recording, write_bag
+from ncd_ros.data.bag_io import _joint_messages, read_recording, write_bag
 
 joints = read_recording(sys.argv[1]).joints
 def slow():

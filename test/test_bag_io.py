@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ncd_ros.bag_io import (
+from ncd_ros.data.bag_io import (
     TYPESTORE,
     Bool,
     JointState,
@@ -14,13 +14,13 @@ from ncd_ros.bag_io import (
     load_recording,
     make_header,
     read_recording,
-    seconds_to_ns,
     write_bag,
     write_recording_bag,
 )
+from ncd_ros.data.recording import JointSeries
+from ncd_ros.data.walking_csv import read_walking_table
 from ncd_ros.errors import InputDataError, NcdError
-from ncd_ros.recording import JOINT_NAMES, JointSeries
-from ncd_ros.walking_csv import read_walking_table
+from ncd_ros.vocabulary import JOINT_NAMES, seconds_to_ns
 
 DEV_FILES = ["moore2015_s15_pre", "moore2015_s15_post"]
 EMPTY = np.zeros(0)

@@ -18,11 +18,11 @@ from ros_harness import TIMEOUT_S, ros_context
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
-from ncd_ros.bag_io import write_recording_bag
+from ncd_ros.data.bag_io import write_recording_bag
 from ncd_ros.errors import InputDataError
-from ncd_ros.nodes.bag_player import BagPlayer, message_class
-from ncd_ros.nodes.gait_phase_node import stamp_seconds
-from ncd_ros.nodes.runtime import create_executor
+from ncd_ros.ros.bag_player import BagPlayer, message_class
+from ncd_ros.ros.messages import stamp_seconds
+from ncd_ros.ros.runtime import create_executor
 
 CONTACT_TOPICS = ("/left_foot/contact", "/right_foot/contact")
 RECEIVE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)

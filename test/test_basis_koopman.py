@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from ncd_ros.basis import Basis
-from ncd_ros.koopman import fit_operator, window_operators, window_starts
+from ncd_ros.method.basis import Basis
+from ncd_ros.method.koopman import fit_operator, window_operators, window_starts
 
 
 def test_spec_round_trip_feature_count_and_names():

@@ -9,10 +9,11 @@ import sys
 import pytest
 from conftest import REPO
 
-from ncd_ros.bag_io import load_recording
-from ncd_ros.benchmark import METHODS, plan_protocols, recording_paths, run_benchmark
+from ncd_ros.data.bag_io import load_recording
+from ncd_ros.data.recording import Recording
 from ncd_ros.errors import InputDataError
-from ncd_ros.recording import EVENT_NAMES, Recording
+from ncd_ros.evaluation.benchmark import METHODS, plan_protocols, recording_paths, run_benchmark
+from ncd_ros.vocabulary import EVENT_NAMES
 
 PRE, POST = "moore2015_s15_pre", "moore2015_s15_post"
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-from ncd_ros.bag_io import read_recording
-from ncd_ros.recording import JOINT_NAMES
-from ncd_ros.walking_csv import read_walking_csv
+from ncd_ros.data.bag_io import read_recording
+from ncd_ros.data.walking_csv import read_walking_csv
+from ncd_ros.vocabulary import JOINT_NAMES
 
 # The same entry point as the ``ncd`` console script, run from the source tree.
 NCD = [sys.executable, "-c", "import sys; from ncd_ros.cli import main; sys.exit(main(sys.argv[1:]))"]

@@ -6,7 +6,7 @@ import sys
 
 from conftest import REPO
 
-from ncd_ros.metrics import DEFAULT_TOLERANCE_S
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S
 
 
 def ncd(*args: str) -> subprocess.CompletedProcess:
@@ -57,8 +57,8 @@ def test_the_shipped_training_config_is_the_defaults_and_unknown_keys_are_named(
 
     from ncd_ros.cli.gait import _config
     from ncd_ros.errors import InputDataError
-    from ncd_ros.gait import GaitNCD
-    from ncd_ros.presets import PRESETS
+    from ncd_ros.gait.presets import PRESETS
+    from ncd_ros.gait.training import GaitNCD
 
     defaults = {name: p.default for name, p in inspect.signature(GaitNCD).parameters.items()}
     defaults.update({key: PRESETS["auto"][key] for key in ("bases", "windows_s", "cluster_fractions")})

@@ -6,10 +6,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ncd_ros.basis import Basis
-from ncd_ros.estimator import UNKNOWN_MODE, InvalidSample, ModeFilter, StreamingEstimator
-from ncd_ros.features import causal_velocities, state_vector, window_slope
-from ncd_ros.model import Channel, PowerIndicator
+from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, ModeFilter, StreamingEstimator
+from ncd_ros.gait.features import causal_velocities, state_vector, window_slope
+from ncd_ros.gait.model import Channel, PowerIndicator
+from ncd_ros.method.basis import Basis
 
 
 def stream(estimator: StreamingEstimator, stamps, positions):

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ncd_ros.forecast import EventForecaster, forecast_errors
-from ncd_ros.metrics import Event
+from ncd_ros.gait.forecast import EventForecaster, forecast_errors
+from ncd_ros.vocabulary import Event
 
 # one stride of a walking pattern: event -> phase within the stride (fraction of the period)
 PHASES = {"left_heel_strike": 0.0, "right_toe_off": 0.1, "right_heel_strike": 0.5, "left_toe_off": 0.6}

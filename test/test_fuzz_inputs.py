@@ -23,21 +23,21 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ncd_ros.bag_io import (
+from ncd_ros.cli import main
+from ncd_ros.data.bag_io import (
     JointState,
     import_walking_csv,
     make_header,
     read_recording,
-    seconds_to_ns,
     write_bag,
     write_recording_bag,
 )
-from ncd_ros.cli import main
+from ncd_ros.data.recording import JointSeries
+from ncd_ros.data.walking_csv import read_walking_csv
 from ncd_ros.errors import InputDataError, ModelFileError
-from ncd_ros.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
-from ncd_ros.model import GaitModel, _checksum
-from ncd_ros.recording import JOINT_NAMES, JointSeries
-from ncd_ros.walking_csv import read_walking_csv
+from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
+from ncd_ros.gait.model import GaitModel, _checksum
+from ncd_ros.vocabulary import JOINT_NAMES, seconds_to_ns
 
 SCALE = int(os.environ.get("FUZZ_SCALE", "1"))
 

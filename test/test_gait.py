@@ -3,12 +3,13 @@
 import numpy as np
 import pytest
 
+from ncd_ros.data.recording import JointSeries, Recording
+from ncd_ros.data.resample import resample_table
+from ncd_ros.data.walking_csv import read_walking_table
 from ncd_ros.errors import InputDataError
-from ncd_ros.evaluation import evaluate
-from ncd_ros.gait import GaitNCD
-from ncd_ros.recording import EVENT_NAMES, JointSeries, Recording
-from ncd_ros.resample import resample_table
-from ncd_ros.walking_csv import read_walking_table
+from ncd_ros.evaluation.evaluation import evaluate
+from ncd_ros.gait.training import GaitNCD
+from ncd_ros.vocabulary import EVENT_NAMES
 
 # The acceptance, per event and side: rates of false positives / negatives, offset MAE, delay p95.
 MAX_RATE, MAX_MAE_MS, MAX_DELAY_P95_MS = 0.02, 15.0, 20.0

@@ -22,12 +22,12 @@ from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_conte
     start_node_fixture,
 )
 
-from ncd_ros.bag_io import import_walking_csv, load_recording
-from ncd_ros.estimator import UNKNOWN_MODE, StreamingEstimator
-from ncd_ros.model import GaitModel
-from ncd_ros.nodes.bag_player import BagPlayer
-from ncd_ros.nodes.gait_phase_node import DESCRIPTORS
-from ncd_ros.recording import event_source
+from ncd_ros.data.bag_io import import_walking_csv, load_recording
+from ncd_ros.gait.estimator import UNKNOWN_MODE, StreamingEstimator
+from ncd_ros.gait.model import GaitModel
+from ncd_ros.ros.bag_player import BagPlayer
+from ncd_ros.ros.gait_phase_node import DESCRIPTORS
+from ncd_ros.vocabulary import event_source
 
 DIAGNOSTICS_PERIOD_S = 0.1  # the shortest allowed, so tests see a status soon
 # Lock-step tests pair each sample with the next mode; a stale 255 in between (a stall of the loaded test
@@ -178,7 +178,7 @@ def test_stale_input_gives_255_and_a_warning_then_the_node_answers_again(
 @pytest.fixture(scope="module")
 def second_model_path(dev_recordings, tmp_path_factory) -> Path:
     """Another real model (trained on the post recording), to swap in at run time."""
-    from ncd_ros.gait import GaitNCD
+    from ncd_ros.gait.training import GaitNCD
 
     path = tmp_path_factory.mktemp("models") / "post_5_25.npz"
     GaitNCD().fit(dev_recordings[1].window(5, 20)).model_.save(path)
@@ -248,7 +248,7 @@ def test_the_params_file_sets_every_declared_parameter_and_nothing_else():
 def test_the_node_refuses_to_start_without_a_usable_model_with_one_line_and_status_2(tmp_path):
     missing = tmp_path / "no_such_model.npz"
     result = subprocess.run(
-        [sys.executable, "-m", "ncd_ros.nodes.gait_phase_node", "--ros-args", "-p", f"model_path:={missing}"],
+        [sys.executable, "-m", "ncd_ros.ros.gait_phase_node", "--ros-args", "-p", f"model_path:={missing}"],
         cwd=REPO, capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert str(missing) in result.stderr

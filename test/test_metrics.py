@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from ncd_ros.metrics import Event, evaluation_report, match_events, score_events
+from ncd_ros.gait.metrics import evaluation_report, match_events, score_events
+from ncd_ros.vocabulary import Event
 
 CONTRACT_KEYS = {"emitted", "truth", "matched", "false_positives", "false_negatives", "offset_ms_mean",
                  "offset_ms_std", "offset_ms_mae", "delay_ms_mean", "delay_ms_p95"}

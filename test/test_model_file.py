@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from ncd_ros.errors import ModelFileError
-from ncd_ros.estimator import StreamingEstimator
-from ncd_ros.model import GaitModel
+from ncd_ros.gait.estimator import StreamingEstimator
+from ncd_ros.gait.model import GaitModel
 
 
 def test_round_trip_gives_the_same_model_and_output(dev_model, dev_model_path, dev_recordings, tmp_path):

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from ncd_ros.errors import ModelFileError
-from ncd_ros.model import MAX_FILE_BYTES, MAX_MODES, GaitModel, _checksum
+from ncd_ros.gait.model import MAX_FILE_BYTES, MAX_MODES, GaitModel, _checksum
 
 
 class TouchOnUnpickle:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ncd_ros.errors import InputDataError
-from ncd_ros.ncd import NCD
+from ncd_ros.method.ncd import NCD
 
 
 def switched_oscillator(seed: int = 0, n: int = 3000):

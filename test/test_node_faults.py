@@ -32,11 +32,12 @@ from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_conte
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8
 
-from ncd_ros.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
-from ncd_ros.model import GaitModel
-from ncd_ros.nodes.gait_phase_node import DEFAULT_NAMESPACE, INPUT_QOS, MODE_QOS, stamp_seconds, time_message
-from ncd_ros.resample import resample_table
-from ncd_ros.walking_csv import read_walking_table
+from ncd_ros.data.resample import resample_table
+from ncd_ros.data.walking_csv import read_walking_table
+from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
+from ncd_ros.gait.model import GaitModel
+from ncd_ros.ros.gait_phase_node import DEFAULT_NAMESPACE
+from ncd_ros.ros.messages import INPUT_QOS, MODE_QOS, stamp_seconds, time_message
 
 NO_STALE = 60000  # ms: tests that are not about staleness keep the stale timer out of the way
 
@@ -187,7 +188,7 @@ def test_rate_changing_between_100_hz_and_1_khz(start_node, dev_model_path, dev_
 @pytest.fixture(scope="module")
 def other_model_path(dev_recordings, tmp_path_factory):
     """A second real model (trained on the post recording) to swap in."""
-    from ncd_ros.gait import GaitNCD
+    from ncd_ros.gait.training import GaitNCD
 
     path = tmp_path_factory.mktemp("models") / "post_5_25.npz"
     GaitNCD().fit(dev_recordings[1].window(5, 20)).model_.save(path)

@@ -15,7 +15,7 @@ def test_package_xml_is_format_3_ament_python_with_a_parseable_maintainer():
 
 
 def test_every_node_module_has_a_ros2_run_launcher_and_the_launchers_are_executable():
-    nodes = {p.stem for p in (REPO / "ncd_ros" / "nodes").glob("*_node.py")}
+    nodes = {p.stem for p in (REPO / "ncd_ros" / "ros").glob("*_node.py")}
     launchers = {p.name for p in (REPO / "launchers").iterdir() if not p.name.startswith("_")}
     assert nodes <= launchers
     for name in launchers:

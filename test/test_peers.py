@@ -5,14 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ncd_ros.bag_io import load_recording
-from ncd_ros.benchmark import score
+from ncd_ros.data.bag_io import load_recording
+from ncd_ros.data.recording import JointSeries, Recording
 from ncd_ros.errors import InputDataError
-from ncd_ros.peers.hmm import GaussianHMMEvents
-from ncd_ros.peers.kinematic import KinematicRules
-from ncd_ros.peers.oscillator import AdaptiveOscillator, AdaptiveOscillatorPhase, OscillatorState
-from ncd_ros.peers.supervised import SupervisedContact
-from ncd_ros.recording import EVENT_NAMES, JointSeries, Recording
+from ncd_ros.evaluation.benchmark import score
+from ncd_ros.evaluation.peers.hmm import GaussianHMMEvents
+from ncd_ros.evaluation.peers.kinematic import KinematicRules
+from ncd_ros.evaluation.peers.oscillator import AdaptiveOscillator, AdaptiveOscillatorPhase, OscillatorState
+from ncd_ros.evaluation.peers.supervised import SupervisedContact
+from ncd_ros.vocabulary import EVENT_NAMES
 
 PEERS = (KinematicRules, AdaptiveOscillatorPhase, GaussianHMMEvents, SupervisedContact)
 

@@ -11,15 +11,10 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-from ncd_ros.slip.control import (
-    CostWeights,
-    RaibertController,
-    SamplingMPC,
-    SequentialActionController,
-    run_closed_loop,
-)
+from ncd_ros.slip.control import CostWeights, SamplingMPC, SequentialActionController, run_closed_loop
 from ncd_ros.slip.dynamics import SlipSimulator
-from ncd_ros.slip.learn import simulate_raibert, train
+from ncd_ros.slip.expert import RaibertController, simulate_raibert
+from ncd_ros.slip.learn import train
 
 
 @pytest.fixture(scope="module")

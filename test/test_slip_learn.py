@@ -10,16 +10,9 @@ import pytest
 
 from ncd_ros.errors import ModelFileError
 from ncd_ros.slip.dynamics import STANCE, observation
-from ncd_ros.slip.learn import (
-    HybridKoopmanModel,
-    evaluation_trajectories,
-    fit_mode_models,
-    indicator_accuracy,
-    merge_equivalent_modes,
-    relabel_by_dynamics,
-    simulate_raibert,
-    train,
-)
+from ncd_ros.slip.expert import evaluation_trajectories, simulate_raibert
+from ncd_ros.slip.learn import fit_mode_models, indicator_accuracy, merge_equivalent_modes, relabel_by_dynamics, train
+from ncd_ros.slip.model import HybridKoopmanModel
 
 
 @pytest.fixture(scope="module")

@@ -10,11 +10,12 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from ros_harness import TIMEOUT_S, ros_context
 
-from ncd_ros.nodes.slip_mpc_node import SlipMpcNode
-from ncd_ros.nodes.slip_sim_node import SlipSimNode
+from ncd_ros.ros.slip_mpc_node import SlipMpcNode
+from ncd_ros.ros.slip_sim_node import SlipSimNode
 from ncd_ros.slip.control import SamplingMPC
 from ncd_ros.slip.dynamics import SlipSimulator, observation
-from ncd_ros.slip.learn import simulate_raibert, train
+from ncd_ros.slip.expert import simulate_raibert
+from ncd_ros.slip.learn import train
 
 STEPS = 25
 

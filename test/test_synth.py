@@ -9,18 +9,19 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-from ncd_ros.bag_io import load_recording
-from ncd_ros.recording import SIDES, Recording
-from ncd_ros.synth import (
+from ncd_ros.data.bag_io import load_recording
+from ncd_ros.data.recording import Recording
+from ncd_ros.data.synth import (
     HIP_FOURIER,
     KNEE_FOURIER,
-    PRESETS,
+    WALKER_PRESETS,
     fourier_curve,
     gait_statistics,
     synthesize_walk,
     walker_params,
 )
-from ncd_ros.truth import contact_events, truth_from_force
+from ncd_ros.data.truth import contact_events, truth_from_force
+from ncd_ros.vocabulary import SIDES
 
 
 def _recording(walk) -> Recording:
@@ -44,7 +45,7 @@ def test_normative_curves_hit_the_documented_key_points() -> None:
     assert 15 <= loading.max() <= 20
 
 
-@pytest.mark.parametrize("preset", list(PRESETS))
+@pytest.mark.parametrize("preset", list(WALKER_PRESETS))
 def test_every_preset_walks_with_one_stance_per_stride(preset: str) -> None:
     walk = synthesize_walk(40, 100, 1, walker_params(preset))
     recording = _recording(walk)
@@ -123,8 +124,8 @@ def test_gait_statistics_of_the_real_recordings_are_physiological(walking_dir) -
 @pytest.mark.benchmark
 def test_print_realism_and_ncd_side_by_side(walking_dir, tmp_path) -> None:
     """The README comparison: gait statistics and NCD (train [5, 25) s, score [25, end)) on real vs synthetic."""
-    from ncd_ros.evaluation import evaluate, table_rows
-    from ncd_ros.gait import GaitNCD
+    from ncd_ros.evaluation.evaluation import evaluate, table_rows
+    from ncd_ros.gait.training import GaitNCD
 
     bag = REPO / "bags" / "synth_walk"
     recordings = {path.stem: load_recording(path) for path in sorted(walking_dir.glob("*.csv"))}

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ncd_ros.truth import (
+from ncd_ros.data.truth import (
     FORCE_THRESHOLD_N,
     contact_events,
     contact_from_force,
     truth_from_contact,
     truth_from_force,
 )
-from ncd_ros.walking_csv import read_walking_table
+from ncd_ros.data.walking_csv import read_walking_table
 
 RATE_HZ = 100.0
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ncd_ros.data.walking_csv import read_walking_csv, read_walking_table
 from ncd_ros.errors import InputDataError
-from ncd_ros.recording import JOINT_NAMES
-from ncd_ros.walking_csv import read_walking_csv, read_walking_table
+from ncd_ros.vocabulary import JOINT_NAMES
 
 HEADER = ["time", *JOINT_NAMES, "left_grf", "right_grf"]
 

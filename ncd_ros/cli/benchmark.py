@@ -47,7 +47,7 @@ def table_lines(rows: list[dict]) -> list[str]:
 
 
 def run_benchmark_command(args: argparse.Namespace) -> int:
-    from ncd_ros.benchmark import METHODS, run_benchmark
+    from ncd_ros.evaluation.benchmark import METHODS, run_benchmark
 
     methods = {name: METHODS[name] for name in args.methods} if args.methods else None
     folder = Path(args.data) if args.data else default_data_dir()
@@ -67,7 +67,7 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from ncd_ros.benchmark import METHODS
+    from ncd_ros.evaluation.benchmark import METHODS
 
     benchmark = subparsers.add_parser(
         "benchmark", help="NCD against kinematic rules, adaptive oscillator, HMM and supervised classifier",

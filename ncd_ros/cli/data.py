@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ncd_ros.bag_io import STORAGES, import_walking_csv
+from ncd_ros.data.bag_io import STORAGES, import_walking_csv
 
 
 def run_import_csv(args: argparse.Namespace) -> int:

@@ -10,17 +10,17 @@ from pathlib import Path
 
 import yaml
 
-from ncd_ros.bag_io import JOINT_TOPIC
 from ncd_ros.cli.arguments import non_negative, positive
+from ncd_ros.data.bag_io import JOINT_TOPIC
 from ncd_ros.errors import InputDataError
-from ncd_ros.presets import PRESETS
-from ncd_ros.recording import JOINT_NAMES
+from ncd_ros.gait.presets import PRESETS
+from ncd_ros.vocabulary import JOINT_NAMES
 
 DATA_KEYS = ("joint_names", "joint_topic")
 
 
 def _recording(path: str, joint_names: list[str] | None, joint_topic: str):
-    from ncd_ros.bag_io import load_recording
+    from ncd_ros.data.bag_io import load_recording
 
     if Path(path).suffix.lower() == ".csv":
         return load_recording(path)
@@ -29,7 +29,7 @@ def _recording(path: str, joint_names: list[str] | None, joint_topic: str):
 
 def _config(path: str | None) -> dict:
     """The YAML training config: GaitNCD parameters plus ``joint_names`` / ``joint_topic``; unknown keys are errors."""
-    from ncd_ros.gait import GaitNCD
+    from ncd_ros.gait.training import GaitNCD
 
     if path is None:
         return {}
@@ -47,7 +47,7 @@ def _config(path: str | None) -> dict:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from ncd_ros.gait import GaitNCD
+    from ncd_ros.gait.training import GaitNCD
 
     config = _config(args.config)
     if args.preset:
@@ -81,9 +81,9 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from ncd_ros.evaluation import evaluate, table_rows
-    from ncd_ros.model import GaitModel
-    from ncd_ros.plots import plot_segmentation
+    from ncd_ros.evaluation.evaluation import evaluate, table_rows
+    from ncd_ros.evaluation.plots import plot_segmentation
+    from ncd_ros.gait.model import GaitModel
 
     model = GaitModel.load(args.model)
     joint_names = args.joint_names or list(model.joint_names)
@@ -109,7 +109,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
 
 def run_info(args: argparse.Namespace) -> int:
-    from ncd_ros.model import GaitModel
+    from ncd_ros.gait.model import GaitModel
 
     model = GaitModel.load(args.model)
     summary = {

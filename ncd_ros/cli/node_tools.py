@@ -1,6 +1,6 @@
 """Node tools: ``ncd replay`` (a bag onto its topics) and ``ncd bench-node`` (the gait-phase node under load).
 
-rclpy is imported inside the run functions, so the other subcommands never load ROS.
+The ROS layer is imported inside the run functions, so the other subcommands never load ROS.
 """
 
 from __future__ import annotations
@@ -12,26 +12,15 @@ from ncd_ros.cli.arguments import non_negative, positive, positive_or_inf
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    import rclpy
-    from rclpy.node import Node
+    from ncd_ros.ros.bag_player import replay
 
-    from ncd_ros.nodes.bag_player import BagPlayer
-
-    rclpy.init()
-    try:
-        node = Node("bag_player")
-        player = BagPlayer(node, args.bag, args.topics)
-        if not player.wait_for_subscribers(args.wait):
-            node.get_logger().warning(f"not every topic has a subscriber after {args.wait:g} s; playing anyway")
-        sent = player.play(args.rate, passes=None if args.loop else 1)
-        print(f"ncd replay: {sent} messages from {args.bag} on {', '.join(sorted(player.publishers))}")
-    finally:
-        rclpy.try_shutdown()
+    sent, topics = replay(args.bag, args.topics, wait_s=args.wait, rate=args.rate, loop=args.loop)
+    print(f"ncd replay: {sent} messages from {args.bag} on {', '.join(topics)}")
     return 0
 
 
 def run_bench_node(args: argparse.Namespace) -> int:
-    from ncd_ros.nodes.bench import run_bench
+    from ncd_ros.ros.bench import run_bench
 
     report = run_bench(args.model, args.recording, args.rate, args.seconds, ramp=not args.no_ramp,
                        ramp_seconds=args.ramp_seconds, executor=args.executor, baseline=args.baseline)

@@ -49,7 +49,9 @@ def _parse_push(text: str) -> tuple[float, float]:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from ncd_ros.slip.learn import simulate_raibert, train, write_trajectory_bag
+    from ncd_ros.slip.expert import simulate_raibert
+    from ncd_ros.slip.learn import train
+    from ncd_ros.slip.recording import write_trajectory_bag
 
     trajectory = simulate_raibert(args.seconds, seed=args.seed)
     model = train(trajectory)
@@ -62,7 +64,7 @@ def run_train(args: argparse.Namespace) -> int:
 
 def run_control(args: argparse.Namespace) -> int:
     from ncd_ros.slip.control import CONTROLLERS, CostWeights, run_closed_loop
-    from ncd_ros.slip.learn import HybridKoopmanModel
+    from ncd_ros.slip.model import HybridKoopmanModel
 
     pushes = tuple(_parse_push(text) for text in args.push)
     model = HybridKoopmanModel.load(args.model)
@@ -82,7 +84,9 @@ def run_control(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from ncd_ros.slip.learn import HybridKoopmanModel, evaluation_trajectories, indicator_accuracy
+    from ncd_ros.slip.expert import evaluation_trajectories
+    from ncd_ros.slip.learn import indicator_accuracy
+    from ncd_ros.slip.model import HybridKoopmanModel
 
     model = HybridKoopmanModel.load(args.model)
     scores = {f"accuracy_{name}": indicator_accuracy(model, run) for name, run in evaluation_trajectories().items()}

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from ncd_ros.bag_io import STORAGES, write_recording_bag
 from ncd_ros.cli.arguments import positive
-from ncd_ros.synth import PRESETS, synthesize_walk, walker_params
+from ncd_ros.data.bag_io import STORAGES, write_recording_bag
+from ncd_ros.data.synth import WALKER_PRESETS, synthesize_walk, walker_params
 
 
 def run_synth_walk(args: argparse.Namespace) -> int:
@@ -26,6 +26,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seconds", type=positive, default=60.0, help="duration in s (default: 60)")
     parser.add_argument("--rate", type=positive, default=100.0, help="sample rate in Hz (default: 100)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
-    parser.add_argument("--preset", choices=tuple(PRESETS), default="normal", help="walker (default: normal)")
+    parser.add_argument("--preset", choices=tuple(WALKER_PRESETS), default="normal", help="walker (default: normal)")
     parser.add_argument("--storage", choices=tuple(STORAGES), default="mcap", help="bag storage (default: mcap)")
     parser.set_defaults(run=run_synth_walk)

@@ -1,8 +1,7 @@
-"""Controllers for the SLIP hopper.
+"""Controllers for the SLIP hopper on the learned model (the true-model controller that makes the training data
+is :class:`ncd_ros.slip.expert.RaibertController`).
 
-- :class:`RaibertController` knows the true dynamics (parameters and the analytic guard); it only generates
-  training data, hopping stably at commanded speeds with exploration noise so the data excites both inputs.
-- :class:`SamplingMPC` knows only the learned hybrid model (:class:`ncd_ros.slip.learn.HybridKoopmanModel`):
+- :class:`SamplingMPC` knows only the learned hybrid model (:class:`ncd_ros.slip.model.HybridKoopmanModel`):
   it rolls candidate control sequences through the per-mode Koopman models, the learned indicator choosing the
   mode at every predicted step, and applies the first input of the cheapest one.
 """
@@ -10,49 +9,12 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import numpy as np
 
-from ncd_ros.slip.dynamics import STANCE, SlipParams, SlipSimulator, analytic_mode, energy, initial_state, observation
-
-if TYPE_CHECKING:  # learn imports this module (its data controller)
-    from ncd_ros.slip.learn import HybridKoopmanModel
-
-
-@dataclass
-class RaibertController:
-    """Foot placement for speed, stance thrust for hop height (Raibert 1986), on the true model.
-
-    In flight the toe (relative to the mass) is servoed to the neutral point plus a speed correction, but only
-    while the mass is above a rest-length leg's reach, so a swing never trips an early touchdown. In stance,
-    the thrust pumps the energy towards that of an apex at ``apex_height`` moving at the commanded speed.
-    """
-
-    params: SlipParams = field(default_factory=SlipParams)
-    speed_gain: float = 0.02
-    toe_gain: float = 20.0
-    energy_gain: float = 10.0
-    swing_clearance: float = 0.02
-
-    def __call__(
-        self, x: np.ndarray, target_speed: float, apex_height: float, noise: np.ndarray | None = None
-    ) -> np.ndarray:
-        """Control for state ``x``. ``noise`` (u_s, u_t) is exploration added on top: thrust noise in stance,
-        toe-speed noise (and thrust noise, which does nothing there) in flight, so that the data show each
-        input's effect, and its absence, in each mode."""
-        p = self.params
-        noise = np.zeros(2) if noise is None else noise
-        if analytic_mode(x, p) == STANCE:
-            target_energy = p.mass * (p.gravity * apex_height + 0.5 * target_speed**2)
-            thrust = self.energy_gain * (target_energy - energy(x, STANCE, p)) if x[3] > 0 else 0.0
-            return p.clip_control(np.array([thrust, 0.0]) + noise * [1.0, 0.0])
-        if x[2] <= p.rest_length + self.swing_clearance:
-            return p.clip_control(noise)
-        stance_time = np.pi * np.sqrt(p.mass / p.stiffness)
-        toe_target = x[1] * stance_time / 2 + self.speed_gain * (x[1] - target_speed)
-        return p.clip_control(np.array([0.0, self.toe_gain * (toe_target - (x[4] - x[0]))]) + noise)
+from ncd_ros.slip.dynamics import SlipParams, SlipSimulator, initial_state, observation
+from ncd_ros.slip.model import HybridKoopmanModel
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,111 @@
+"""In-memory walking recordings: joint samples plus optional contact truth, independent of their file format.
+
+Pure numpy, so the estimator, the scorer and the tests share one representation whether the data came from a
+CSV, a bag or a simulation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def _time_mask(stamps: np.ndarray, start: float, end: float) -> np.ndarray:
+    return (stamps >= start) & (stamps < end)
+
+
+def _optional_rows(array: np.ndarray | None, mask: np.ndarray) -> np.ndarray | None:
+    return None if array is None else array[mask]
+
+
+@dataclass(frozen=True, eq=False)
+class JointSeries:
+    """Time-aligned joint samples; column j of every array is joint ``joint_names[j]``.
+
+    ``stamps`` are seconds, strictly increasing (every reader sorts or rejects before building one), so
+    windows and finite differences never meet repeated or backward times.
+    """
+
+    stamps: np.ndarray
+    joint_names: tuple[str, ...]
+    positions: np.ndarray
+    velocities: np.ndarray | None = None
+    efforts: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        stamps = np.asarray(self.stamps, dtype=np.float64)
+        if stamps.ndim != 1 or not np.all(np.diff(stamps) > 0):
+            raise ValueError("JointSeries.stamps must be a 1-D strictly increasing array")
+        expected = (stamps.size, len(self.joint_names))
+        for field in ("positions", "velocities", "efforts"):
+            value = getattr(self, field)
+            if value is None:
+                continue
+            value = np.asarray(value, dtype=np.float64)
+            if value.shape != expected:
+                raise ValueError(f"JointSeries.{field} has shape {value.shape}, expected {expected}")
+            object.__setattr__(self, field, value)
+        object.__setattr__(self, "stamps", stamps)
+        object.__setattr__(self, "joint_names", tuple(self.joint_names))
+
+    def __len__(self) -> int:
+        return int(self.stamps.size)
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first to the last sample (0 for fewer than two samples)."""
+        return float(self.stamps[-1] - self.stamps[0]) if self.stamps.size else 0.0
+
+    def window(self, start: float, end: float) -> JointSeries:
+        """The samples with absolute stamps in [start, end)."""
+        mask = _time_mask(self.stamps, start, end)
+        return JointSeries(self.stamps[mask], self.joint_names, self.positions[mask],
+                           _optional_rows(self.velocities, mask), _optional_rows(self.efforts, mask))
+
+
+@dataclass(frozen=True, eq=False)
+class ContactTruth:
+    """Ground-truth foot contact per side and the gait events derived from it.
+
+    ``contact[side] = (stamps, in_contact)``; ``events[name]`` holds the sorted times (s) of one
+    :data:`EVENT_NAMES` entry. Events are edges of the contact signal only: a recording that starts in
+    contact has no heel strike at its first sample.
+    """
+
+    contact: Mapping[str, tuple[np.ndarray, np.ndarray]]
+    events: Mapping[str, np.ndarray]
+
+    def window(self, start: float, end: float) -> ContactTruth:
+        """Contact samples and events with absolute times in [start, end)."""
+        contact = {}
+        for side, (stamps, in_contact) in self.contact.items():
+            mask = _time_mask(stamps, start, end)
+            contact[side] = (stamps[mask], in_contact[mask])
+        events = {name: times[_time_mask(times, start, end)] for name, times in self.events.items()}
+        return ContactTruth(contact, events)
+
+
+@dataclass(frozen=True, eq=False)
+class Recording:
+    """One walking recording: joint samples, contact truth if the source had any, and where it came from."""
+
+    joints: JointSeries
+    truth: ContactTruth | None
+    source: str
+
+    @property
+    def start_time(self) -> float:
+        """Absolute stamp of the first joint sample, the origin of :meth:`window` times."""
+        return float(self.joints.stamps[0])
+
+    def window(self, start: float = 0.0, duration: float | None = None) -> Recording:
+        """The part [start, start + duration) in seconds RELATIVE to the first joint sample (CLI semantics).
+
+        ``duration=None`` keeps everything after ``start``.
+        """
+        begin = self.start_time + start
+        end = np.inf if duration is None else begin + duration
+        truth = None if self.truth is None else self.truth.window(begin, end)
+        return Recording(self.joints.window(begin, end), truth, self.source)

@@ -1,0 +1,120 @@
+"""Ground-truth foot contact and gait events from force or contact signals (pure numpy).
+
+As in the paper's validation, contact is ``force > threshold`` and a heel strike / toe-off is a rising /
+falling edge of contact. Two guards keep sensor chatter from inventing events:
+
+* hysteresis: a change of state only counts once the force has gone past ``threshold ± hysteresis``;
+  the edge is then dated back to where the force crossed ``threshold`` itself, so a clean signal gives
+  exactly the events of the plain threshold and the guard never delays an event;
+* minimum duration: an interior contact or no-contact phase shorter than ``min_duration`` is merged into
+  its neighbours (the first and last phases are cut by the recording, so their length says nothing).
+
+Defaults, from the signal rather than from event counts: the vertical force of the dev recordings has a
+sample-to-sample noise of 4-6 N (std of the residual from a 9-sample Savitzky-Golay fit, in swing and in
+stance), so a 20 N half-band (about 4 sigma; 30-70 N around the 50 N threshold) is never crossed by noise
+alone yet far inside the 0 -> ~800 N loading swing. Real stance and swing phases last 0.2 s or more even in
+running, chatter lasts a few samples, so 0.1 s separates them at any sampling rate.
+
+Event time = the stamp of the first sample past the edge (the first contact sample for a heel strike, the
+first no-contact sample for a toe-off).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from ncd_ros.data.recording import ContactTruth
+from ncd_ros.vocabulary import SIDES
+
+FORCE_THRESHOLD_N = 50.0
+HYSTERESIS_N = 20.0
+MIN_DURATION_S = 0.1
+
+
+def _run_bounds(flags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start indices and (exclusive) end indices of the runs of equal values in ``flags``."""
+    starts = np.flatnonzero(np.r_[True, flags[1:] != flags[:-1]])
+    ends = np.r_[starts[1:], flags.size]
+    return starts, ends
+
+
+def _schmitt(force: np.ndarray, threshold: float, hysteresis: float) -> np.ndarray:
+    """``force > threshold``, where a run only changes the state if it passes ``threshold ± hysteresis``."""
+    raw = force > threshold
+    on = force > threshold + hysteresis
+    off = force < threshold - hysteresis
+    decisive = np.where(on | off, np.arange(force.size), -1)
+    last_decisive = np.maximum.accumulate(decisive)
+    state = np.where(last_decisive >= 0, on[np.maximum(last_decisive, 0)], raw[0])
+    # Date each state change back to the start of its raw run: every sample takes the state reached at the
+    # end of the raw run it belongs to.
+    starts, ends = _run_bounds(raw)
+    return np.repeat(state[ends - 1], ends - starts)
+
+
+def debounce(stamps: np.ndarray, contact: np.ndarray, min_duration: float = MIN_DURATION_S) -> np.ndarray:
+    """Merge interior contact / no-contact phases shorter than ``min_duration`` seconds into their neighbours.
+
+    The shortest phase goes first, so two chattering edges collapse into one phase rather than
+    cascading through their neighbours.
+    """
+    contact = np.asarray(contact, dtype=bool).copy()
+    stamps = np.asarray(stamps, dtype=np.float64)
+    while contact.size:
+        starts, ends = _run_bounds(contact)
+        if starts.size < 3:
+            break
+        interior = slice(1, -1)
+        lengths = stamps[ends[interior]] - stamps[starts[interior]]
+        shortest = int(np.argmin(lengths))
+        if lengths[shortest] >= min_duration:
+            break
+        run = shortest + 1
+        contact[starts[run]:ends[run]] = not contact[starts[run]]
+    return contact
+
+
+def contact_from_force(stamps: np.ndarray, force: np.ndarray, threshold: float = FORCE_THRESHOLD_N,
+                       hysteresis: float = HYSTERESIS_N, min_duration: float = MIN_DURATION_S) -> np.ndarray:
+    """Binary foot contact from vertical ground reaction force (N), with hysteresis and debouncing."""
+    force = np.asarray(force, dtype=np.float64)
+    if force.size == 0:
+        return np.zeros(0, dtype=bool)
+    return debounce(stamps, _schmitt(force, threshold, hysteresis), min_duration)
+
+
+def contact_events(stamps: np.ndarray, contact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Heel strikes (rising edges) and toe-offs (falling edges): stamps of the first sample past each edge."""
+    stamps = np.asarray(stamps, dtype=np.float64)
+    contact = np.asarray(contact, dtype=bool)
+    change = np.flatnonzero(contact[1:] != contact[:-1]) + 1
+    rising = change[contact[change]]
+    falling = change[~contact[change]]
+    return stamps[rising], stamps[falling]
+
+
+def truth_from_contact(contact: Mapping[str, tuple[np.ndarray, np.ndarray]],
+                       min_duration: float = MIN_DURATION_S) -> ContactTruth:
+    """Contact truth from per-side binary contact signals (e.g. ``std_msgs/Bool`` topics), debounced."""
+    cleaned = {}
+    events = {}
+    for side in SIDES:
+        if side not in contact:
+            continue
+        stamps, in_contact = contact[side]
+        stamps = np.asarray(stamps, dtype=np.float64)
+        in_contact = debounce(stamps, in_contact, min_duration)
+        cleaned[side] = (stamps, in_contact)
+        events[f"{side}_heel_strike"], events[f"{side}_toe_off"] = contact_events(stamps, in_contact)
+    return ContactTruth(cleaned, events)
+
+
+def truth_from_force(force: Mapping[str, tuple[np.ndarray, np.ndarray]], threshold: float = FORCE_THRESHOLD_N,
+                     hysteresis: float = HYSTERESIS_N, min_duration: float = MIN_DURATION_S) -> ContactTruth:
+    """Contact truth from per-side vertical force signals ``side -> (stamps, force_N)``."""
+    contact = {side: (np.asarray(stamps, dtype=np.float64),
+                      contact_from_force(stamps, values, threshold, hysteresis, min_duration=0.0))
+               for side, (stamps, values) in force.items()}
+    return truth_from_contact(contact, min_duration)

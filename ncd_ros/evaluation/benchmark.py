@@ -1,0 +1,165 @@
+"""NCD side by side with the detectors a lab would pick instead, on the same data, windows and scorer.
+
+A *recording folder* holds every ``*.csv`` (canonical walking CSV) and every bag (a folder with
+``metadata.yaml``, or a bare ``.mcap`` / ``.db3`` file) directly inside it. From it:
+
+- protocol A, for each recording with contact truth that is long enough: train on [train_start, train_start +
+  train_duration) s (default [5, 25)), score on [train_start + train_duration, end) of the same recording;
+- protocol B, for each pair ``<name>_pre`` / ``<name>_post`` (the dev pair ``moore2015_s15_pre/post``): the
+  model trained for A on ``_pre`` scored on all of ``_post``.
+
+Every method is fitted once per training window, fed each test recording from its first sample (a node that was
+already running; only the test window is scored), and scored by ``metrics.evaluation_report`` exactly as
+``ncd evaluate`` scores NCD. Nothing here prints.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ncd_ros.data.bag_io import load_recording
+from ncd_ros.data.recording import Recording
+from ncd_ros.errors import InputDataError
+from ncd_ros.evaluation.evaluation import score_window
+from ncd_ros.evaluation.peers.base import PeerDetector
+from ncd_ros.evaluation.peers.hmm import GaussianHMMEvents
+from ncd_ros.evaluation.peers.kinematic import KinematicRules
+from ncd_ros.evaluation.peers.oscillator import AdaptiveOscillatorPhase
+from ncd_ros.evaluation.peers.supervised import SupervisedContact
+from ncd_ros.gait.estimator import StreamingEstimator
+from ncd_ros.gait.training import GaitNCD
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
+
+BAG_FILE_SUFFIXES = (".mcap", ".db3")
+MIN_TEST_S = 10.0  # a test window shorter than a few strides says nothing
+
+
+class NcdDetector(PeerDetector):
+    """Our method behind the peers' interface: ``GaitNCD`` with its defaults and the node's streaming estimator."""
+
+    def __init__(self, random_state: int = 0) -> None:
+        self.random_state = random_state
+
+    def fit(self, recording: Recording) -> NcdDetector:
+        self.model_ = GaitNCD(random_state=self.random_state).fit(recording).model_
+        self.event_names_ = self.model_.event_names
+        return self
+
+    def detect(self, recording: Recording) -> list[Event]:
+        joints = recording.joints
+        return StreamingEstimator(self.model_).run(joints.stamps, joints.positions, joints.velocities).events
+
+
+METHODS: dict[str, Callable[[], PeerDetector]] = {
+    "ncd": NcdDetector,
+    "kinematic": KinematicRules,
+    "oscillator": AdaptiveOscillatorPhase,
+    "hmm": GaussianHMMEvents,
+    "supervised": SupervisedContact,
+}
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Train on [train_start, train_start + train_duration) s of ``train``, score [test_start, end) of ``test``."""
+
+    name: str
+    train: str
+    test: str
+    train_start: float
+    train_duration: float
+    test_start: float
+
+    @property
+    def label(self) -> str:
+        return f"{self.name} {self.train}" if self.train == self.test else f"{self.name} {self.train}->{self.test}"
+
+
+@dataclass
+class BenchmarkResult:
+    """One row per (protocol, event, method), in that order; ``skipped``: recordings with no protocol, and why."""
+
+    rows: list[dict] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+    protocols: list[Protocol] = field(default_factory=list)
+
+
+def recording_paths(folder: str | Path) -> list[Path]:
+    """The recordings of a folder (see the module docstring), sorted by name."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputDataError(f"{folder}: not a folder of recordings")
+    found = [path for path in folder.iterdir()
+             if (path.is_file() and path.suffix.lower() in (".csv", *BAG_FILE_SUFFIXES))
+             or (path.is_dir() and (path / "metadata.yaml").is_file())]
+    if not found:
+        raise InputDataError(f"{folder}: no recordings (*.csv, bag folders, *.mcap, *.db3) in it")
+    return sorted(found, key=lambda path: path.name)
+
+
+def recording_name(path: Path) -> str:
+    return path.stem if path.is_file() else path.name
+
+
+def plan_protocols(recordings: Mapping[str, Recording], *, train_start: float = 5.0, train_duration: float = 20.0
+                   ) -> tuple[list[Protocol], list[str]]:
+    """Protocols A (every long-enough recording with truth) and B (every ``_pre``/``_post`` pair); skip notes."""
+    protocols, skipped = [], []
+    test_start = train_start + train_duration
+    trainable = set()
+    for name, recording in recordings.items():
+        if recording.truth is None:
+            skipped.append(f"{name}: no contact truth")
+        elif recording.joints.duration < test_start + MIN_TEST_S:
+            skipped.append(f"{name}: {recording.joints.duration:.1f} s is shorter than the {test_start:.0f} s of "
+                           f"training window plus {MIN_TEST_S:.0f} s of test")
+        else:
+            trainable.add(name)
+            protocols.append(Protocol("A", name, name, train_start, train_duration, test_start))
+    for name in sorted(trainable):
+        partner = name.removesuffix("_pre") + "_post"
+        if name.endswith("_pre") and partner in recordings and recordings[partner].truth is not None:
+            protocols.append(Protocol("B", name, partner, train_start, train_duration, 0.0))
+    return protocols, skipped
+
+
+def score(events: list[Event], recording: Recording, test_start: float, model_events: tuple[str, ...],
+          tolerance_s: float) -> dict:
+    """The report over [test_start, end) s, scored exactly as ``ncd evaluate`` scores its window."""
+    return score_window(events, recording.window(test_start), model_events=model_events, tolerance_s=tolerance_s)
+
+
+def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], PeerDetector]] | None = None,
+                  train_start: float = 5.0, train_duration: float = 20.0,
+                  tolerance_s: float = DEFAULT_TOLERANCE_S) -> BenchmarkResult:
+    """Every method on every protocol of ``folder``; each method is fitted once per training window."""
+    methods = METHODS if methods is None else methods
+    recordings = {recording_name(path): load_recording(path) for path in recording_paths(folder)}
+    protocols, skipped = plan_protocols(recordings, train_start=train_start, train_duration=train_duration)
+    result = BenchmarkResult(skipped=skipped, protocols=protocols)
+    for method, make in methods.items():
+        fitted: dict[str, tuple[PeerDetector, float]] = {}
+        for protocol in protocols:
+            if protocol.train not in fitted:
+                started = time.perf_counter()
+                detector = make().fit(recordings[protocol.train].window(protocol.train_start,
+                                                                        protocol.train_duration))
+                fitted[protocol.train] = (detector, time.perf_counter() - started)
+            detector, train_s = fitted[protocol.train]
+            test = recordings[protocol.test]
+            started = time.perf_counter()
+            events = detector.detect(test)
+            run_s = time.perf_counter() - started
+            report = score(events, test, protocol.test_start, tuple(detector.event_names_), tolerance_s)
+            for event, figures in report["events"].items():
+                result.rows.append({"method": method, "protocol": protocol.name, "train": protocol.train,
+                                    "test": protocol.test, "test_start_s": protocol.test_start, "event": event,
+                                    **figures, "train_s": train_s, "run_s": run_s, "run_samples": len(test.joints)})
+    # Side by side: the methods next to each other for every protocol and event.
+    order = {name: index for index, name in enumerate(methods)}
+    result.rows.sort(key=lambda row: ((row["protocol"], row["train"], row["test"]), row["event"],
+                                      order[row["method"]]))
+    return result

@@ -1,0 +1,133 @@
+"""Scoring emitted gait events against contact truth (CONTRACTS.md §4), pure numpy/scipy.
+
+Matching is one-to-one per event name: among all pairings of emitted and truth events of that name with
+``|time - truth| <= tolerance``, the one with the most pairs, and among those the smallest total ``|dt|``
+(an assignment problem, solved exactly by ``scipy.optimize.linear_sum_assignment``). A greedy nearest
+match can steal the partner of a neighbouring event; the assignment cannot.
+
+Window edges: the truth events with times in ``[start, end)`` are scored (matched or false negative).
+Truth events up to one tolerance outside the window still take part in the matching, so an emitted event
+near an edge that belongs to an out-of-window truth event is neither a match nor a false positive. An
+in-window truth event may be matched by an emitted event just outside the window; an unmatched emitted
+event is a false positive only if its estimated time is in ``[start, end)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Mapping, Sequence
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
+
+
+def match_events(emitted: np.ndarray, truth: np.ndarray, tolerance_s: float) -> list[tuple[int, int]]:
+    """Optimal one-to-one pairs ``(emitted_index, truth_index)`` with ``|emitted - truth| <= tolerance_s``.
+
+    Maximises the number of pairs first, then minimises the summed ``|dt|``: each feasible pair costs
+    ``|dt| - bonus`` with a bonus larger than any possible total of ``|dt|``, infeasible pairs cost 0.
+    """
+    emitted = np.asarray(emitted, dtype=np.float64)
+    truth = np.asarray(truth, dtype=np.float64)
+    if emitted.size == 0 or truth.size == 0:
+        return []
+    distance = np.abs(emitted[:, None] - truth[None, :])
+    feasible = distance <= tolerance_s
+    bonus = (min(emitted.size, truth.size) + 1) * (tolerance_s + 1.0)
+    cost = np.where(feasible, distance - bonus, 0.0)
+    rows, cols = linear_sum_assignment(cost)
+    return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if feasible[r, c]]
+
+
+def _ms_stats(values_s: np.ndarray) -> dict[str, float | None]:
+    if values_s.size == 0:
+        return {"mean": None, "std": None, "mae": None, "p95": None}
+    values = values_s * 1000.0
+    return {"mean": float(np.mean(values)), "std": float(np.std(values)),
+            "mae": float(np.mean(np.abs(values))), "p95": float(np.percentile(values, 95))}
+
+
+def _rate(count: int, truth_count: int) -> float | None:
+    return count / truth_count if truth_count else None
+
+
+def score_event_name(emitted: Sequence[Event], truth_times: np.ndarray, *, start: float, end: float,
+                     tolerance_s: float = DEFAULT_TOLERANCE_S, emitted_by_model: bool = True) -> dict:
+    """The contract §4 entry for one event name; ``emitted`` holds only events of that name."""
+    truth_times = np.sort(np.asarray(truth_times, dtype=np.float64))
+    near = truth_times[(truth_times >= start - tolerance_s) & (truth_times <= end + tolerance_s)]
+    scored_truth = (near >= start) & (near < end)
+    times = np.array([event.time for event in emitted], dtype=np.float64)
+    stamps = np.array([event.stamp for event in emitted], dtype=np.float64)
+    in_window = (times >= start) & (times < end)
+
+    pairs = match_events(times, near, tolerance_s)
+    matched_emitted = np.zeros(times.size, dtype=bool)
+    matched_emitted[[e for e, _ in pairs]] = True
+    kept = [(e, t) for e, t in pairs if scored_truth[t]]
+    truth_count = int(scored_truth.sum())
+    matched = len(kept)
+    false_positives = int((in_window & ~matched_emitted).sum())
+    false_negatives = truth_count - matched
+    emitted_index = np.array([e for e, _ in kept], dtype=int)
+    truth_index = np.array([t for _, t in kept], dtype=int)
+    offset = _ms_stats(times[emitted_index] - near[truth_index])
+    delay = _ms_stats(stamps[emitted_index] - near[truth_index])
+    return {
+        "emitted": emitted_by_model,
+        "truth": truth_count,
+        "matched": matched,
+        "false_positives": false_positives,
+        "false_negatives": false_negatives,
+        "false_positive_rate": _rate(false_positives, truth_count),
+        "false_negative_rate": _rate(false_negatives, truth_count),
+        "offset_ms_mean": offset["mean"],
+        "offset_ms_std": offset["std"],
+        "offset_ms_mae": offset["mae"],
+        "delay_ms_mean": delay["mean"],
+        "delay_ms_p95": delay["p95"],
+    }
+
+
+def score_events(emitted: Sequence[Event], truth: Mapping[str, np.ndarray], *, start: float, end: float,
+                 tolerance_s: float = DEFAULT_TOLERANCE_S,
+                 model_events: Collection[str] | None = None) -> dict[str, dict]:
+    """Per truth event name, the contract §4 statistics of ``emitted`` against ``truth`` over [start, end).
+
+    ``model_events``: the event names the model can emit; ``emitted`` is false for the others (their truth
+    events are all false negatives). Default: the names that occur in ``emitted``. Statistics over no
+    matches are ``None``; std is the population std; rates are per truth event (``None`` without truth).
+    """
+    named = {event.name for event in emitted} if model_events is None else set(model_events)
+    scores = {}
+    for name, truth_times in truth.items():
+        candidates = [event for event in emitted if event.name == name] if name in named else []
+        scores[name] = score_event_name(candidates, truth_times, start=start, end=end,
+                                        tolerance_s=tolerance_s, emitted_by_model=name in named)
+    return scores
+
+
+def evaluation_report(*, model: str, bag: str, samples: int, duration_s: float, n_modes: int,
+                      emitted: Sequence[Event], truth: Mapping[str, np.ndarray], start: float, end: float,
+                      tolerance_s: float = DEFAULT_TOLERANCE_S,
+                      model_events: Collection[str] | None = None) -> dict:
+    """The whole ``ncd evaluate --json`` object (CONTRACTS.md §4).
+
+    Beyond the contract: ``start_s``/``end_s`` (the scored window) and ``other_events``, the number of
+    in-window emitted events whose name has no truth (e.g. ``mode_a->mode_b`` transitions).
+    """
+    other = sum(1 for event in emitted if event.name not in truth and start <= event.time < end)
+    return {
+        "model": str(model),
+        "bag": str(bag),
+        "samples": int(samples),
+        "duration_s": float(duration_s),
+        "n_modes": int(n_modes),
+        "tolerance_ms": tolerance_s * 1000.0,
+        "start_s": float(start),
+        "end_s": float(end),
+        "other_events": other,
+        "events": score_events(emitted, truth, start=start, end=end, tolerance_s=tolerance_s,
+                               model_events=model_events),
+    }

@@ -1,0 +1,390 @@
+"""``gait_phase_node``: JointState in; gait mode, events, forecasts and diagnostics out (CONTRACTS.md §2).
+
+A thin ROS layer: every mode and event comes from :class:`~ncd_ros.gait.estimator.StreamingEstimator`, the code
+``ncd evaluate`` scores, and every forecast from :class:`~ncd_ros.gait.forecast.EventForecaster`. This module only
+maps messages and parameters onto them, and guards the input so that a bad sample costs one ``255`` on
+``mode``, a count and a throttled log line, never the node.
+
+Start: ``ros2 run ncd_ros gait_phase_node --ros-args --params-file config/gait_phase.yaml`` (or the
+``gait_phase_node`` console script with the same arguments). The namespace defaults to ``/gait``; a
+``-r __ns:=/other`` remap replaces it, as for any node.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import traceback
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import JointState, TimeReference
+from std_msgs.msg import Header, UInt8
+
+from ncd_ros.errors import ModelFileError, NcdError
+from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
+from ncd_ros.gait.forecast import EventForecaster
+from ncd_ros.gait.model import GaitModel
+from ncd_ros.ros.messages import (
+    EVENTS_QOS,
+    FORECASTS_QOS,
+    INPUT_QOS,
+    LATENCY_BUFFER,
+    MODE_QOS,
+    NODE_NAME,
+    stamp_seconds,
+    time_message,
+)
+from ncd_ros.ros.runtime import EXECUTORS, create_node_or_exit, recent_percentiles_us, spin
+from ncd_ros.vocabulary import event_source
+
+DEFAULT_NAMESPACE = "/gait"
+MODEL_DEFAULT = -1.0  # min_dwell_ms / max_gap_ms: "use the model's (estimator's) own value"
+# Parameters that define the model pipeline: setting any of them builds (and validates) a new one first.
+PIPELINE_PARAMETERS = ("model_path", "joint_names", "min_dwell_ms", "max_gap_ms", "forecast_history")
+
+
+def _descriptor(description: str, kind: int, *, read_only: bool = False,
+                floating: tuple[float, float] | None = None,
+                integer: tuple[int, int] | None = None) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=description, type=kind, read_only=read_only)
+    if floating is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=floating[0], to_value=floating[1])]
+    if integer is not None:
+        descriptor.integer_range = [IntegerRange(from_value=integer[0], to_value=integer[1], step=1)]
+    return descriptor
+
+
+DESCRIPTORS = {
+    "model_path": _descriptor(
+        "gait model file (`ncd train` output); setting it at run time loads and validates the new model "
+        "first and keeps the running one if that fails", ParameterType.PARAMETER_STRING),
+    "joint_names": _descriptor(
+        "JointState names of the model's joints, in the model's joint order (default: the model's own "
+        "names); other joints in the message are ignored", ParameterType.PARAMETER_STRING_ARRAY),
+    "input_topic": _descriptor("JointState topic", ParameterType.PARAMETER_STRING, read_only=True),
+    "stale_timeout_ms": _descriptor(
+        "no sample for this long: publish mode 255 once and report WARN until samples return",
+        ParameterType.PARAMETER_INTEGER, integer=(1, 60000)),
+    "min_dwell_ms": _descriptor(
+        "how long a new mode must hold before it is committed; -1: the model's trained value",
+        ParameterType.PARAMETER_DOUBLE, floating=(MODEL_DEFAULT, 1000.0)),
+    "max_gap_ms": _descriptor(
+        "a stamp gap longer than this restarts the estimator (warm-up again); -1: the estimator default",
+        ParameterType.PARAMETER_DOUBLE, floating=(MODEL_DEFAULT, 10000.0)),
+    "forecast_history": _descriptor(
+        "recent event-to-event delays whose median forecasts the next event (a few strides)",
+        ParameterType.PARAMETER_INTEGER, integer=(2, 100)),
+    "diagnostics_period_s": _descriptor(
+        "period of the /diagnostics status", ParameterType.PARAMETER_DOUBLE, read_only=True,
+        floating=(0.1, 60.0)),
+    "mode_names": _descriptor(
+        "names of the mode ids published on `mode` (index = id), from the running model",
+        ParameterType.PARAMETER_STRING_ARRAY, read_only=True),
+}
+DEFAULTS: dict[str, Any] = {
+    "input_topic": "/joint_states",
+    "stale_timeout_ms": 100,
+    "min_dwell_ms": MODEL_DEFAULT,
+    "max_gap_ms": MODEL_DEFAULT,
+    "forecast_history": 8,
+    "diagnostics_period_s": 1.0,
+}
+
+
+def _optional_seconds(milliseconds: float) -> float | None:
+    return None if milliseconds < 0 else milliseconds / 1000.0
+
+
+@dataclass
+class _Pipeline:
+    """A model with everything built from it; replaced as a whole, so a swap is never half-done."""
+
+    model_path: str
+    model: GaitModel
+    input_names: tuple[str, ...]  # JointState name of each model joint, in model order
+    estimator: StreamingEstimator
+    forecaster: EventForecaster
+    layouts: dict[tuple[str, ...], tuple[int, ...] | None] = field(default_factory=dict)
+
+    def select(self, msg: JointState) -> tuple[list[float], list[float] | None]:
+        """Positions (and velocities, if given for every joint) in model joint order; InvalidSample if not.
+
+        Plain lists, not numpy: the estimator's per-sample path works in plain floats (see ``Channel.mode``).
+        """
+        names = tuple(msg.name)
+        columns = self.layouts.get(names, False)
+        if columns is False:
+            index = {name: column for column, name in reversed(list(enumerate(names)))}
+            columns = (tuple(index[name] for name in self.input_names)
+                       if all(name in index for name in self.input_names) else None)
+            self.layouts[names] = columns
+        if columns is None:
+            missing = [name for name in self.input_names if name not in names]
+            raise InvalidSample("missing_joint", f"joint {', '.join(missing)} missing (message has "
+                                                 f"{', '.join(names) or 'no names'})")
+        position, velocity = msg.position, msg.velocity
+        if len(position) != len(names):
+            raise InvalidSample("wrong_length", f"{len(position)} positions for {len(names)} names")
+        positions = [position[column] for column in columns]
+        if len(velocity) == 0:
+            return positions, None
+        if len(velocity) != len(names):
+            raise InvalidSample("wrong_length", f"{len(velocity)} velocities for {len(names)} names")
+        return positions, [velocity[column] for column in columns]
+
+
+def load_model(path: str) -> GaitModel:
+    """The model file ``path`` names; ModelFileError (or OSError) if there is none or it is unusable."""
+    if not path:
+        raise ModelFileError("model_path is not set: give the gait model file (`ncd train` output)")
+    return GaitModel.load(path)
+
+
+def build_pipeline(values: Mapping[str, Any], model: GaitModel) -> _Pipeline:
+    """Everything the parameter ``values`` describe around ``model``; ModelFileError if they do not fit it."""
+    input_names = tuple(values["joint_names"])
+    if len(input_names) != len(model.joint_names) or len(set(input_names)) != len(input_names):
+        raise ModelFileError(
+            f"{values['model_path']}: joint_names {list(input_names)} must name the model's "
+            f"{len(model.joint_names)} joints {list(model.joint_names)} once each, in that order")
+    estimator = StreamingEstimator(model, min_dwell_s=_optional_seconds(values["min_dwell_ms"]),
+                                   max_gap_s=_optional_seconds(values["max_gap_ms"]))
+    forecaster = EventForecaster(model.event_names, history=values["forecast_history"])
+    return _Pipeline(values["model_path"], model, input_names, estimator, forecaster)
+
+
+class GaitPhaseNode(Node):
+    """The gait-phase node; ``node_options`` (context, parameter_overrides, ...) go to :class:`Node`."""
+
+    def __init__(self, **node_options: Any) -> None:
+        node_options.setdefault("namespace", DEFAULT_NAMESPACE)
+        super().__init__(NODE_NAME, **node_options)
+        model_path = self.declare_parameter("model_path", "", DESCRIPTORS["model_path"]).value
+        model = load_model(model_path)
+        values: dict[str, Any] = {"model_path": model_path}
+        for name, default in {**DEFAULTS, "joint_names": list(model.joint_names)}.items():
+            values[name] = self.declare_parameter(name, default, DESCRIPTORS[name]).value
+        self._pipeline = build_pipeline(values, model)
+        self.declare_parameter("mode_names", list(self._pipeline.model.mode_names), DESCRIPTORS["mode_names"],
+                               ignore_override=True)
+        self._pending: _Pipeline | None = None
+
+        self._mode_publisher = self.create_publisher(UInt8, "mode", MODE_QOS)
+        self._events_publisher = self.create_publisher(TimeReference, "events", EVENTS_QOS)
+        self._forecasts_publisher = self.create_publisher(TimeReference, "forecasts", FORECASTS_QOS)
+        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._mode_message = UInt8()
+
+        self._received = 0
+        self._dropped = 0
+        self._rejected: dict[str, int] = {}
+        self._resets = 0
+        self._events = 0
+        self._mode = UNKNOWN_MODE
+        self._published_forecasts: dict[str, float] = {}
+        # per sample: message to mode computed (translation + estimator), and the whole callback
+        self._compute_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
+        self._callback_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
+        self._window_start = (time.monotonic(), 0, 0)  # (time, received, rejected) at the last diagnostics
+        self._last_arrival = time.monotonic()
+        self._stale = False
+
+        self.create_subscription(
+            JointState, values["input_topic"], self._on_joint_state, INPUT_QOS,
+            event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost),
+            qos_overriding_options=QoSOverridingOptions.with_default_policies())
+        self._stale_timer = self._create_stale_timer(values["stale_timeout_ms"])
+        self.create_timer(values["diagnostics_period_s"], self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.get_logger().info(
+            f"model {self._pipeline.model.model_id} ({model_path}): {len(self._pipeline.model.mode_names)} "
+            f"modes, events {list(self._pipeline.model.event_names)}; input {values['input_topic']}")
+
+    # --- parameters ----------------------------------------------------------------------------------------
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Build the pipeline the new values describe before accepting them: a bad model is refused here.
+
+        A new model with other joints than the running one needs ``joint_names`` in the same (atomic)
+        request, so a swap never silently feeds a joint into the wrong model column. Any accepted change
+        restarts the estimator (warm-up) and the forecaster.
+        """
+        changes = {parameter.name: parameter.value for parameter in parameters}
+        self._pending = None
+        if not changes.keys() & set(PIPELINE_PARAMETERS):
+            return SetParametersResult(successful=True)
+        values = {name: self.get_parameter(name).value for name in PIPELINE_PARAMETERS} | changes
+        running = self._pipeline
+        try:
+            # model_path set, even to the same path (a model re-trained in place): read the file again
+            model = load_model(values["model_path"]) if "model_path" in changes else running.model
+            if "joint_names" not in changes and model.joint_names != running.model.joint_names:
+                raise ModelFileError(
+                    f"{values['model_path']}: the model's joints {list(model.joint_names)} differ from the "
+                    f"running model's {list(running.model.joint_names)}; set joint_names together with model_path")
+            self._pending = build_pipeline(values, model)
+        except (NcdError, OSError) as error:
+            reason = f"{error.filename}: {error.strerror}" if isinstance(error, OSError) else str(error)
+            self.get_logger().error(f"parameter change refused: {reason}")
+            return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        names = {parameter.name for parameter in parameters}
+        if "stale_timeout_ms" in names:
+            self.destroy_timer(self._stale_timer)
+            self._stale_timer = self._create_stale_timer(self.get_parameter("stale_timeout_ms").value)
+        if self._pending is None:
+            return
+        self._pipeline, self._pending = self._pending, None
+        self._mode = UNKNOWN_MODE
+        self._published_forecasts.clear()
+        model = self._pipeline.model
+        if list(model.mode_names) != list(self.get_parameter("mode_names").value):
+            self._set_read_only("mode_names", list(model.mode_names))
+        self.get_logger().info(f"now running model {model.model_id} ({self._pipeline.model_path})")
+
+    def _set_read_only(self, name: str, value: Any) -> None:
+        """Update a read-only parameter from inside the node (it follows the running model).
+
+        rclpy refuses read-only parameters in every public setter; passing the descriptor again is how
+        rclpy itself sets them at declaration, and it still publishes the parameter event.
+        """
+        self._set_parameters_atomically_common([Parameter(name, value=value)], {name: DESCRIPTORS[name]})
+
+    # --- input ---------------------------------------------------------------------------------------------
+    def _on_joint_state(self, msg: JointState) -> None:
+        started = time.perf_counter_ns()
+        self._last_arrival = time.monotonic()
+        self._stale = False
+        self._received += 1
+        stamp = stamp_seconds(msg.header.stamp)
+        pipeline = self._pipeline
+        try:
+            positions, velocities = pipeline.select(msg)
+            output = pipeline.estimator.update(stamp, positions, velocities)
+            self._compute_ns.append(time.perf_counter_ns() - started)
+        except InvalidSample as rejected:
+            self._rejected[rejected.reason] = self._rejected.get(rejected.reason, 0) + 1
+            self.get_logger().warning(f"sample at t={stamp:.6f} rejected ({rejected.reason}): {rejected}",
+                                      throttle_duration_sec=1.0)
+            self._publish_mode(UNKNOWN_MODE)
+        except Exception:  # a fault in the estimator must cost one sample, not the node: restart from scratch
+            self._rejected["internal_error"] = self._rejected.get("internal_error", 0) + 1
+            self.get_logger().error(f"estimator failed at t={stamp:.6f}, restarting it:\n{traceback.format_exc()}",
+                                    throttle_duration_sec=1.0)
+            pipeline.estimator.reset()
+            pipeline.forecaster.reset()
+            self._published_forecasts.clear()
+            self._publish_mode(UNKNOWN_MODE)
+        else:
+            self._publish_mode(output.mode)
+            if output.reset:
+                self._resets += 1
+                pipeline.forecaster.reset()
+                self._published_forecasts.clear()
+            for event in output.events:
+                self._events_publisher.publish(TimeReference(
+                    header=msg.header, time_ref=time_message(event.time), source=event_source(event.name)))
+                pipeline.forecaster.observe(event.name, event.time)
+            self._events += len(output.events)
+            self._publish_forecasts(msg, pipeline.forecaster.forecast(stamp))
+        self._callback_ns.append(time.perf_counter_ns() - started)
+
+    def _on_message_lost(self, info: QoSMessageLostInfo) -> None:
+        self._dropped += info.total_count_change
+
+    def _publish_mode(self, mode: int) -> None:
+        self._mode = mode
+        self._mode_message.data = mode
+        self._mode_publisher.publish(self._mode_message)
+
+    def _publish_forecasts(self, msg: JointState, forecasts: dict[str, float]) -> None:
+        """Publish the forecasts that changed; an unchanged forecast is not repeated every sample."""
+        for name, expected in forecasts.items():
+            if self._published_forecasts.get(name) != expected:
+                self._published_forecasts[name] = expected
+                self._forecasts_publisher.publish(TimeReference(
+                    header=msg.header, time_ref=time_message(expected), source=event_source(name)))
+
+    # --- stale input and diagnostics ----------------------------------------------------------------------
+    def _create_stale_timer(self, timeout_ms: int):
+        """Checks four times per timeout, so staleness is reported within 1.25 timeouts."""
+        return self.create_timer(timeout_ms / 4000.0, lambda: self._check_stale(timeout_ms / 1000.0))
+
+    def _check_stale(self, timeout_s: float) -> None:
+        if self._stale or time.monotonic() - self._last_arrival < timeout_s:
+            return
+        self._stale = True
+        self._publish_mode(UNKNOWN_MODE)
+        self.get_logger().warning(f"no JointState for {timeout_s * 1000:.0f} ms: mode unknown (255)")
+
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        started, received_before, rejected_before = self._window_start
+        rejected = sum(self._rejected.values())
+        window = self._received - received_before
+        self._window_start = (now, self._received, rejected)
+        compute_p50, compute_p99 = recent_percentiles_us(self._compute_ns, window - (rejected - rejected_before))
+        callback_p50, callback_p99 = recent_percentiles_us(self._callback_ns, window)
+        model = self._pipeline.model
+        mode_name = model.mode_names[self._mode] if self._mode < len(model.mode_names) else "unknown"
+        if self._stale:
+            level, message = DiagnosticStatus.WARN, "stale: no JointState within stale_timeout_ms, mode unknown"
+        elif rejected > rejected_before:
+            level, message = DiagnosticStatus.WARN, f"{rejected - rejected_before} samples rejected"
+        else:
+            level, message = DiagnosticStatus.OK, "ok"
+        values = {
+            "input_rate_hz": f"{window / max(now - started, 1e-9):.1f}",
+            "received": self._received,
+            "dropped": self._dropped,
+            "rejected": rejected,
+            **{f"rejected_{reason}": count for reason, count in sorted(self._rejected.items())},
+            "estimator_resets": self._resets,
+            "events": self._events,
+            "compute_p50_us": f"{compute_p50:.1f}",
+            "compute_p99_us": f"{compute_p99:.1f}",
+            "callback_p50_us": f"{callback_p50:.1f}",
+            "callback_p99_us": f"{callback_p99:.1f}",
+            "model_id": model.model_id,
+            "model_path": self._pipeline.model_path,
+            "mode": self._mode,
+            "mode_name": mode_name,
+        }
+        status = DiagnosticStatus(
+            level=level, name=f"{self.get_name()}: gait phase", message=message, hardware_id=model.model_id,
+            values=[KeyValue(key=key, value=str(value)) for key, value in values.items()])
+        self._diagnostics_publisher.publish(
+            DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[status]))
+
+
+def main(args: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog=NODE_NAME, description=__doc__.split("\n\n")[0])
+    parser.add_argument("--executor", choices=tuple(EXECUTORS), default="events",
+                        help="rclpy executor (default: events)")
+    options = parser.parse_args(remove_ros_args(sys.argv if args is None else args)[1:])
+    rclpy.init(args=args)
+    spin(create_node_or_exit(NODE_NAME, GaitPhaseNode), options.executor)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,33 @@
+"""What the nodes share at the message level: ROS stamps <-> seconds, the gait-phase node's name and the QoS of
+its topics (which the benchmark relay copies, so the two are measured on the same terms)."""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Time
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+from ncd_ros.vocabulary import stamp_parts, stamp_to_seconds
+
+NODE_NAME = "gait_phase_node"
+LATENCY_BUFFER = 8192  # per-sample durations kept for the diagnostics percentiles (> 1 s at 4 kHz)
+
+# Sensor-data QoS (best effort: it matches reliable and best-effort publishers), but 100 samples deep
+# instead of 5: 5 is 10 ms at 500 Hz, shorter than the executor stalls of a loaded 2-core machine, and a
+# sample lost is a sample missing from the velocity estimate. 100 samples (200 ms at 500 Hz) outlast the
+# estimator's default max gap, so anything older would restart the estimator anyway.
+INPUT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=qos_profile_sensor_data.durability)
+MODE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+EVENTS_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+FORECASTS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+def time_message(seconds: float) -> Time:
+    """The ``builtin_interfaces/Time`` at ``seconds``."""
+    sec, nanosec = stamp_parts(float(seconds))
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def stamp_seconds(stamp: Time) -> float:
+    """Seconds of a ``builtin_interfaces/Time``."""
+    return stamp_to_seconds(stamp.sec, stamp.nanosec)

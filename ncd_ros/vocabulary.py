@@ -1,0 +1,73 @@
+"""The words every layer shares, defined once: joint and event names, the emitted event, the scoring tolerance
+and the conversion between seconds and ROS stamps.
+
+The lowest layer of the package: pure Python, imported by the data readers, the gait model, the scorer, the
+nodes and the CLI alike, so none of them has to import another's module for a name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+JOINT_NAMES = ("left_hip", "left_knee", "right_hip", "right_knee")
+SIDES = ("left", "right")
+EVENT_KINDS = ("heel_strike", "toe_off")
+EVENT_NAMES = tuple(f"{side}_{kind}" for side in SIDES for kind in EVENT_KINDS)
+
+DEFAULT_TOLERANCE_S = 0.150
+"""How far (s) an emitted event may be from its truth event and still match it (the paper's Table I)."""
+
+NS_PER_S = 1_000_000_000
+
+
+def event_source(name: str) -> str:
+    """The ``TimeReference.source`` of an event: ``left_heel_strike`` -> ``left/heel_strike``.
+
+    Names that are not gait events (``mode_a->mode_b`` transitions) are returned unchanged.
+    """
+    if name in EVENT_NAMES:
+        side, kind = name.split("_", 1)
+        return f"{side}/{kind}"
+    return name
+
+
+def event_name(source: str) -> str:
+    """Inverse of :func:`event_source`: ``left/heel_strike`` -> ``left_heel_strike``; others unchanged."""
+    candidate = source.replace("/", "_", 1)
+    return candidate if candidate in EVENT_NAMES else source
+
+
+@dataclass(frozen=True)
+class Event:
+    """One emitted event, as on the node's ``events`` topic.
+
+    ``name``: an :data:`EVENT_NAMES` entry or ``mode_a->mode_b``; ``time``: the event's estimated time
+    (``TimeReference.time_ref``); ``stamp``: the stamp of the input sample at which it was emitted
+    (``header.stamp``).
+    """
+
+    name: str
+    time: float
+    stamp: float
+
+    @property
+    def source(self) -> str:
+        """The ``TimeReference.source`` string of this event."""
+        return event_source(self.name)
+
+
+def seconds_to_ns(seconds: float) -> int:
+    """Seconds as integer nanoseconds, rounded (``int()`` would truncate 0.29 s to 289999999 ns)."""
+    return round(seconds * 1e9)
+
+
+def stamp_parts(seconds: float) -> tuple[int, int]:
+    """``(sec, nanosec)`` of the ROS stamp at ``seconds``, rounded to the nanosecond."""
+    sec, nanosec = divmod(seconds_to_ns(seconds), NS_PER_S)
+    return sec, nanosec
+
+
+def stamp_to_seconds(sec: int, nanosec: int) -> float:
+    """Seconds of a ROS stamp, the inverse of :func:`stamp_parts`: exact integer nanoseconds divided once, so
+    every reader (bags, nodes, tests) gets the same float for the same stamp."""
+    return (sec * NS_PER_S + nanosec) / 1e9
