@@ -24,6 +24,7 @@ $(VENV)/.installed: requirements.txt $(SOURCES)
 
 test: setup
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
 	$(PY) -m pytest -q
 
 demo: setup
@@ -52,6 +53,7 @@ figures: demo
 
 lint: setup
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
 
 clean:
 	rm -rf build install log *.egg-info $(OUT)

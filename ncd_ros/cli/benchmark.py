@@ -7,6 +7,8 @@ import json
 import time
 from pathlib import Path
 
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S
+
 REPO = Path(__file__).resolve().parents[2]
 SHARED_WALKING = REPO.parent / "shared" / "data" / "walking"
 BUNDLED_BAGS = REPO / "bags"
@@ -58,7 +60,7 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
         print(json.dumps({"data": str(folder), "seconds": seconds, "skipped": result.skipped, "rows": result.rows},
                          indent=2))
         return 0
-    print(f"{folder}: {len(result.protocols)} protocol(s), tolerance 150 ms")
+    print(f"{folder}: {len(result.protocols)} protocol(s), tolerance {DEFAULT_TOLERANCE_S * 1000:g} ms")
     print("\n".join(table_lines(result.rows)))
     for note in result.skipped:
         print(f"skipped {note}")

@@ -20,6 +20,7 @@ from ncd_ros.evaluation.evaluation import Evaluation, evaluate, table_rows
 from ncd_ros.evaluation.plots import plot_offsets, plot_segmentation, plot_transition_graph
 from ncd_ros.gait.model import GaitModel
 from ncd_ros.gait.training import GaitNCD
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S
 
 TRAIN_START_S, TRAIN_DURATION_S, TEST_START_S = 5.0, 20.0, 25.0
 
@@ -128,7 +129,8 @@ def run_demo(out: Path, bags: Path, walking_dir: Path | None, say: Callable[[str
     started = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     lines = ["# ncd_ros demo results", "", "Gait: trained on [5, 25) s, scored on [25 s, end) (and Protocol B on "
-             "the other dev file) with the node's causal estimator; tolerance 150 ms; offsets and delays in ms "
+             "the other dev file) with the node's causal estimator; "
+             f"tolerance {DEFAULT_TOLERANCE_S * 1000:g} ms; offsets and delays in ms "
              "(negative delay: announced before the event).", ""]
     cases = walking_cases(bags, walking_dir, out)
     if not cases:

@@ -14,7 +14,7 @@ from ncd_ros.cli.arguments import non_negative, positive
 from ncd_ros.data.bag_io import JOINT_TOPIC
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.presets import PRESETS
-from ncd_ros.vocabulary import JOINT_NAMES
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, JOINT_NAMES
 
 DATA_KEYS = ("joint_names", "joint_topic")
 
@@ -176,7 +176,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--model", required=True, metavar="MODEL", help="model file from `ncd train`")
     evaluate.add_argument("--start", type=non_negative, default=0.0, metavar="S", help="window start, s (default 0)")
     evaluate.add_argument("--end", type=positive, metavar="E", help="window end, s (default: the end)")
-    evaluate.add_argument("--tolerance-ms", type=positive, default=150.0, help="matching tolerance (default 150)")
+    evaluate.add_argument("--tolerance-ms", type=positive, default=DEFAULT_TOLERANCE_S * 1000.0,
+                          help=f"matching tolerance (default {DEFAULT_TOLERANCE_S * 1000.0:g})")
     evaluate.add_argument("--cold-start", action="store_true",
                           help="start the estimator at START (default: it runs from the first sample, as a node "
                                "that was already running, and only [START, END) is scored)")

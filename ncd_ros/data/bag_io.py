@@ -24,6 +24,7 @@ import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any, Literal
 
 import apsw
 import numpy as np
@@ -40,7 +41,7 @@ from ncd_ros.vocabulary import JOINT_NAMES, SIDES, seconds_to_ns, stamp_parts, s
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
-BAG_VERSION = 9  # rosbag2 metadata version written by Jazzy
+BAG_VERSION: Literal[9] = 9  # rosbag2 metadata version written by Jazzy
 
 JOINT_TOPIC = "/joint_states"
 WRENCH_TOPICS = tuple(f"/{side}_foot/wrench" for side in SIDES)
@@ -65,17 +66,17 @@ CORRUPT_BAG_ERRORS = (ReaderError, SerdeError, UnicodeDecodeError, struct.error,
                       sqlite3.DatabaseError, apsw.Error)
 MAX_STAMP_S = 2**31  # builtin_interfaces/Time.sec is an int32 and a bag's log time an unsigned count of ns
 
-BagMessage = tuple[str, object, int]
+BagMessage = tuple[str, Any, int]
 """What :func:`write_bag` takes: (topic, rosbags message instance, log time in ns)."""
 
 
-def make_header(seconds: float, frame_id: str = "") -> object:
+def make_header(seconds: float, frame_id: str = "") -> Any:
     """A ``std_msgs/msg/Header`` stamped ``seconds``."""
     sec, nanosec = stamp_parts(seconds)
     return Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id=frame_id)
 
 
-def _stamp_seconds(message: object) -> float:
+def _stamp_seconds(message: Any) -> float:
     return stamp_to_seconds(message.header.stamp.sec, message.header.stamp.nanosec)
 
 

@@ -16,13 +16,18 @@ from ncd_ros.data.recording import JointSeries
 from ncd_ros.data.walking_csv import WalkingTable, read_walking_table, write_walking_csv
 
 
+def positions_at(joints: JointSeries, times: np.ndarray) -> np.ndarray:
+    """Joint positions at ``times`` (absolute stamps inside the recording), interpolated by a cubic spline."""
+    return CubicSpline(joints.stamps, joints.positions, axis=0)(times)
+
+
 def resample_table(table: WalkingTable, rate_hz: float) -> WalkingTable:
     """The same recording on a uniform grid of ``rate_hz`` over the original time span."""
     if not rate_hz > 0:
         raise ValueError(f"rate must be positive, got {rate_hz}")
     old = table.joints.stamps
     new = old[0] + np.arange(int(np.floor((old[-1] - old[0]) * rate_hz)) + 1) / rate_hz
-    positions = CubicSpline(old, table.joints.positions, axis=0)(new)
+    positions = positions_at(table.joints, new)
     velocities = None if table.joints.velocities is None else CubicSpline(old, table.joints.velocities, axis=0)(new)
     force = None if table.force is None else {s: np.interp(new, old, f) for s, f in table.force.items()}
     last = np.searchsorted(old, new, side="right") - 1

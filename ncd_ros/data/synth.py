@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline, PchipInterpolator
@@ -120,7 +121,7 @@ class SyntheticWalk:
     params: WalkerParams
 
 
-def walker_params(preset: str, **overrides: object) -> WalkerParams:
+def walker_params(preset: str, **overrides: Any) -> WalkerParams:
     """The parameters of a named preset, with ``overrides`` of single fields."""
     if preset not in WALKER_PRESETS:
         raise InputDataError(f"unknown walker preset {preset!r}; choose one of {', '.join(WALKER_PRESETS)}")

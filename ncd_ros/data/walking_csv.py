@@ -119,7 +119,7 @@ def _parse_rows(path: Path, rows_after_header: Iterable[list[str]], header: list
     return lines, table
 
 
-def read_walking_table(path: str | Path) -> WalkingTable:
+def read_walking_table(path: str | os.PathLike[str]) -> WalkingTable:
     """Parse and validate a canonical walking CSV; raise InputDataError naming file, line and column."""
     path = Path(path)
     try:

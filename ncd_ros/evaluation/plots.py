@@ -61,9 +61,10 @@ def plot_segmentation(model: GaitModel, evaluation: Evaluation, path: str | os.P
                 for t in filter(visible, times):
                     axis.axvline(t - origin, color=EVENT_STYLE[kind][1], alpha=0.35, linewidth=1)
         for event in evaluation.output.events:
-            kind = event.name.split("_", 1)[1] if event.name in EVENT_NAMES and event.name.startswith(side) else None
-            if kind in EVENT_STYLE and visible(event.time):
-                marker, colour = EVENT_STYLE[kind]
+            event_kind = (event.name.split("_", 1)[1] if event.name in EVENT_NAMES and event.name.startswith(side)
+                          else None)
+            if event_kind in EVENT_STYLE and visible(event.time):
+                marker, colour = EVENT_STYLE[event_kind]
                 axis.plot(event.time - origin, np.interp(event.time, joints.stamps, angle), marker, color=colour,
                           markersize=8, markeredgecolor="k")
         axis.set_ylabel(f"{name} (deg)")

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Collection, Sequence
+from collections.abc import Container, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -72,7 +72,7 @@ class ModeFilter:
     graph has that edge, after ``resync`` samples when it has not (no event then, but no lock-up either).
     """
 
-    def __init__(self, dwell: int, resync: int, graph: Collection[tuple[int, int]]):
+    def __init__(self, dwell: int, resync: int, graph: Container[tuple[int, int]]):
         self.dwell = dwell
         self.resync = resync
         self.graph = graph
@@ -126,7 +126,7 @@ class ModeFilter:
         previous, current = 0, int(raw[0])
         for switch in switches:
             committed[previous : switch.commit] = current
-            previous, current = switch.commit, switch.target
+            previous, current = int(switch.commit), switch.target
         committed[previous:] = current
         self.reset()
         return committed, switches
@@ -215,7 +215,8 @@ class StreamingEstimator:
             switch = mode_filter.step(stamp, channel.mode([state[column] for column in columns]))
             if switch is not None and (event := self._event(index, switch, switch.switch, stamp)) is not None:
                 events.append(event)
-        return StepOutput(self.model.mode_id([f.mode for f in self._filters]), tuple(events), reset)
+        modes = cast(list[int], [f.mode for f in self._filters])  # every filter has a mode after its first step
+        return StepOutput(self.model.mode_id(modes), tuple(events), reset)
 
     def _validate(
         self, stamp: float, positions: Sequence[float], velocities: Sequence[float] | None

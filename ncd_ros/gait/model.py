@@ -27,6 +27,7 @@ import numpy as np
 from ncd_ros.data.atomic import atomic_output
 from ncd_ros.errors import ModelFileError
 from ncd_ros.method.basis import Basis
+from ncd_ros.method.indicator import LinearIndicator
 
 FORMAT = "ncd_ros.gait_model"
 FORMAT_VERSION = 1
@@ -102,6 +103,11 @@ class Channel:
     def mode_name(self, mode: int) -> str:
         return f"{self.name}{mode}"
 
+    @property
+    def indicator(self) -> LinearIndicator:
+        """The indicator on the lifted, standardised state."""
+        return LinearIndicator(self.weights, self.bias)
+
     @cached_property
     def power_indicator(self) -> PowerIndicator | None:
         """The indicator on raw powers of the state, when the lift allows it (built on first use, after
@@ -115,8 +121,7 @@ class Channel:
         """Indicator output for channel states (..., n): argmax of the linear scores on Psi(standardised x)."""
         folded = self.power_indicator
         if folded is None:
-            lifted = self.lift.transform((states - self.state_mean) / self.state_scale)
-            return np.argmax(lifted @ self.weights.T + self.bias, axis=-1)
+            return self.indicator.predict(self.lift.transform((states - self.state_mean) / self.state_scale))
         return np.argmax(folded.features(states) @ folded.matrix + folded.offset, axis=-1)
 
     def mode(self, state: list[float]) -> int:
@@ -246,8 +251,10 @@ class GaitModel:
         """Write atomically (temporary file beside the target, then rename): never a half-written model."""
         header, arrays = self._payload()
         with atomic_output(path) as tmp, tmp.open("wb") as stream:
-            np.savez(stream, header=np.frombuffer(header, dtype=np.uint8),
-                     checksum=np.frombuffer(_checksum(header, arrays).encode(), dtype=np.uint8), **arrays)
+            members: dict[str, Any] = {"header": np.frombuffer(header, dtype=np.uint8),
+                                       "checksum": np.frombuffer(_checksum(header, arrays).encode(), dtype=np.uint8),
+                                       **arrays}
+            np.savez(stream, **members)
 
     @classmethod
     def load(cls, path: str | os.PathLike, joint_names: tuple[str, ...] | list[str] | None = None) -> GaitModel:
@@ -302,6 +309,7 @@ def _read_file(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         if not isinstance(archive, np.lib.npyio.NpzFile):
             raise ModelFileError(f"{path}: not an ncd_ros model file (a bare array, not an .npz archive)")
         with archive:
+            assert archive.zip is not None  # an NpzFile opened from a path always has its ZipFile
             unpacked = sum(member.file_size for member in archive.zip.infolist())
             if unpacked > MAX_FILE_BYTES:
                 raise ModelFileError(f"{path}: the archive unpacks to {unpacked} bytes, not an ncd_ros model file")

@@ -28,9 +28,7 @@ from ncd_ros.gait.metrics import match_events, score_event_name
 from ncd_ros.gait.model import Channel, GaitModel, Transition
 from ncd_ros.gait.presets import PRESETS
 from ncd_ros.method.ncd import NCD
-from ncd_ros.vocabulary import SIDES, Event
-
-TOLERANCE_S = 0.150
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, SIDES, Event
 
 
 class _AllEdges:
@@ -108,7 +106,7 @@ class GaitNCD(BaseEstimator):
         velocity_window_s: float = 0.02,
         dwell_options_s: Sequence[float] = (0.0, 0.01, 0.02),
         validation_fraction: float = 0.3,
-        tolerance_s: float = TOLERANCE_S,
+        tolerance_s: float = DEFAULT_TOLERANCE_S,
         transition_names: dict[str, str] | None = None,
         random_state: int = 0,
         progress: Callable[[str], None] | None = None,
@@ -145,7 +143,8 @@ class GaitNCD(BaseEstimator):
         self.sample_rate_hz_ = rate
         taps = velocity_taps(rate, self.velocity_window_s)
         measured = joints.velocities is not None
-        velocities = joints.velocities if measured else causal_velocities(stamps, joints.positions, taps)
+        velocities = (joints.velocities if joints.velocities is not None
+                      else causal_velocities(stamps, joints.positions, taps))
         self._check_moving(recording, velocities)
         states = np.hstack([joints.positions, velocities])
         valid = np.isfinite(states).all(axis=1)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -42,7 +43,7 @@ class Basis:
     _plan: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        plan = []
+        plan: list[tuple[str, Any]] = []
         for term in self.terms:
             if term.kind == "constant":
                 plan.append(("constant", None))

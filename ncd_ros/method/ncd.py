@@ -8,8 +8,6 @@ samples, make the hybrid model that the SLIP MPC rolls forward.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import hdbscan
 import numpy as np
 from sklearn.base import BaseEstimator
@@ -19,33 +17,10 @@ from sklearn.svm import LinearSVC
 
 from ncd_ros.errors import InputDataError
 from ncd_ros.method.basis import Basis
+from ncd_ros.method.indicator import LinearIndicator
 from ncd_ros.method.koopman import fit_operator, window_operators, window_starts
 
 NOISE = -1
-
-
-@dataclass(frozen=True)
-class LinearIndicator:
-    """Mode = argmax(W @ psi + b): the SVM folded with its input scaling, cheap enough for every sample."""
-
-    weights: np.ndarray  # (n_modes, N)
-    bias: np.ndarray  # (n_modes,)
-
-    def scores(self, lifted: np.ndarray) -> np.ndarray:
-        return lifted @ self.weights.T + self.bias
-
-    def predict(self, lifted: np.ndarray) -> np.ndarray:
-        return np.argmax(self.scores(lifted), axis=-1)
-
-    @classmethod
-    def from_svm(cls, svm: LinearSVC, scaler: StandardScaler, n_modes: int) -> LinearIndicator:
-        coef, intercept = svm.coef_, svm.intercept_
-        if n_modes == 2:  # one-vs-rest LinearSVC keeps a single hyperplane for two classes
-            coef = np.vstack([-coef[0], coef[0]])
-            intercept = np.array([-intercept[0], intercept[0]])
-        weights = coef / scaler.scale_
-        bias = intercept - weights @ scaler.mean_
-        return cls(weights, bias)
 
 
 def pair_mask(segments: np.ndarray | None, n_samples: int) -> np.ndarray:

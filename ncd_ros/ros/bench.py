@@ -41,6 +41,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8
 
 from ncd_ros.data.bag_io import load_recording
+from ncd_ros.data.resample import positions_at
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.model import GaitModel
 from ncd_ros.ros.messages import INPUT_QOS, LATENCY_BUFFER, MODE_QOS, NODE_NAME, time_message
@@ -59,13 +60,12 @@ RELAY_NAME = "bench_relay"
 
 def resampled_positions(recording_path: str | Path, joint_names: Sequence[str], rate_hz: float,
                         seconds: float) -> np.ndarray:
-    """``seconds`` of the recording's joint positions at ``rate_hz`` (linear interpolation, looped)."""
+    """``seconds`` of the recording's joint positions at ``rate_hz`` (the resampler's spline, looped)."""
     options = {} if Path(recording_path).suffix.lower() == ".csv" else {"joint_names": tuple(joint_names)}
     joints = load_recording(recording_path, **options).joints
     columns = [joints.joint_names.index(name) for name in joint_names]
-    relative = joints.stamps - joints.stamps[0]
-    times = (np.arange(int(np.ceil(seconds * rate_hz))) / rate_hz) % relative[-1]
-    return np.column_stack([np.interp(times, relative, joints.positions[:, c]) for c in columns])
+    times = (np.arange(int(np.ceil(seconds * rate_hz))) / rate_hz) % joints.duration
+    return positions_at(joints, joints.stamps[0] + times)[:, columns]
 
 
 def _publisher_process(domain_id: int, topic: str, names: list[str], commands, results) -> None:
@@ -132,7 +132,7 @@ class RelayNode(Node):
 
 
 def relay_main(args: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog=RELAY_NAME, description=RelayNode.__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog=RELAY_NAME, description=(RelayNode.__doc__ or "").split("\n")[0])
     parser.add_argument("--executor", choices=tuple(EXECUTORS), default="events")
     options = parser.parse_args(remove_ros_args(sys.argv if args is None else args)[1:])
     rclpy.init(args=args)

@@ -130,8 +130,9 @@ class _Pipeline:
         Plain lists, not numpy: the estimator's per-sample path works in plain floats (see ``Channel.mode``).
         """
         names = tuple(msg.name)
-        columns = self.layouts.get(names, False)
-        if columns is False:
+        try:
+            columns = self.layouts[names]
+        except KeyError:
             index = {name: column for column, name in reversed(list(enumerate(names)))}
             columns = (tuple(index[name] for name in self.input_names)
                        if all(name in index for name in self.input_names) else None)

@@ -73,6 +73,10 @@ class LearnedModelController:
     def _standard(self, observation: np.ndarray) -> np.ndarray:
         return (np.asarray(observation, dtype=float) - self.model.mean) / self.model.scale
 
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        """The control to apply now for the body-frame ``observation``."""
+        raise NotImplementedError
+
 
 class SamplingMPC(LearnedModelController):
     """Random-shooting MPC on the learned hybrid model, warm-started from its previous plan.

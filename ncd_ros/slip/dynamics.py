@@ -11,6 +11,7 @@ so the mode switches at the true crossing time, not at the next sample.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,26 +76,35 @@ def energy(x: np.ndarray, mode: int, params: SlipParams) -> float:
     return float(kinetic + params.mass * params.gravity * x[2] + spring)
 
 
-def _crossing_event(mode: int, params: SlipParams):
+@dataclass(frozen=True)
+class _TerminalEvent:
+    """An event function that stops ``solve_ivp`` when it crosses zero in ``direction`` (``solve_ivp`` reads the
+    ``terminal`` and ``direction`` attributes)."""
+
+    function: Callable[[float, np.ndarray], float]
+    direction: float
+    terminal: bool = True
+
+    def __call__(self, t: float, x: np.ndarray) -> float:
+        return self.function(t, x)
+
+
+def _crossing_event(mode: int, params: SlipParams) -> _TerminalEvent:
     """Terminal event: touchdown (phi falls through 0) in flight, liftoff (phi rises through 0) in stance."""
 
     def crossing(_t: float, x: np.ndarray) -> float:
         return float(guard(x, params))
 
-    crossing.terminal = True
-    crossing.direction = 1.0 if mode == STANCE else -1.0
-    return crossing
+    return _TerminalEvent(crossing, 1.0 if mode == STANCE else -1.0)
 
 
-def _fall_event(params: SlipParams):
+def _fall_event(params: SlipParams) -> _TerminalEvent:
     """Terminal event: the mass reaches ``fall_height`` (past it the stance spring would be crushed)."""
 
     def fall(_t: float, x: np.ndarray) -> float:
         return float(x[2] - params.fall_height)
 
-    fall.terminal = True
-    fall.direction = -1.0
-    return fall
+    return _TerminalEvent(fall, -1.0)
 
 
 @dataclass(frozen=True)

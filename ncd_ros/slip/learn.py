@@ -8,14 +8,17 @@ models are fitted on those labels. The result is a :class:`ncd_ros.slip.model.Hy
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy.stats import chi2
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import LinearSVC
 
 from ncd_ros.errors import InputDataError
+from ncd_ros.method.indicator import LinearIndicator
 from ncd_ros.method.koopman import fit_operator
-from ncd_ros.method.ncd import NCD, LinearIndicator
+from ncd_ros.method.ncd import NCD
 from ncd_ros.slip.dynamics import STANCE, observation
 from ncd_ros.slip.expert import Trajectory
 from ncd_ros.slip.model import HybridKoopmanModel, control_features
@@ -132,7 +135,7 @@ def train(
     indicator is refitted on those labels and the per-mode models on the indicator's modes. The analytic modes
     are used only to name which learned modes are stance (for scoring and plots), never to fit anything.
     """
-    params = {**DEFAULT_NCD, **ncd_params}
+    params: dict[str, Any] = {**DEFAULT_NCD, **ncd_params}
     observations = observation(trajectory.states)
     ncd = NCD(**params).fit(observations, U=trajectory.controls)
     standard = ncd.scaler_.transform(observations)

@@ -23,6 +23,7 @@ import numpy as np
 
 from ncd_ros.errors import ModelFileError
 from ncd_ros.method.basis import Basis
+from ncd_ros.method.indicator import LinearIndicator
 from ncd_ros.slip.dynamics import CONTROL_NAMES, OBSERVATION_NAMES
 
 FORMAT = "ncd_ros.slip_model"
@@ -52,13 +53,16 @@ class HybridKoopmanModel:
     def n_modes(self) -> int:
         return len(self.operators)
 
+    @property
+    def indicator(self) -> LinearIndicator:
+        return LinearIndicator(self.indicator_weights, self.indicator_bias)
+
     def lift(self, observations: np.ndarray) -> np.ndarray:
         return self.basis.transform((np.atleast_2d(observations) - self.mean) / self.scale)
 
     def predict_mode(self, observations: np.ndarray) -> np.ndarray:
         """Learned mode id of body-frame observations (T, 4)."""
-        lifted = self.lift(observations)
-        return np.argmax(lifted @ self.indicator_weights.T + self.indicator_bias, axis=-1)
+        return self.indicator.predict(self.lift(observations))
 
     def stepper(self) -> HybridStepper:
         """The one-step map with its matrices folded for speed (build once, call every rollout step)."""

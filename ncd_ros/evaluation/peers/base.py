@@ -24,9 +24,7 @@ from ncd_ros.gait.features import causal_velocities, velocity_taps
 from ncd_ros.gait.metrics import match_events, score_event_name
 from ncd_ros.gait.model import Transition
 from ncd_ros.gait.training import ALL_EDGES, channel_switches, event_cost, name_transitions, transition_events
-from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, SIDES, Event
-
-TOLERANCE_S = DEFAULT_TOLERANCE_S  # the scorer's matching tolerance, also used to calibrate
+from ncd_ros.vocabulary import SIDES, Event
 
 
 @dataclass(frozen=True)
@@ -84,6 +82,7 @@ def side_events(truth: dict[str, np.ndarray], side: str) -> dict[str, np.ndarray
 
 def contact_at(recording: Recording, side: str, stamps: np.ndarray) -> np.ndarray:
     """Contact truth of one foot at the joint stamps (the latest contact sample at or before each stamp)."""
+    assert recording.truth is not None, "peers are calibrated on contact truth"
     contact_stamps, in_contact = recording.truth.contact[side]
     index = np.clip(np.searchsorted(contact_stamps, stamps, side="right") - 1, 0, len(contact_stamps) - 1)
     return np.asarray(in_contact, dtype=bool)[index]

@@ -22,7 +22,6 @@ from threadpoolctl import threadpool_limits
 from ncd_ros.data.recording import Recording
 from ncd_ros.errors import InputDataError
 from ncd_ros.evaluation.peers.base import (
-    TOLERANCE_S,
     CausalState,
     PeerDetector,
     causal_state,
@@ -34,7 +33,7 @@ from ncd_ros.evaluation.peers.base import (
     training_truth,
 )
 from ncd_ros.gait.model import Transition
-from ncd_ros.vocabulary import Event
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
 
 def forward_filter(hmm: GaussianHMM, features: np.ndarray) -> np.ndarray:
@@ -77,7 +76,7 @@ class GaussianHMMEvents(PeerDetector):
 
     def __init__(self, n_states_options: Sequence[int] = (2, 4, 6), dwell_options_s: Sequence[float] = (0.0, 0.01,
                                                                                                           0.02),
-                 n_iter: int = 50, random_state: int = 0, tolerance_s: float = TOLERANCE_S,
+                 n_iter: int = 50, random_state: int = 0, tolerance_s: float = DEFAULT_TOLERANCE_S,
                  velocity_window_s: float = 0.02) -> None:
         self.n_states_options = n_states_options
         self.dwell_options_s = dwell_options_s

@@ -22,7 +22,6 @@ import numpy as np
 
 from ncd_ros.data.recording import Recording
 from ncd_ros.evaluation.peers.base import (
-    TOLERANCE_S,
     CausalState,
     PeerDetector,
     Triggers,
@@ -34,7 +33,7 @@ from ncd_ros.evaluation.peers.base import (
     sides_of,
     training_truth,
 )
-from ncd_ros.vocabulary import Event
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
 
 @dataclass(frozen=True)
@@ -75,7 +74,7 @@ class KinematicRules(PeerDetector):
     """
 
     def __init__(self, velocity_window_s: float = 0.02, n_thresholds: int = 9, refractory_fraction: float = 0.5,
-                 tolerance_s: float = TOLERANCE_S) -> None:
+                 tolerance_s: float = DEFAULT_TOLERANCE_S) -> None:
         self.velocity_window_s = velocity_window_s
         self.n_thresholds = n_thresholds
         self.refractory_fraction = refractory_fraction

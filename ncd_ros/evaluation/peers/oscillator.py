@@ -23,7 +23,6 @@ import numpy as np
 
 from ncd_ros.data.recording import Recording
 from ncd_ros.evaluation.peers.base import (
-    TOLERANCE_S,
     PeerDetector,
     Triggers,
     calibrate,
@@ -34,7 +33,7 @@ from ncd_ros.evaluation.peers.base import (
     sides_of,
     training_truth,
 )
-from ncd_ros.vocabulary import Event
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
 
 @dataclass(frozen=True)
@@ -115,7 +114,7 @@ class AdaptiveOscillatorPhase(PeerDetector):
 
     def __init__(self, n_harmonics: int = 3, eta: float = 1.0, nu_phi: float = 10.0, nu_omega: float = 10.0,
                  settle_fraction: float = 0.25, band_hz: tuple[float, float] = (0.3, 3.0),
-                 refractory_fraction: float = 0.5, tolerance_s: float = TOLERANCE_S,
+                 refractory_fraction: float = 0.5, tolerance_s: float = DEFAULT_TOLERANCE_S,
                  velocity_window_s: float = 0.02) -> None:
         self.n_harmonics = n_harmonics
         self.eta = eta

@@ -19,7 +19,6 @@ from threadpoolctl import threadpool_limits
 
 from ncd_ros.data.recording import Recording
 from ncd_ros.evaluation.peers.base import (
-    TOLERANCE_S,
     PeerDetector,
     Triggers,
     calibrate,
@@ -32,7 +31,7 @@ from ncd_ros.evaluation.peers.base import (
     training_truth,
 )
 from ncd_ros.gait.model import Transition
-from ncd_ros.vocabulary import Event
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
 SWING, STANCE = 0, 1
 
@@ -45,7 +44,7 @@ class SupervisedContact(PeerDetector):
     """
 
     def __init__(self, dwell_options_s: Sequence[float] = (0.0, 0.01, 0.02, 0.04), n_folds: int = 5,
-                 max_iter: int = 100, random_state: int = 0, tolerance_s: float = TOLERANCE_S,
+                 max_iter: int = 100, random_state: int = 0, tolerance_s: float = DEFAULT_TOLERANCE_S,
                  velocity_window_s: float = 0.02) -> None:
         self.dwell_options_s = dwell_options_s
         self.n_folds = n_folds
