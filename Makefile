@@ -11,7 +11,7 @@ export FASTDDS_BUILTIN_TRANSPORTS ?= UDPv4
 
 SOURCES := setup.py setup.cfg package.xml $(shell find ncd_ros config launchers resource -type f -o -type l)
 
-.PHONY: setup test demo bench bags figures lint clean
+.PHONY: setup test demo bench bags figures lint readme-check clean
 
 setup: $(VENV)/.installed
 
@@ -50,6 +50,10 @@ figures: demo
 	cp $(OUT)/dev/transitions.png docs/figures/transitions_dev.png
 	cp $(OUT)/synthetic/test_segmentation.png docs/figures/segmentation_synthetic.png
 	cp $(OUT)/slip/trajectory.png docs/figures/slip_trajectory.png
+
+# Every command of the README's checked blocks on fresh clones of HEAD, with and without ../shared (slow).
+readme-check: setup
+	$(PY) scripts/check_readme.py
 
 lint: setup
 	$(VENV)/bin/ruff check .

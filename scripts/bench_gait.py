@@ -20,6 +20,7 @@ sys.path.insert(0, str(REPO))
 
 from ncd_ros.data.resample import resample_table  # noqa: E402
 from ncd_ros.data.walking_csv import read_walking_table  # noqa: E402
+from ncd_ros.errors import NcdError  # noqa: E402
 from ncd_ros.evaluation.evaluation import evaluate  # noqa: E402
 from ncd_ros.gait.training import GaitNCD  # noqa: E402
 
@@ -71,4 +72,8 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except (NcdError, OSError) as error:  # e.g. no dev recordings in --data: one line, exit 2, like the CLI
+        print(f"bench_gait: error: {error}", file=sys.stderr)
+        sys.exit(2)
