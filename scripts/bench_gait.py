@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Gait-model benchmark: the issue's acceptance table at 100, 150 and 500 Hz, training time, evaluate throughput.
+"""Gait-model benchmark: the results table at 100, 150 and 500 Hz, training time, evaluate throughput.
 
     .venv/bin/python scripts/bench_gait.py [--data ../shared/data/walking] [--markdown]
 

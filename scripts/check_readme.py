@@ -7,10 +7,11 @@
 A checked block is a fenced ``sh`` block right after a marker comment
 ``<!-- readme-check: exit=0 no-shared-exit=2 -->``: every command in it must exit with ``exit`` (default 0), or
 with ``no-shared-exit`` (default: ``exit``) when ``../shared`` is not beside the clone. Every ``sh`` block of the
-Quick start and every block after a "Reproduce" line must be checked. Commands run one by one in the clone with
-bash; ``NAME=value`` lines are kept and run before each later command of the block. The clone gets ``../shared``
-as a symlink to the ``../shared`` of this repository (never a copy); ``CI`` and ``NCD_WALKING_DIR`` are removed
-from the environment, so the run is what a newcomer gets.
+Quick start and every block after a "Reproduce" line must be checked. A block runs in the clone in one bash
+shell, line by line (so ``NAME=value`` lines carry over, as when a reader pastes the block), and each command's
+exit status is recorded. The clone gets ``../shared`` as a symlink to the ``../shared`` of this repository
+(never a copy); ``CI`` and ``NCD_WALKING_DIR`` are removed from the environment, so the run is what a newcomer
+gets.
 
 The static check resolves each command without running it: ``make TARGET`` must be a Makefile target,
 ``.venv/bin/ncd ...`` must be accepted by the ``ncd`` argument parser, ``.venv/bin/python SCRIPT ...`` must name
@@ -27,7 +28,6 @@ import shlex
 import subprocess
 import sys
 import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -177,6 +177,19 @@ def _environment() -> dict[str, str]:
     return environment
 
 
+def block_script(block: Block, status_file: Path) -> str:
+    """A bash script that runs the block's lines in order in one shell (assignments carry over, as when a reader
+    pastes the block) and appends each command's exit status and duration to ``status_file``."""
+    lines = ["set +e"]
+    for command in block.commands:
+        if _is_assignment(command):
+            lines.append(command)
+            continue
+        lines += ["__started=$(date +%s.%N)", command,
+                  f'echo "$? $__started $(date +%s.%N)" >> {shlex.quote(str(status_file))}']
+    return "\n".join(lines) + "\n"
+
+
 def run_scenario(blocks: list[Block], with_shared: bool, source: Path, skip: list[str], log: Path) -> list[Outcome]:
     """Clone ``source`` (HEAD) into a new folder, with or without ../shared beside it, and run every block."""
     scenario = "with ../shared" if with_shared else "without ../shared"
@@ -186,23 +199,25 @@ def run_scenario(blocks: list[Block], with_shared: bool, source: Path, skip: lis
         subprocess.run(["git", "clone", "--quiet", str(source), str(clone)], check=True)
         if with_shared:
             (Path(root) / "shared").symlink_to((source.parent / "shared").resolve())
-        for block in blocks:
+        for number, block in enumerate(blocks):
             expected = block.exit_code if with_shared else block.no_shared_exit_code
-            prelude = [c for c in block.commands if _is_assignment(c)]
-            for command in block.commands:
-                if _is_assignment(command):
-                    continue
-                if any(pattern in command for pattern in skip):
-                    print(f"  skipped ({scenario}): {command}", flush=True)
-                    continue
-                started = time.perf_counter()
-                with log.open("a") as stream:
-                    stream.write(f"\n===== {scenario}: {command}\n")
-                    stream.flush()
-                    done = subprocess.run(["bash", "-c", "; ".join([*prelude, command])], cwd=clone,
-                                          env=_environment(), stdout=stream, stderr=subprocess.STDOUT,
-                                          stdin=subprocess.DEVNULL, timeout=COMMAND_TIMEOUT_S, check=False)
-                outcome = Outcome(scenario, command, expected, done.returncode, time.perf_counter() - started)
+            kept = Block(block.line, [c for c in block.commands if not any(s in c for s in skip)], block.exit_code,
+                         block.no_shared_exit_code)
+            for command in set(block.commands) - set(kept.commands):
+                print(f"  skipped ({scenario}): {command}", flush=True)
+            commands = [c for c in kept.commands if not _is_assignment(c)]
+            status_file = Path(root) / f"status{number}"
+            with log.open("a") as stream:
+                stream.write(f"\n===== {scenario}: README line {block.line}\n")
+                stream.flush()
+                subprocess.run(["bash", "-c", block_script(kept, status_file)], cwd=clone, env=_environment(),
+                               stdout=stream, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                               timeout=COMMAND_TIMEOUT_S * max(len(commands), 1), check=False)
+            statuses = status_file.read_text().splitlines() if status_file.exists() else []
+            for index, command in enumerate(commands):
+                status, started, ended = (map(float, statuses[index].split()) if index < len(statuses)
+                                          else (-1.0, 0.0, 0.0))
+                outcome = Outcome(scenario, command, expected, int(status), ended - started)
                 outcomes.append(outcome)
                 mark = "ok  " if outcome.status == outcome.expected else "FAIL"
                 print(f"  {mark} {scenario}: exit {outcome.status} (documented {outcome.expected}), "

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Soak the gait-phase node: a real recording, looped, at 500 Hz for 30 minutes (issue 7).
+"""Soak the gait-phase node: a real recording, looped, at 500 Hz for 30 minutes.
 
 The node runs as its own process (the real executable), a publisher process sends the recording resampled to
 the rate on a fixed schedule, and this process counts every ``mode`` answer: the tooling of ``ncd bench-node``

@@ -1,4 +1,4 @@
-"""The gait model on the real dev recordings: the issue's Protocols A and B, determinism, and clear refusals."""
+"""The gait model on the real dev recordings: Protocols A and B, determinism, and clear refusals."""
 
 import numpy as np
 import pytest
@@ -11,7 +11,7 @@ from ncd_ros.evaluation.evaluation import evaluate
 from ncd_ros.gait.training import GaitNCD
 from ncd_ros.vocabulary import EVENT_NAMES
 
-# The issue's acceptance, per event and side: rates of false positives / negatives, offset MAE, delay p95.
+# The acceptance figures, per event and side: rates of false positives / negatives, offset MAE, delay p95.
 MAX_RATE, MAX_MAE_MS, MAX_DELAY_P95_MS = 0.02, 15.0, 20.0
 
 

@@ -101,7 +101,7 @@ def test_events_of_other_names_never_count_for_this_one():
     assert (result["matched"], result["false_positives"], result["false_negatives"]) == (1, 0, 1)
 
 
-def test_evaluation_report_is_the_contract_json_object():
+def test_evaluation_report_is_the_documented_json_object():
     truth = {HS: np.array([1.0, 2.0]), "left_toe_off": np.array([1.6])}
     emitted = [*events([1.01, 2.0]), Event("a->b", 1.3, 1.3)]
     report = evaluation_report(model="m.npz", bag="walk", samples=500, duration_s=5.0, n_modes=2,

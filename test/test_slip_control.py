@@ -70,7 +70,7 @@ def test_cli_train_control_evaluate(tmp_path: Path) -> None:
 
 @pytest.mark.benchmark
 def test_benchmark_sixty_seconds_from_two_metres(model) -> None:
-    """The issue's acceptance run: 60 s from z_m = 2 m at rest, target 0.4 m/s; prints the figures."""
+    """The acceptance run: 60 s from z_m = 2 m at rest, target 0.4 m/s; prints the figures."""
     figures = run_closed_loop(SamplingMPC(model, CostWeights()), 60.0).summary()
     print("\nslip control 60 s, target 0.4 m/s:", json.dumps(figures))
     assert not figures["fell"] and 0.392 <= figures["mean_speed"] <= 0.408

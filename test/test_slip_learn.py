@@ -38,7 +38,7 @@ def test_indicator_recovers_the_guard_on_held_out_runs(training) -> None:
     _, model = training
     assert model.n_modes >= 2 and model.stance_modes.any() and not model.stance_modes.all()
     runs = evaluation_trajectories()
-    # issue targets 99.9 % / 99.5 %; measured 99.90 % / 99.77 % (training seeds 0-4: 99.77-99.97 / 99.77-99.90)
+    # required 99.9 % / 99.5 %; measured 99.90 % / 99.77 % (training seeds 0-4: 99.77-99.97 / 99.77-99.90)
     assert indicator_accuracy(model, runs["constant"]) >= 0.998
     assert indicator_accuracy(model, runs["varying"]) >= 0.995
 

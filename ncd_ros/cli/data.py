@@ -16,7 +16,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "import-csv", help="canonical walking CSV -> rosbag2 (MCAP or sqlite3)",
         description="Convert a canonical walking CSV (time, left_hip, left_knee, right_hip, right_knee, optional "
-                    "<joint>_vel, left_grf/right_grf or left_contact/right_contact) to a bag of the contract "
+                    "<joint>_vel, left_grf/right_grf or left_contact/right_contact) to a bag of the documented "
                     "layout: /joint_states, /<side>_foot/wrench (force.z), /<side>_foot/contact.")
     parser.add_argument("csv", metavar="CSV", help="canonical walking CSV file")
     parser.add_argument("bag", metavar="BAG", help="bag folder to create (must not exist)")

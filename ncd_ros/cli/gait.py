@@ -181,7 +181,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--cold-start", action="store_true",
                           help="start the estimator at START (default: it runs from the first sample, as a node "
                                "that was already running, and only [START, END) is scored)")
-    evaluate.add_argument("--json", action="store_true", help="one JSON object on stdout (CONTRACTS.md §4)")
+    evaluate.add_argument("--json", action="store_true", help="one JSON object on stdout (see docs/interfaces.md)")
     evaluate.add_argument("--plot", metavar="PNG", help="write the segmentation figure")
     _data_options(evaluate)
     evaluate.set_defaults(run=run_evaluate)

@@ -1,11 +1,11 @@
-"""rosbag2 bags (MCAP or sqlite3) in the layout of CONTRACTS.md §1, read and written with ``rosbags`` only.
+"""rosbag2 bags (MCAP or sqlite3) in the layout of docs/interfaces.md, read and written with ``rosbags`` only.
 
 No rclpy here: bags are data, and the library, the CLI and the tests must work without a ROS runtime.
 
 Writing: :func:`write_bag` is the one generic writer (any standard message type, built with
 :data:`TYPESTORE`); it writes into a temporary folder beside the target and renames it at the end, so a
 failure never leaves half a bag. :func:`write_recording_bag` and :func:`import_walking_csv` build the
-contract layout on top of it.
+documented layout on top of it.
 
 Reading: sample time is ``header.stamp`` where a message has one, else the bag's log time; if every
 ``header.stamp`` on a topic is zero (publishers that never set it), the log time is used for that topic.
@@ -139,7 +139,7 @@ def write_recording_bag(joints: JointSeries, bag_path: str | Path, *,
                         storage: str = "mcap", joint_topic: str = JOINT_TOPIC,
                         wrench_topics: Sequence[str] = WRENCH_TOPICS,
                         contact_topics: Sequence[str] = CONTACT_TOPICS) -> Path:
-    """A bag of the contract layout: JointState samples, and per side ``(stamps, values)`` of vertical force
+    """A bag of the documented layout: JointState samples, and per side ``(stamps, values)`` of vertical force
     (WrenchStamped ``wrench.force.z``) and/or contact (Bool). Messages are logged at their sample time, in
     time order. A :class:`Recording` is written with ``contact=recording.truth.contact``.
     """

@@ -1,4 +1,4 @@
-"""Scoring emitted gait events against contact truth (CONTRACTS.md §4), pure numpy/scipy.
+"""Scoring emitted gait events against contact truth (docs/interfaces.md, ``ncd evaluate --json``), pure numpy/scipy.
 
 Matching is one-to-one per event name: among all pairings of emitted and truth events of that name with
 ``|time - truth| <= tolerance``, the one with the most pairs, and among those the smallest total ``|dt|``
@@ -54,7 +54,7 @@ def _rate(count: int, truth_count: int) -> float | None:
 
 def score_event_name(emitted: Sequence[Event], truth_times: np.ndarray, *, start: float, end: float,
                      tolerance_s: float = DEFAULT_TOLERANCE_S, emitted_by_model: bool = True) -> dict:
-    """The contract §4 entry for one event name; ``emitted`` holds only events of that name."""
+    """The ``events`` entry of one event name; ``emitted`` holds only events of that name."""
     truth_times = np.sort(np.asarray(truth_times, dtype=np.float64))
     near = truth_times[(truth_times >= start - tolerance_s) & (truth_times <= end + tolerance_s)]
     scored_truth = (near >= start) & (near < end)
@@ -93,7 +93,7 @@ def score_event_name(emitted: Sequence[Event], truth_times: np.ndarray, *, start
 def score_events(emitted: Sequence[Event], truth: Mapping[str, np.ndarray], *, start: float, end: float,
                  tolerance_s: float = DEFAULT_TOLERANCE_S,
                  model_events: Collection[str] | None = None) -> dict[str, dict]:
-    """Per truth event name, the contract §4 statistics of ``emitted`` against ``truth`` over [start, end).
+    """Per truth event name, the statistics of ``emitted`` against ``truth`` over [start, end).
 
     ``model_events``: the event names the model can emit; ``emitted`` is false for the others (their truth
     events are all false negatives). Default: the names that occur in ``emitted``. Statistics over no
@@ -112,9 +112,9 @@ def evaluation_report(*, model: str, bag: str, samples: int, duration_s: float, 
                       emitted: Sequence[Event], truth: Mapping[str, np.ndarray], start: float, end: float,
                       tolerance_s: float = DEFAULT_TOLERANCE_S,
                       model_events: Collection[str] | None = None) -> dict:
-    """The whole ``ncd evaluate --json`` object (CONTRACTS.md §4).
+    """The whole ``ncd evaluate --json`` object (docs/interfaces.md).
 
-    Beyond the contract: ``start_s``/``end_s`` (the scored window) and ``other_events``, the number of
+    Beside the scores: ``start_s``/``end_s`` (the scored window) and ``other_events``, the number of
     in-window emitted events whose name has no truth (e.g. ``mode_a->mode_b`` transitions).
     """
     other = sum(1 for event in emitted if event.name not in truth and start <= event.time < end)

@@ -1,4 +1,4 @@
-"""``gait_phase_node``: JointState in; gait mode, events, forecasts and diagnostics out (CONTRACTS.md §2).
+"""``gait_phase_node``: JointState in; gait mode, events, forecasts and diagnostics out (docs/interfaces.md).
 
 A thin ROS layer: every mode and event comes from :class:`~ncd_ros.gait.estimator.StreamingEstimator`, the code
 ``ncd evaluate`` scores, and every forecast from :class:`~ncd_ros.gait.forecast.EventForecaster`. This module only

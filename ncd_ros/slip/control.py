@@ -204,7 +204,7 @@ class ClosedLoopRun:
     fell: bool
 
     def summary(self, settle_seconds: float = 5.0) -> dict[str, float | bool | None]:
-        """The figures of the issue: mean speed after ``settle_seconds``, height, fall, step-time percentiles
+        """The run's figures: mean speed after ``settle_seconds``, height, fall, step-time percentiles
         (None where the run ended before ``settle_seconds``)."""
         after = self.times >= settle_seconds
         if after.sum() >= 2:
