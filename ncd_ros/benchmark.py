@@ -16,7 +16,8 @@ already running; only the test window is scored), and scored by ``metrics.evalua
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -104,6 +105,18 @@ def recording_name(path: Path) -> str:
     return path.stem if path.is_file() else path.name
 
 
+def load_recordings(paths: Sequence[Path]) -> tuple[dict[str, Recording], list[str]]:
+    """The walking recordings among ``paths``, and a skip note for each one that is not (a bag of another kind,
+    such as the SLIP hopper's, or a file that cannot be read as a walking recording)."""
+    recordings, skipped = {}, []
+    for path in paths:
+        try:
+            recordings[recording_name(path)] = load_recording(path)
+        except InputDataError as error:
+            skipped.append(f"{recording_name(path)}: not a walking recording ({error})")
+    return recordings, skipped
+
+
 def plan_protocols(recordings: Mapping[str, Recording], *, train_start: float = 5.0, train_duration: float = 20.0
                    ) -> tuple[list[Protocol], list[str]]:
     """Protocols A (every long-enough recording with truth) and B (every ``_pre``/``_post`` pair); skip notes."""
@@ -114,8 +127,8 @@ def plan_protocols(recordings: Mapping[str, Recording], *, train_start: float = 
         if recording.truth is None:
             skipped.append(f"{name}: no contact truth")
         elif recording.joints.duration < test_start + MIN_TEST_S:
-            skipped.append(f"{name}: {recording.joints.duration:.1f} s is shorter than the {test_start:.0f} s of "
-                           f"training window plus {MIN_TEST_S:.0f} s of test")
+            skipped.append(f"{name}: {recording.joints.duration:.1f} s is shorter than the {test_start:g} s of "
+                           f"training window plus {MIN_TEST_S:g} s of test")
         else:
             trainable.add(name)
             protocols.append(Protocol("A", name, name, train_start, train_duration, test_start))
@@ -137,9 +150,9 @@ def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], Peer
                   tolerance_s: float = DEFAULT_TOLERANCE_S) -> BenchmarkResult:
     """Every method on every protocol of ``folder``; each method is fitted once per training window."""
     methods = METHODS if methods is None else methods
-    recordings = {recording_name(path): load_recording(path) for path in recording_paths(folder)}
+    recordings, unreadable = load_recordings(recording_paths(folder))
     protocols, skipped = plan_protocols(recordings, train_start=train_start, train_duration=train_duration)
-    result = BenchmarkResult(skipped=skipped, protocols=protocols)
+    result = BenchmarkResult(skipped=unreadable + skipped, protocols=protocols)
     for method, make in methods.items():
         fitted: dict[str, tuple[PeerDetector, float]] = {}
         for protocol in protocols:
@@ -163,3 +176,33 @@ def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], Peer
     result.rows.sort(key=lambda row: ((row["protocol"], row["train"], row["test"]), row["event"],
                                       order[row["method"]]))
     return result
+
+
+@dataclass(frozen=True)
+class MethodSummary:
+    """How one method fared over the rows (protocol, event) of a benchmark."""
+
+    method: str
+    rows: int  # rows the method was scored on
+    lowest_mae: int  # rows where its offset MAE is the lowest of the methods run (ties count for each)
+    with_errors: int  # rows with at least one false positive or false negative
+
+
+def summarise(rows: Sequence[dict]) -> list[MethodSummary]:
+    """Per method, in order of first appearance: rows where it has the lowest MAE, rows with any FP/FN.
+
+    A method with no matched event in a row has no MAE there and cannot be the lowest.
+    """
+    methods = list(dict.fromkeys(row["method"] for row in rows))
+    by_row: dict[tuple, list[dict]] = {}
+    for row in rows:
+        by_row.setdefault((row["protocol"], row["train"], row["test"], row["event"]), []).append(row)
+    lowest = Counter()
+    for group in by_row.values():
+        maes = [row["offset_ms_mae"] for row in group if row["offset_ms_mae"] is not None]
+        if maes:
+            lowest.update(row["method"] for row in group if row["offset_ms_mae"] == min(maes))
+    return [MethodSummary(method, sum(row["method"] == method for row in rows), lowest[method],
+                          sum(row["method"] == method and (row["false_positives"] > 0 or row["false_negatives"] > 0)
+                              for row in rows))
+            for method in methods]

@@ -1,4 +1,5 @@
-"""Resampling a walking recording to another rate: how one recording stands in for encoders at 150 or 500 Hz.
+"""Resampling a walking recording to another rate: how one recording stands in for encoders at 150 or 500 Hz,
+and, with its time axis stretched, for the same subject walking at another cadence.
 
 Joint angles are interpolated with a cubic spline (they are smooth, low-pass signals), forces linearly, and
 binary contact by the last value (a step signal must not be smoothed); contact truth is then derived at the
@@ -30,6 +31,21 @@ def resample_table(table: WalkingTable, rate_hz: float) -> WalkingTable:
     last = np.searchsorted(old, new, side="right") - 1
     contact = None if table.contact is None else {s: c[last] for s, c in table.contact.items()}
     return WalkingTable(table.path, JointSeries(new, table.joints.joint_names, positions, velocities), force, contact)
+
+
+def stretch_table(table: WalkingTable, factor: float) -> WalkingTable:
+    """The recording with its time axis scaled by ``factor`` (0.8: every stride 20 % shorter), at its own rate.
+
+    Angles keep their values (the same movement, faster or slower), velocities scale by ``1 / factor``; the
+    stretched signals are then resampled to the original sample rate, so only the cadence changes.
+    """
+    if not factor > 0:
+        raise ValueError(f"stretch factor must be positive, got {factor}")
+    joints = table.joints
+    rate_hz = float(1.0 / np.median(np.diff(joints.stamps)))
+    stretched = JointSeries(joints.stamps[0] + (joints.stamps - joints.stamps[0]) * factor, joints.joint_names,
+                            joints.positions, None if joints.velocities is None else joints.velocities / factor)
+    return resample_table(WalkingTable(table.path, stretched, table.force, table.contact), rate_hz)
 
 
 def write_walking_csv(table: WalkingTable, path: str | os.PathLike) -> None:

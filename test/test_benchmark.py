@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -10,7 +11,15 @@ import pytest
 from conftest import REPO
 
 from ncd_ros.bag_io import load_recording
-from ncd_ros.benchmark import METHODS, plan_protocols, recording_paths, run_benchmark
+from ncd_ros.benchmark import (
+    METHODS,
+    MethodSummary,
+    load_recordings,
+    plan_protocols,
+    recording_paths,
+    run_benchmark,
+    summarise,
+)
 from ncd_ros.errors import InputDataError
 from ncd_ros.recording import EVENT_NAMES, Recording
 
@@ -100,3 +109,70 @@ def test_cli_json_and_bad_folder(tmp_path, walking_dir):
     assert missing.returncode == 2
     assert missing.stderr.strip().startswith("ncd benchmark: error:") and "not a folder" in missing.stderr
     assert len(missing.stderr.strip().splitlines()) == 1
+
+
+def _row(method: str, event: str, mae: float | None, fp: int = 0, fn: int = 0, protocol: str = "A") -> dict:
+    return {"method": method, "protocol": protocol, "train": "r", "test": "r", "event": event, "offset_ms_mae": mae,
+            "false_positives": fp, "false_negatives": fn}
+
+
+def test_the_summary_counts_lowest_mae_rows_with_ties_and_rows_with_errors():
+    rows = [_row("ncd", "left_heel_strike", 5.0), _row("hmm", "left_heel_strike", 7.0, fp=1),
+            _row("ncd", "left_toe_off", 9.0, fn=2), _row("hmm", "left_toe_off", 9.0),
+            _row("ncd", "left_toe_off", None, protocol="B"), _row("hmm", "left_toe_off", 30.0, protocol="B")]
+    assert summarise(rows) == [MethodSummary("ncd", rows=3, lowest_mae=2, with_errors=1),
+                               MethodSummary("hmm", rows=3, lowest_mae=2, with_errors=1)]
+
+
+def test_the_training_window_is_given_and_a_short_recording_is_skipped_for_it(dev_pair):
+    protocols, skipped = plan_protocols(dev_pair, train_start=2.0, train_duration=10.0)
+    assert skipped == []
+    assert {(p.name, p.train_start, p.train_duration, p.test_start) for p in protocols} == {
+        ("A", 2.0, 10.0, 12.0), ("B", 2.0, 10.0, 0.0)}
+    _, skipped = plan_protocols({"short": dev_pair[PRE].window(0.0, 30.0)}, train_start=2.0, train_duration=20.0)
+    assert skipped == ["short: 30.0 s is shorter than the 22 s of training window plus 10 s of test"]
+
+
+def test_a_bag_without_walking_topics_is_skipped_with_the_reason():
+    recordings, skipped = load_recordings(recording_paths(REPO / "bags"))
+    assert set(recordings) == {"synth_walk"}
+    assert skipped == [next(note for note in skipped if note.startswith("slip_train: not a walking recording"))]
+    assert "/joint_states" in skipped[0]
+
+
+def _cli(args: list[str], cwd, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``ncd`` from the source tree, run in ``cwd`` (defaults are resolved from the working directory)."""
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    return subprocess.run([sys.executable, "-m", "ncd_ros.cli", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+def test_cli_training_window_flags_and_the_summary_line_per_method(tmp_path, walking_dir):
+    folder = one_recording_folder(tmp_path, walking_dir)
+    result = _cli(["benchmark", "--data", str(folder), "--methods", "kinematic", "oscillator",
+                   "--train-start", "2", "--train-duration", "15"], REPO)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0] == f"{folder}: 1 protocol(s), train [2, 17) s, tolerance 150 ms"
+    summary = [line.split() for line in lines if "lowest MAE in" in line]
+    assert [cells[0] for cells in summary] == ["kinematic", "oscillator"]
+    lowest = [int(cells[cells.index("in") + 1]) for cells in summary]
+    assert sum(lowest) >= len(EVENT_NAMES)  # every row has a lowest MAE (ties count for each)
+    rows = [cells for cells in map(str.split, lines[2:]) if cells[1:2] == ["A"]]
+    assert len(rows) == 2 * len(EVENT_NAMES)
+
+    bad = _cli(["benchmark", "--data", str(folder), "--train-duration", "0"], REPO, timeout=60)
+    assert bad.returncode == 2 and "--train-duration" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_cli_defaults_come_from_the_working_directory_not_the_installed_files(tmp_path):
+    help_text = _cli(["benchmark", "--help"], REPO, timeout=60).stdout
+    assert "../shared/data/walking" in help_text and "default 5" in help_text and "default 20" in help_text
+    assert "site-packages" not in help_text and "lib/python" not in help_text
+    (tmp_path / "bags").symlink_to(REPO / "bags")  # a clone without ../shared: the bundled bags
+    result = _cli(["benchmark", "--methods", "kinematic"], tmp_path)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith("bags: 1 protocol(s)")
+    assert any(line.startswith("skipped slip_train: not a walking recording") for line in lines)
+    assert {cells[2] for cells in map(str.split, lines[2:]) if cells[1:2] == ["A"]} == {"synth_walk"}

@@ -7,9 +7,11 @@ import json
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
-SHARED_WALKING = REPO.parent / "shared" / "data" / "walking"
-BUNDLED_BAGS = REPO / "bags"
+from ncd_ros.cli.arguments import non_negative, positive
+
+# Relative to the working directory, as ``ncd demo`` resolves its folders: the repository root on a clone.
+SHARED_WALKING = Path("../shared/data/walking")
+BUNDLED_BAGS = Path("bags")
 
 # (header, width); the first three columns are text, left-aligned, the rest right-aligned.
 COLUMNS = (("method", 10), ("protocol", 40), ("event", 17), ("truth", 5), ("FP", 4), ("FN", 4), ("offset", 7),
@@ -18,8 +20,15 @@ TEXT_COLUMNS = 3
 
 
 def default_data_dir() -> Path:
-    """``../shared/data/walking`` beside the repo when present, else the repo's ``bags/``."""
+    """``../shared/data/walking`` when present (from the working directory), else ``bags``."""
     return SHARED_WALKING if SHARED_WALKING.is_dir() else BUNDLED_BAGS
+
+
+def summary_lines(summaries: list) -> list[str]:
+    """One line per method: rows where its offset MAE is the lowest of the methods run, rows with any FP/FN."""
+    width = max((len(s.method) for s in summaries), default=0)
+    return [f"{s.method:{width}s}  lowest MAE in {s.lowest_mae:2d} of {s.rows} rows, FP or FN in "
+            f"{s.with_errors:2d} of {s.rows} rows" for s in summaries]
 
 
 def _ms(value: float | None) -> str:
@@ -47,19 +56,27 @@ def table_lines(rows: list[dict]) -> list[str]:
 
 
 def run_benchmark_command(args: argparse.Namespace) -> int:
-    from ncd_ros.benchmark import METHODS, run_benchmark
+    from dataclasses import asdict
+
+    from ncd_ros.benchmark import METHODS, run_benchmark, summarise
 
     methods = {name: METHODS[name] for name in args.methods} if args.methods else None
     folder = Path(args.data) if args.data else default_data_dir()
     started = time.perf_counter()
-    result = run_benchmark(folder, methods=methods)
+    result = run_benchmark(folder, methods=methods, train_start=args.train_start,
+                           train_duration=args.train_duration)
     seconds = time.perf_counter() - started
+    summaries = summarise(result.rows)
     if args.json:
-        print(json.dumps({"data": str(folder), "seconds": seconds, "skipped": result.skipped, "rows": result.rows},
-                         indent=2))
+        print(json.dumps({"data": str(folder), "train_start_s": args.train_start,
+                          "train_duration_s": args.train_duration, "seconds": seconds, "skipped": result.skipped,
+                          "summary": [asdict(s) for s in summaries], "rows": result.rows}, indent=2))
         return 0
-    print(f"{folder}: {len(result.protocols)} protocol(s), tolerance 150 ms")
+    train_end = args.train_start + args.train_duration
+    print(f"{folder}: {len(result.protocols)} protocol(s), train [{args.train_start:g}, {train_end:g}) s, "
+          "tolerance 150 ms")
     print("\n".join(table_lines(result.rows)))
+    print("\n".join(summary_lines(summaries)))
     for note in result.skipped:
         print(f"skipped {note}")
     print(f"benchmark took {seconds:.1f} s")
@@ -71,12 +88,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     benchmark = subparsers.add_parser(
         "benchmark", help="NCD against kinematic rules, adaptive oscillator, HMM and supervised classifier",
-        description="Train every method on [5, 25) s of each recording with contact truth in DIR and score it on "
-                    "[25 s, end) (protocol A); for each NAME_pre/NAME_post pair also score the NAME_pre model on "
-                    "all of NAME_post (protocol B). Same causal velocities, windows and scorer for every method.")
+        description="Train every method on [S, S + D) s of each recording with contact truth in DIR and score it "
+                    "on [S + D, end) (protocol A); for each NAME_pre/NAME_post pair also score the NAME_pre model "
+                    "on all of NAME_post (protocol B). Same causal velocities, windows and scorer for every method. "
+                    "A recording that is not a walking recording, has no contact truth or is too short is skipped "
+                    "with the reason. The summary counts, per method, the rows where its offset MAE is the lowest "
+                    "of the methods run and the rows with any false positive or negative.")
     benchmark.add_argument("--data", metavar="DIR",
                            help=f"folder of recordings: every *.csv and bag in it (default: {SHARED_WALKING} when "
-                                f"present, else {BUNDLED_BAGS})")
+                                f"present, else {BUNDLED_BAGS}; relative to the working directory)")
+    benchmark.add_argument("--train-start", metavar="S", type=non_negative, default=5.0,
+                           help="start of the training window, s from each recording's first sample (default 5)")
+    benchmark.add_argument("--train-duration", metavar="D", type=positive, default=20.0,
+                           help="length of the training window, s (default 20); scoring starts where it ends")
     benchmark.add_argument("--methods", nargs="+", choices=tuple(METHODS), metavar="METHOD",
                            help=f"methods to run (default all: {' '.join(METHODS)})")
     benchmark.add_argument("--json", action="store_true", help="rows as one JSON object on stdout")
