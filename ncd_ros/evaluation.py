@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ncd_ros.errors import InputDataError
-from ncd_ros.estimator import BatchOutput, StreamingEstimator
+from ncd_ros.estimator import BatchOutput, ModeFilter, StreamingEstimator, filter_lengths
+from ncd_ros.features import causal_velocities, channel_columns
+from ncd_ros.gait import ALL_EDGES, TOLERANCE_S, channel_switches, name_transitions
 from ncd_ros.metrics import DEFAULT_TOLERANCE_S, Event, evaluation_report
 from ncd_ros.model import GaitModel
 from ncd_ros.recording import Recording
@@ -53,6 +55,30 @@ def score_window(emitted: list[Event], scored: Recording, *, model_path: str = "
         emitted=emitted, truth=truth, start=float(joints.stamps[0]), end=float(np.nextafter(joints.stamps[-1], np.inf)),
         tolerance_s=tolerance_s, model_events=model_events,
     )
+
+
+def name_after_the_fact(model: GaitModel, recording: Recording, tolerance_s: float = TOLERANCE_S) -> GaitModel:
+    """``model`` (trained without truth) with each channel's transitions named from ``recording``'s contact
+    truth exactly as training names them, so that a truth-free decomposition can be scored like any other."""
+    if recording.truth is None:
+        raise InputDataError(f"{recording.source}: no contact truth to name the transitions from")
+    joints = recording.joints
+    measured = model.velocity_source == "measured" and joints.velocities is not None
+    velocities = joints.velocities if measured else causal_velocities(joints.stamps, joints.positions,
+                                                                       model.velocity_taps)
+    states = np.hstack([joints.positions, velocities])
+    valid = np.isfinite(states).all(axis=1)
+    dwell, _ = filter_lengths(model.min_dwell_s, model.sample_rate_hz)
+    truth = {name: times for name, times in recording.truth.events.items() if len(times)}
+    transitions = []
+    for index, channel in enumerate(model.channels):
+        raw = np.full(len(joints), -1)
+        raw[valid] = channel.modes(states[valid][:, channel_columns(channel.joint_indices, len(joints.joint_names))])
+        switches = channel_switches(joints.stamps, raw, valid, ModeFilter(dwell, dwell, ALL_EDGES))
+        events = {name: times for name, times in truth.items()
+                  if channel.name == "all" or name.startswith(f"{channel.name}_")}
+        transitions.extend(name_transitions(index, switches, events, tolerance_s))
+    return replace(model, transitions=tuple(transitions))
 
 
 def table_rows(report: dict) -> list[str]:

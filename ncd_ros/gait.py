@@ -20,6 +20,7 @@ import numpy as np
 from sklearn.base import BaseEstimator
 from threadpoolctl import threadpool_limits
 
+from ncd_ros.cycle import cycle_cost
 from ncd_ros.errors import InputDataError
 from ncd_ros.estimator import ModeFilter, StreamingEstimator, filter_lengths
 from ncd_ros.features import causal_velocities, channel_columns, velocity_taps
@@ -27,7 +28,7 @@ from ncd_ros.metrics import Event, match_events, score_event_name
 from ncd_ros.model import Channel, GaitModel, Transition
 from ncd_ros.ncd import NCD
 from ncd_ros.presets import PRESETS
-from ncd_ros.recording import SIDES, Recording
+from ncd_ros.recording import EVENT_KINDS, SIDES, Recording
 
 TOLERANCE_S = 0.150
 
@@ -152,6 +153,8 @@ class GaitNCD(BaseEstimator):
         split = stamps[0] + (1.0 - self.validation_fraction) * (stamps[-1] - stamps[0])
         fit_mask = valid & (stamps < split)
         groups = self._groups(joints.joint_names, truth)
+        if not truth and "legs" in groups:  # without truth, only a leg's own channel tells which leg an event is
+            groups = {"legs": groups["legs"]}
 
         results: list[Fitted] = []
         candidates = list(itertools.product(*self._search_space()))
@@ -262,6 +265,9 @@ class GaitNCD(BaseEstimator):
         costs = {}
         for dwell_s in self.dwell_options_s:
             dwell, resync = filter_lengths(dwell_s, rate)
+            if not group.events:  # no truth to score against: the decomposition's own regularity decides
+                costs[dwell_s] = truth_free_cost(group, stamps, raw, valid, dwell)
+                continue
             naming = channel_switches(stamps, raw, valid & (stamps < split), ModeFilter(dwell, dwell, ALL_EDGES))
             transitions = name_transitions(0, naming, {e: truth[e] for e in group.events}, self.tolerance_s)
             events = transition_events(stamps, raw, valid, transitions, dwell, resync)
@@ -314,6 +320,7 @@ class GaitNCD(BaseEstimator):
                         "cluster_fraction": f.candidate.cluster_fraction, "n_modes": f.n_modes,
                         "validation_cost": f.costs[dwell_s]} for f in chosen],
             "min_dwell_s": dwell_s,
+            "criterion": "contact truth" if truth else "cycle regularity (no contact truth)",
             "candidates": len(self.search_results_),
             "seconds": round(seconds, 3),
             "random_state": self.random_state,
@@ -326,6 +333,15 @@ class GaitNCD(BaseEstimator):
         """Combined mode per sample by the causal estimator (255 while warming up)."""
         joints = recording.joints
         return StreamingEstimator(self.model_).run(joints.stamps, joints.positions, joints.velocities).modes
+
+
+def truth_free_cost(group: Group, stamps: np.ndarray, raw: np.ndarray, valid: np.ndarray, dwell: int) -> float:
+    """A channel's cost when it has no truth events: :func:`ncd_ros.cycle.cycle_cost` of its switches over the
+    whole window (a held-out part holds too few strides to measure regularity), with an edge required for every
+    event kind of every leg the channel spans."""
+    switches = channel_switches(stamps, raw, valid, ModeFilter(dwell, dwell, ALL_EDGES))
+    legs = 1 if group.name in SIDES else len(SIDES)
+    return cycle_cost(switches, min_edges=legs * len(EVENT_KINDS))
 
 
 def channel_switches(stamps: np.ndarray, raw: np.ndarray, mask: np.ndarray, mode_filter: ModeFilter

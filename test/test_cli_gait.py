@@ -72,3 +72,16 @@ def test_the_shipped_training_config_is_the_defaults_and_unknown_keys_are_named(
         assert "window_s" in str(error) and "windows_s" in str(error)
     else:
         raise AssertionError("an unknown key must be refused")
+
+
+def test_train_says_when_no_truth_was_available(walking_dir, tmp_path):
+    from ncd_ros.resample import write_walking_csv
+    from ncd_ros.walking_csv import WalkingTable, read_walking_table
+
+    table = read_walking_table(walking_dir / "moore2015_s15_pre.csv")
+    blind = tmp_path / "blind.csv"
+    write_walking_csv(WalkingTable(blind, table.joints, None, None), blind)
+    trained = ncd("train", blind, "-o", tmp_path / "model.npz", "--start", 5, "--duration", 20)
+    assert trained.returncode == 0, trained.stderr
+    assert "no contact truth in the training window" in trained.stdout
+    assert "regularity of its switch cycle" in trained.stdout and "cycle cost" in trained.stdout

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
+from ncd_ros.bag_io import load_recording
 from ncd_ros.errors import InputDataError
-from ncd_ros.evaluation import evaluate
+from ncd_ros.evaluation import evaluate, name_after_the_fact
 from ncd_ros.gait import GaitNCD
 from ncd_ros.recording import EVENT_NAMES, JointSeries, Recording
 from ncd_ros.resample import resample_table
@@ -84,3 +85,24 @@ def test_clear_errors_for_short_standing_and_dead_joint_windows(dev_recordings):
     dead[:, 2] = np.nan
     with pytest.raises(InputDataError, match=r"right_hip.*no finite"):
         GaitNCD().fit(Recording(JointSeries(joints.stamps, joints.joint_names, dead), None, "dead"))
+
+
+@pytest.mark.parametrize("name", ["moore2015_s15_pre", "vanderzee2022_p10_t3"])
+def test_without_truth_the_cycle_chooses_a_decomposition_that_marks_every_event(walking_dir, name):
+    """Trained blind, named after the fact from the training window's truth: every event has its transition."""
+    recording = load_recording(walking_dir / f"{name}.csv")
+    window = recording.window(5, 20)
+    model = GaitNCD().fit(Recording(window.joints, None, "blind")).model_
+    assert model.training["criterion"] == "cycle regularity (no contact truth)"
+    assert [c.name for c in model.channels] == ["left", "right"]  # a leg's own channel names its events
+    report = evaluate(name_after_the_fact(model, window), recording, start=25.0).report
+    for event, score in report["events"].items():
+        assert score["emitted"], event
+        assert score["false_positives"] <= 0.05 * score["truth"], (event, score)
+        assert score["false_negatives"] <= 0.05 * score["truth"], (event, score)
+        assert score["offset_ms_mae"] <= 20.0, (event, score)
+
+
+def test_naming_after_the_fact_needs_truth(dev_model, dev_recordings):
+    with pytest.raises(InputDataError, match="no contact truth"):
+        name_after_the_fact(dev_model, Recording(dev_recordings[0].joints, None, "blind"))

@@ -66,17 +66,20 @@ def run_train(args: argparse.Namespace) -> int:
     print(f"model {model.model_id} -> {args.output}: {len(model.channels)} channel(s), {model.n_modes} modes, "
           f"trained on {window.joints.duration:.1f} s at {model.sample_rate_hz:.0f} Hz in "
           f"{model.training['seconds']:.1f} s ({model.training['candidates']} candidates)")
+    blind = model.training["criterion"] != "contact truth"
     for chosen in model.training["chosen"]:
         print(f"  channel {chosen['channel']}: basis {chosen['basis']}, window {chosen['window_s'] * 1000:.0f} ms, "
               f"cluster fraction {chosen['cluster_fraction']}, {chosen['n_modes']} modes, "
-              f"held-out cost {chosen['validation_cost']:.3f}")
+              f"{'cycle' if blind else 'held-out'} cost {chosen['validation_cost']:.3f}")
     for transition in model.transitions:
         if transition.event:
             channel = model.channels[transition.channel]
             print(f"  {transition.event:18s} = {channel.mode_name(transition.source)}->"
                   f"{channel.mode_name(transition.target)}, offset {transition.offset_s * 1000:+.1f} ms")
-    if window.truth is None:
-        print("  (no contact truth in the training window: transitions keep generic names)")
+    if blind:
+        print("  no contact truth in the training window: the decomposition was chosen by the regularity of its "
+              "switch cycle, not by event scores; transitions keep generic names (name them with "
+              "transition_names in --config, or retrain on a recording with truth)")
     return 0
 
 

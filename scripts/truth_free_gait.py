@@ -1,0 +1,88 @@
+#!/usr/bin/env python3
+"""Training without truth: how close the truth-free choice of decomposition comes to the truth-guided one.
+
+    .venv/bin/python scripts/truth_free_gait.py [--data ../shared/data/walking]
+
+On each dev case (Moore pre protocol A, Moore post protocol B from the pre model, van der Zee protocol A) the
+default ``GaitNCD`` is trained on [5, 25) s three ways: with the contact truth (the truth-guided search); with
+the truth removed (the search then chooses by the regularity of the switch cycle, ``ncd_ros.cycle``); and, for
+reference, the candidate an arbitrary pick takes (the search's first point, as when every candidate costs the
+same). The truth-free models' transitions are then named after the fact from the training window's truth
+(exactly as training names them), and all three are scored by ``ncd evaluate``'s scorer on the test window.
+Prints a markdown table; asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from ncd_ros.bag_io import load_recording  # noqa: E402
+from ncd_ros.evaluation import evaluate, name_after_the_fact  # noqa: E402
+from ncd_ros.gait import GaitNCD  # noqa: E402
+from ncd_ros.model import GaitModel  # noqa: E402
+from ncd_ros.presets import PRESETS  # noqa: E402
+from ncd_ros.recording import Recording  # noqa: E402
+
+PRE, POST, VDZ = "moore2015_s15_pre", "moore2015_s15_post", "vanderzee2022_p10_t3"
+CASES = (("Moore pre A", PRE, PRE, 25.0), ("Moore post B", PRE, POST, 0.0), ("van der Zee A", VDZ, VDZ, 25.0))
+
+
+def describe(model: GaitModel) -> str:
+    chosen = model.training["chosen"]
+    return "; ".join(f"{c['channel']}: {c['basis'].split(':')[0]}, {c['window_s'] * 1000:.0f} ms, "
+                     f"{c['cluster_fraction']:g}, {c['n_modes']} modes" for c in chosen) + \
+        f"; dwell {model.min_dwell_s * 1000:.0f} ms"
+
+
+def worst(report: dict) -> str:
+    scores = [s for s in report["events"].values() if s["truth"]]
+    fp = max(100.0 * s["false_positives"] / s["truth"] for s in scores)
+    fn = max(100.0 * s["false_negatives"] / s["truth"] for s in scores)
+    mae = max(np.inf if s["offset_ms_mae"] is None else s["offset_ms_mae"] for s in scores)
+    return f"{fp:.1f} / {fn:.1f} / {mae:.1f}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=REPO.parent / "shared" / "data" / "walking")
+    args = parser.parse_args()
+    started = time.perf_counter()
+    recordings = {name: load_recording(args.data / f"{name}.csv") for name in (PRE, POST, VDZ)}
+    preset = PRESETS["auto"]
+    first_point = {"preset": "2-mode", "bases": preset["bases"][:1], "windows_s": preset["windows_s"][:1],
+                   "cluster_fractions": preset["cluster_fractions"][:1], "dwell_options_s": (0.0,)}
+    models: dict[str, dict[str, GaitModel]] = {}
+    for name in (PRE, VDZ):
+        window = recordings[name].window(5.0, 20.0)
+        blind = Recording(window.joints, None, window.source)
+        models[name] = {"truth-guided": GaitNCD().fit(window).model_,
+                        "truth-free": name_after_the_fact(GaitNCD().fit(blind).model_, window),
+                        "arbitrary pick": name_after_the_fact(GaitNCD(**first_point).fit(blind).model_, window)}
+        for kind, model in models[name].items():
+            print(f"{name} {kind}: {describe(model)}", file=sys.stderr, flush=True)
+    commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip() or "unknown"
+    print(f"Commit {commit}, {time.strftime('%Y-%m-%d', time.gmtime())}, {time.perf_counter() - started:.0f} s "
+          "(`scripts/truth_free_gait.py`). Cells: worst FP % / worst FN % / worst offset MAE ms over the four "
+          "events.\n")
+    kinds = ("truth-guided", "truth-free", "arbitrary pick")
+    print("| case | " + " | ".join(kinds) + " |\n|---|" + "---|" * len(kinds))
+    for label, train, test, start in CASES:
+        cells = [worst(evaluate(models[train][kind], recordings[test], start=start).report) for kind in kinds]
+        print(f"| {label} | " + " | ".join(cells) + " |")
+    print("\n| recording | " + " | ".join(kinds) + " |\n|---|" + "---|" * len(kinds))
+    for name in (PRE, VDZ):
+        print(f"| {name} | " + " | ".join(describe(models[name][kind]) for kind in kinds) + " |")
+
+
+if __name__ == "__main__":
+    main()
