@@ -169,6 +169,8 @@ def test_cli_defaults_come_from_the_working_directory_not_the_installed_files(tm
     help_text = _cli(["benchmark", "--help"], REPO, timeout=60).stdout
     assert "../shared/data/walking" in help_text and "default 5" in help_text and "default 20" in help_text
     assert "site-packages" not in help_text and "lib/python" not in help_text
+    elsewhere = _cli(["benchmark"], tmp_path, timeout=60)
+    assert elsewhere.returncode == 2 and "run from the repository root or give --data DIR" in elsewhere.stderr
     (tmp_path / "bags").symlink_to(REPO / "bags")  # a clone without ../shared: the bundled bags
     result = _cli(["benchmark", "--methods", "kinematic"], tmp_path)
     assert result.returncode == 0, result.stderr

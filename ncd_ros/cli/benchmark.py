@@ -6,8 +6,13 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ncd_ros.cli.arguments import non_negative, positive
+from ncd_ros.errors import InputDataError
+
+if TYPE_CHECKING:
+    from ncd_ros.benchmark import MethodSummary
 
 # Relative to the working directory, as ``ncd demo`` resolves its folders: the repository root on a clone.
 SHARED_WALKING = Path("../shared/data/walking")
@@ -24,7 +29,7 @@ def default_data_dir() -> Path:
     return SHARED_WALKING if SHARED_WALKING.is_dir() else BUNDLED_BAGS
 
 
-def summary_lines(summaries: list) -> list[str]:
+def summary_lines(summaries: list[MethodSummary]) -> list[str]:
     """One line per method: rows where its offset MAE is the lowest of the methods run, rows with any FP/FN."""
     width = max((len(s.method) for s in summaries), default=0)
     return [f"{s.method:{width}s}  lowest MAE in {s.lowest_mae:2d} of {s.rows} rows, FP or FN in "
@@ -62,6 +67,9 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
 
     methods = {name: METHODS[name] for name in args.methods} if args.methods else None
     folder = Path(args.data) if args.data else default_data_dir()
+    if not args.data and not folder.is_dir():
+        raise InputDataError(f"neither {SHARED_WALKING} nor {BUNDLED_BAGS} is here ({Path.cwd()}): run from the "
+                             "repository root or give --data DIR")
     started = time.perf_counter()
     result = run_benchmark(folder, methods=methods, train_start=args.train_start,
                            train_duration=args.train_duration)
