@@ -5,7 +5,7 @@
 
 On each dev case (Moore pre protocol A, Moore post protocol B from the pre model, van der Zee protocol A) the
 default ``GaitNCD`` is trained on [5, 25) s three ways: with the contact truth (the truth-guided search); with
-the truth removed (the search then chooses by the regularity of the switch cycle, ``ncd_ros.cycle``); and, for
+the truth removed (the search then chooses by the regularity of the switch cycle, ``ncd_ros.gait.cycle``); and, for
 reference, the candidate an arbitrary pick takes (the search's first point, as when every candidate costs the
 same). The truth-free models' transitions are then named after the fact from the training window's truth
 (exactly as training names them), and all three are scored by ``ncd evaluate``'s scorer on the test window.
@@ -25,12 +25,12 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from ncd_ros.bag_io import load_recording  # noqa: E402
-from ncd_ros.evaluation import evaluate, name_after_the_fact  # noqa: E402
-from ncd_ros.gait import GaitNCD  # noqa: E402
-from ncd_ros.model import GaitModel  # noqa: E402
-from ncd_ros.presets import PRESETS  # noqa: E402
-from ncd_ros.recording import Recording  # noqa: E402
+from ncd_ros.data.bag_io import load_recording  # noqa: E402
+from ncd_ros.data.recording import Recording  # noqa: E402
+from ncd_ros.evaluation.evaluation import evaluate, name_after_the_fact  # noqa: E402
+from ncd_ros.gait.model import GaitModel  # noqa: E402
+from ncd_ros.gait.presets import PRESETS  # noqa: E402
+from ncd_ros.gait.training import GaitNCD  # noqa: E402
 
 PRE, POST, VDZ = "moore2015_s15_pre", "moore2015_s15_post", "vanderzee2022_p10_t3"
 CASES = (("Moore pre A", PRE, PRE, 25.0), ("Moore post B", PRE, POST, 0.0), ("van der Zee A", VDZ, VDZ, 25.0))

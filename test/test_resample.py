@@ -5,9 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ncd_ros.recording import JOINT_NAMES, JointSeries
-from ncd_ros.resample import stretch_table
-from ncd_ros.walking_csv import WalkingTable
+from ncd_ros.data.recording import JointSeries
+from ncd_ros.data.resample import stretch_table
+from ncd_ros.data.walking_csv import WalkingTable
+from ncd_ros.vocabulary import JOINT_NAMES
 
 
 def walking_table(period_s: float = 1.0, rate_hz: float = 100.0, seconds: float = 10.0) -> WalkingTable:

@@ -12,7 +12,7 @@ from ncd_ros.cli.arguments import non_negative, positive
 from ncd_ros.errors import InputDataError
 
 if TYPE_CHECKING:
-    from ncd_ros.benchmark import MethodSummary
+    from ncd_ros.evaluation.benchmark import MethodSummary
 
 # Relative to the working directory, as ``ncd demo`` resolves its folders: the repository root on a clone.
 SHARED_WALKING = Path("../shared/data/walking")
@@ -63,7 +63,7 @@ def table_lines(rows: list[dict]) -> list[str]:
 def run_benchmark_command(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
-    from ncd_ros.benchmark import METHODS, run_benchmark, summarise
+    from ncd_ros.evaluation.benchmark import METHODS, run_benchmark, summarise
 
     methods = {name: METHODS[name] for name in args.methods} if args.methods else None
     folder = Path(args.data) if args.data else default_data_dir()
@@ -92,7 +92,7 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from ncd_ros.benchmark import METHODS
+    from ncd_ros.evaluation.benchmark import METHODS
 
     benchmark = subparsers.add_parser(
         "benchmark", help="NCD against kinematic rules, adaptive oscillator, HMM and supervised classifier",
