@@ -3,7 +3,8 @@
 
     .venv/bin/python scripts/truth_free_gait.py [--data ../shared/data/walking]
 
-On each dev case (Moore pre protocol A, Moore post protocol B from the pre model, van der Zee protocol A) the
+On each dev case (Moore pre protocol A, Moore post protocol B from the pre model, van der Zee protocol A) and
+the bundled synthetic bag (``bags/synth_walk``, protocol A) the
 default ``GaitNCD`` is trained on [5, 25) s three ways: with the contact truth (the truth-guided search); with
 the truth removed (the search then chooses by the regularity of the switch cycle, ``ncd_ros.gait.cycle``); and, for
 reference, the candidate an arbitrary pick takes (the search's first point, as when every candidate costs the
@@ -32,8 +33,9 @@ from ncd_ros.gait.model import GaitModel  # noqa: E402
 from ncd_ros.gait.presets import PRESETS  # noqa: E402
 from ncd_ros.gait.training import GaitNCD  # noqa: E402
 
-PRE, POST, VDZ = "moore2015_s15_pre", "moore2015_s15_post", "vanderzee2022_p10_t3"
-CASES = (("Moore pre A", PRE, PRE, 25.0), ("Moore post B", PRE, POST, 0.0), ("van der Zee A", VDZ, VDZ, 25.0))
+PRE, POST, VDZ, SYNTH = "moore2015_s15_pre", "moore2015_s15_post", "vanderzee2022_p10_t3", "synth_walk"
+CASES = (("Moore pre A", PRE, PRE, 25.0), ("Moore post B", PRE, POST, 0.0), ("van der Zee A", VDZ, VDZ, 25.0),
+         ("synthetic A", SYNTH, SYNTH, 25.0))
 
 
 def describe(model: GaitModel) -> str:
@@ -57,11 +59,12 @@ def main() -> None:
     args = parser.parse_args()
     started = time.perf_counter()
     recordings = {name: load_recording(args.data / f"{name}.csv") for name in (PRE, POST, VDZ)}
+    recordings[SYNTH] = load_recording(REPO / "bags" / SYNTH)
     preset = PRESETS["auto"]
     first_point = {"preset": "2-mode", "bases": preset["bases"][:1], "windows_s": preset["windows_s"][:1],
                    "cluster_fractions": preset["cluster_fractions"][:1], "dwell_options_s": (0.0,)}
     models: dict[str, dict[str, GaitModel]] = {}
-    for name in (PRE, VDZ):
+    for name in (PRE, VDZ, SYNTH):
         window = recordings[name].window(5.0, 20.0)
         blind = Recording(window.joints, None, window.source)
         models[name] = {"truth-guided": GaitNCD().fit(window).model_,
@@ -80,7 +83,7 @@ def main() -> None:
         cells = [worst(evaluate(models[train][kind], recordings[test], start=start).report) for kind in kinds]
         print(f"| {label} | " + " | ".join(cells) + " |")
     print("\n| recording | " + " | ".join(kinds) + " |\n|---|" + "---|" * len(kinds))
-    for name in (PRE, VDZ):
+    for name in (PRE, VDZ, SYNTH):
         print(f"| {name} | " + " | ".join(describe(models[name][kind]) for kind in kinds) + " |")
 
 
