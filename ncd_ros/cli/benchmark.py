@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 from ncd_ros.cli.arguments import non_negative, positive
 from ncd_ros.errors import InputDataError
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S
 
 if TYPE_CHECKING:
     from ncd_ros.evaluation.benchmark import MethodSummary
@@ -82,7 +83,7 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
         return 0
     train_end = args.train_start + args.train_duration
     print(f"{folder}: {len(result.protocols)} protocol(s), train [{args.train_start:g}, {train_end:g}) s, "
-          "tolerance 150 ms")
+          f"tolerance {DEFAULT_TOLERANCE_S * 1000:g} ms")
     print("\n".join(table_lines(result.rows)))
     print("\n".join(summary_lines(summaries)))
     for note in result.skipped:

@@ -12,7 +12,7 @@ from ncd_ros.gait.estimator import BatchOutput, ModeFilter, StreamingEstimator, 
 from ncd_ros.gait.features import causal_velocities, channel_columns
 from ncd_ros.gait.metrics import evaluation_report
 from ncd_ros.gait.model import GaitModel
-from ncd_ros.gait.training import ALL_EDGES, TOLERANCE_S, channel_switches, name_transitions
+from ncd_ros.gait.training import ALL_EDGES, channel_switches, name_transitions
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
 
@@ -58,7 +58,8 @@ def score_window(emitted: list[Event], scored: Recording, *, model_path: str = "
     )
 
 
-def name_after_the_fact(model: GaitModel, recording: Recording, tolerance_s: float = TOLERANCE_S) -> GaitModel:
+def name_after_the_fact(model: GaitModel, recording: Recording, tolerance_s: float = DEFAULT_TOLERANCE_S
+                        ) -> GaitModel:
     """``model`` (trained without truth) with each channel's transitions named from ``recording``'s contact
     truth exactly as training names them, so that a truth-free decomposition can be scored like any other."""
     if recording.truth is None:
