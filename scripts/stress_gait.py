@@ -2,7 +2,7 @@
 """Stress table: NCD (and the peers) on every dev recording under cadence, encoder, offset, rate and short-
 calibration changes, scored exactly as ``ncd benchmark`` scores them. Prints a markdown table; asserts nothing.
 
-    .venv/bin/python scripts/stress_gait.py [--data ../shared/data/walking] [--fast] [--methods ncd hmm ...]
+    .venv/bin/python scripts/stress_gait.py [--data ../shared/data/walking] [--fast] [--methods ncd hmm ...] [--json]
 
 Cases (one column each): Moore pre protocol A (train [5, 25) s, score [25 s, end)), Moore post protocol B (the
 pre model, score all of post), van der Zee protocol A. Conditions (one row each):
@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import subprocess
 import sys
@@ -176,10 +177,16 @@ def main() -> None:
     parser.add_argument("--methods", nargs="+", choices=tuple(METHODS), metavar="METHOD",
                         help=f"methods (default: ncd {' '.join(PEERS_CHEAP)}; --fast: ncd)")
     parser.add_argument("--fast", action="store_true", help="NCD only (unless --methods), no 500 Hz row")
+    parser.add_argument("--json", action="store_true",
+                        help="the rows as JSON instead of the markdown table (mae_ms null: an event never matched)")
     args = parser.parse_args()
     methods = tuple(args.methods or (("ncd",) if args.fast else ("ncd", *PEERS_CHEAP)))
     started = time.perf_counter()
     rows = run(args.data, methods, args.fast, lambda line: print(line, file=sys.stderr, flush=True))
+    if args.json:
+        print(json.dumps([{**row, "mae_ms": None if math.isinf(row["mae_ms"]) else row["mae_ms"]} for row in rows],
+                         indent=1))  # null: an event never matched
+        return
     commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True,
                             text=True).stdout.strip() or "unknown"
     print(f"Commit {commit}, {time.strftime('%Y-%m-%d', time.gmtime())}, {time.perf_counter() - started:.0f} s "
