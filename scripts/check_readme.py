@@ -6,8 +6,9 @@
 
 A checked block is a fenced ``sh`` block right after a marker comment
 ``<!-- readme-check: exit=0 no-shared-exit=2 -->``: every command in it must exit with ``exit`` (default 0), or
-with ``no-shared-exit`` (default: ``exit``) when ``../shared`` is not beside the clone. Every ``sh`` block of the
-Quick start and every block after a "Reproduce" line must be checked. A block runs in the clone in one bash
+with ``no-shared-exit`` (default: ``exit``) when ``../shared`` is not beside the clone; a block that starts nodes
+is marked ``runs-for=S`` instead: it must still be running after S seconds (then it gets SIGINT). Every ``sh``
+block of the Quick start and every block after a "Reproduce" line must be checked. A block runs in the clone in one bash
 shell, line by line (so ``NAME=value`` lines carry over, as when a reader pastes the block), and each command's
 exit status is recorded. The clone gets ``../shared`` as a symlink to the ``../shared`` of this repository
 (never a copy); ``CI`` and ``NCD_WALKING_DIR`` are removed from the environment, so the run is what a newcomer
@@ -25,9 +26,11 @@ import argparse
 import os
 import re
 import shlex
+import signal
 import subprocess
 import sys
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,6 +48,7 @@ class Block:
     commands: list[str]
     exit_code: int = 0
     no_shared_exit_code: int = 0
+    runs_for_s: float | None = None
 
 
 def _commands(lines: list[str]) -> list[str]:
@@ -63,20 +67,21 @@ def _commands(lines: list[str]) -> list[str]:
     return commands
 
 
-def _options(text: str, line: int) -> tuple[int, int]:
+def _options(text: str, line: int) -> tuple[int, int, float | None]:
     values = dict(item.split("=", 1) for item in text.split())
-    unknown = set(values) - {"exit", "no-shared-exit"}
+    unknown = set(values) - {"exit", "no-shared-exit", "runs-for"}
     if unknown:
         raise ValueError(f"README line {line}: unknown readme-check option {', '.join(sorted(unknown))}")
     exit_code = int(values.get("exit", 0))
-    return exit_code, int(values.get("no-shared-exit", exit_code))
+    runs_for = float(values["runs-for"]) if "runs-for" in values else None
+    return exit_code, int(values.get("no-shared-exit", exit_code)), runs_for
 
 
 def parse_readme(text: str) -> tuple[list[Block], list[str]]:
     """The checked blocks, and one problem line per Quick start / Reproduce ``sh`` block left unchecked."""
     lines = text.splitlines()
     blocks, problems = [], []
-    marker: tuple[int, int] | None = None
+    marker: tuple[int, int, float | None] | None = None
     section, after_reproduce = "", False
     index = 0
     while index < len(lines):
@@ -133,7 +138,7 @@ def static_problems(blocks: list[Block]) -> list[str]:
             if _is_assignment(command):
                 placeholders[command.partition("=")[0]] = "/tmp/readme-check"
                 continue
-            words = _words(command, placeholders)
+            words = _words(command.removesuffix("&").rstrip(), placeholders)
             where = f"README line {block.line}: {command}"
             if words[:1] == ["make"]:
                 missing = [target for target in words[1:] if target not in targets]
@@ -154,8 +159,28 @@ def static_problems(blocks: list[Block]) -> list[str]:
                                script.read_text()]
                     if unknown:
                         problems.append(f"{where}: {words[1]} has no option {', '.join(unknown)}")
+            elif words[:1] and words[0].removeprefix(".venv/bin/") in NODES:
+                problems += [f"{where}: {problem}" for problem in _node_problems(words)]
             else:
-                problems.append(f"{where}: not a make target, .venv/bin/ncd or .venv/bin/python script command")
+                problems.append(f"{where}: not a make target, a .venv/bin/ncd, node or python script command")
+    return problems
+
+
+NODES = {"gait_phase_node": "ncd_ros/ros/gait_phase_node.py", "slip_sim_node": "ncd_ros/ros/slip_sim_node.py",
+         "slip_mpc_node": "ncd_ros/ros/slip_mpc_node.py"}
+"""The node executables (console scripts of setup.py) and the module that declares each one's parameters."""
+
+
+def _node_problems(words: list[str]) -> list[str]:
+    """A node command: a console script of the package, an existing parameter file, declared parameters."""
+    name = words[0].removeprefix(".venv/bin/")
+    problems = [] if f'"{name}"' in (REPO / "setup.py").read_text() else [f"{name} is not in setup.py"]
+    source = (REPO / NODES[name]).read_text()
+    for flag, value in zip(words, [*words[1:], ""], strict=True):
+        if flag == "--params-file" and not (REPO / value).is_file():
+            problems.append(f"no parameter file {value}")
+        if flag == "-p" and f'"{value.split(":=")[0]}"' not in source:
+            problems.append(f"{name} declares no parameter {value.split(':=')[0]}")
     return problems
 
 
@@ -174,6 +199,7 @@ def _environment() -> dict[str, str]:
                    if key not in ("CI", "NCD_WALKING_DIR", "VIRTUAL_ENV", "AMENT_PREFIX_PATH", "PYTHONPATH")}
     venv_bin = os.path.join(os.environ.get("VIRTUAL_ENV", str(REPO / ".venv")), "bin")
     environment["PATH"] = os.pathsep.join(p for p in environment.get("PATH", "").split(os.pathsep) if p != venv_bin)
+    environment.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # node checks stay on this machine
     return environment
 
 
@@ -188,6 +214,39 @@ def block_script(block: Block, status_file: Path) -> str:
         lines += ["__started=$(date +%s.%N)", command,
                   f'echo "$? $__started $(date +%s.%N)" >> {shlex.quote(str(status_file))}']
     return "\n".join(lines) + "\n"
+
+
+def _run_long_running(block: Block, scenario: str, clone: Path, log: Path) -> Outcome:
+    """A block that starts nodes: it passes if it is still running after ``runs_for_s``; then it is interrupted
+    (SIGINT to its process group, as Ctrl-C would)."""
+    assert block.runs_for_s is not None
+    command = " ; ".join(c for c in block.commands if not _is_assignment(c))
+    started = time.perf_counter()
+    with log.open("a") as stream:
+        stream.write(f"\n===== {scenario}: README line {block.line} (must run {block.runs_for_s:g} s)\n")
+        stream.flush()
+        process = subprocess.Popen(["bash", "-c", "\n".join(block.commands)], cwd=clone, env=_environment(),
+                                   stdout=stream, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                   start_new_session=True)
+        try:
+            status = process.wait(timeout=block.runs_for_s)
+        except subprocess.TimeoutExpired:
+            status = RUNNING
+            os.killpg(process.pid, signal.SIGINT)
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+    outcome = Outcome(scenario, command, RUNNING, status, time.perf_counter() - started)
+    mark = "ok  " if status == RUNNING else "FAIL"
+    result = f"still running after {block.runs_for_s:g} s" if status == RUNNING else f"exited {status}"
+    print(f"  {mark} {scenario}: {result} (documented: keeps running): {command}", flush=True)
+    return outcome
+
+
+RUNNING = -1000
+"""Outcome status of a block that was still running when its time was up (what ``runs-for`` documents)."""
 
 
 def run_scenario(blocks: list[Block], with_shared: bool, source: Path, skip: list[str], log: Path) -> list[Outcome]:
@@ -206,6 +265,9 @@ def run_scenario(blocks: list[Block], with_shared: bool, source: Path, skip: lis
             for command in set(block.commands) - set(kept.commands):
                 print(f"  skipped ({scenario}): {command}", flush=True)
             commands = [c for c in kept.commands if not _is_assignment(c)]
+            if block.runs_for_s is not None:
+                outcomes.append(_run_long_running(kept, scenario, clone, log))
+                continue
             status_file = Path(root) / f"status{number}"
             with log.open("a") as stream:
                 stream.write(f"\n===== {scenario}: README line {block.line}\n")

@@ -48,3 +48,20 @@ def test_a_wrong_option_an_unknown_target_or_an_unchecked_block_is_reported():
     assert problems(GOOD.replace("<!-- readme-check: exit=0 no-shared-exit=2 -->\n", ""))[0].endswith(
         "has no readme-check marker")
     assert "not a make target" in problems(GOOD.replace("make test", "rm -rf /tmp/x"))[0]
+
+
+NODE = """## The node
+<!-- readme-check: runs-for=15 -->
+```sh
+.venv/bin/gait_phase_node --ros-args --params-file config/gait_phase.yaml -p model_path:=$PWD/m.npz &
+```
+"""
+
+
+def test_a_node_block_must_keep_running_and_name_declared_parameters():
+    (block,), _ = check_readme.parse_readme(NODE)
+    assert block.runs_for_s == 15.0
+    assert problems(NODE) == []
+    assert problems(NODE.replace("model_path:=", "model:="))[0].endswith("declares no parameter model")
+    assert problems(NODE.replace("config/gait_phase.yaml", "config/none.yaml"))[0].endswith(
+        "no parameter file config/none.yaml")
