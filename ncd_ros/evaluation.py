@@ -10,6 +10,7 @@ from ncd_ros.errors import InputDataError
 from ncd_ros.estimator import BatchOutput, StreamingEstimator
 from ncd_ros.metrics import DEFAULT_TOLERANCE_S, Event, evaluation_report
 from ncd_ros.model import GaitModel
+from ncd_ros.phase import phase_error, stride_phases, truth_phase
 from ncd_ros.recording import Recording
 
 
@@ -18,6 +19,7 @@ class Evaluation:
     recording: Recording  # what the estimator was fed
     output: BatchOutput
     report: dict
+    phases: dict[str, np.ndarray]  # the node's phase per side at each fed sample (NaN: unknown)
 
 
 def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", start: float = 0.0,
@@ -35,11 +37,39 @@ def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", st
                              "too few to evaluate")
     fed = scored if cold_start else recording.window(0.0, None if end is None else end)
     joints = fed.joints
-    output = StreamingEstimator(model, min_dwell_s=min_dwell_s).run(joints.stamps, joints.positions,
-                                                                   joints.velocities)
+    estimator = StreamingEstimator(model, min_dwell_s=min_dwell_s)
+    output = estimator.run(joints.stamps, joints.positions, joints.velocities)
     report = score_window(output.events, scored, model_path=model_path, n_modes=model.n_modes,
                           model_events=model.event_names, tolerance_s=tolerance_s)
-    return Evaluation(fed, output, report)
+    phases = stride_phases(joints.stamps, output.events, model.event_names, max_gap_s=estimator.max_gap_s)
+    report["phase"] = score_phase(phases, joints.stamps, recording, scored)
+    return Evaluation(fed, output, report, phases)
+
+
+def score_phase(phases: dict[str, np.ndarray], stamps: np.ndarray, recording: Recording, scored: Recording
+                ) -> dict[str, dict]:
+    """Per side with true heel strikes: the error of ``phases`` (at ``stamps``) against the truth phase, over
+    the samples of the scored window (the truth phase uses every true heel strike of ``recording``, so the
+    strides that straddle the window's edges count too)."""
+    if recording.truth is None:
+        return {}
+    window = (stamps >= scored.joints.stamps[0]) & (stamps <= scored.joints.stamps[-1])
+    report = {}
+    for side, estimate in phases.items():
+        heel_strikes = recording.truth.events.get(f"{side}_heel_strike")
+        if heel_strikes is not None and len(heel_strikes) >= 2:
+            report[side] = phase_error(estimate[window], truth_phase(stamps[window], heel_strikes))
+    return report
+
+
+def phase_line(report: dict) -> str | None:
+    """The text line of the phase error, or None when there is no truth phase to score against."""
+    if not report.get("phase"):
+        return None
+    cells = [f"{side} {'-' if score['rmse_pct'] is None else format(score['rmse_pct'], '.1f')}"
+             f" (n = {score['samples']}, coverage {100 * score['coverage']:.0f} %)"
+             for side, score in report["phase"].items()]
+    return "gait phase RMSE, % of stride: " + ", ".join(cells)
 
 
 def score_window(emitted: list[Event], scored: Recording, *, model_path: str = "", n_modes: int = 0,

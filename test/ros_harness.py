@@ -25,18 +25,20 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState, TimeReference
-from std_msgs.msg import UInt8
+from std_msgs.msg import Float32, UInt8
 
 from ncd_ros.nodes.gait_phase_node import (
     DEFAULT_NAMESPACE,
     EVENTS_QOS,
     FORECASTS_QOS,
     MODE_QOS,
+    PHASE_QOS,
     GaitPhaseNode,
     stamp_seconds,
     time_message,
 )
 from ncd_ros.nodes.runtime import create_executor
+from ncd_ros.recording import SIDES
 
 # ROS domain ids 1..100 (valid for every RMW), one per test process, so pytest-xdist workers stay apart.
 DOMAIN_ID = 1 + os.getpid() % 100
@@ -78,11 +80,15 @@ class Probe(Node):
         self.events: list[TimeReference] = []
         self.forecasts: list[TimeReference] = []
         self.diagnostics: list[DiagnosticStatus] = []
+        self.phases: dict[str, list[float]] = {side: [] for side in SIDES}
         self.joint_states = self.create_publisher(JointState, input_topic, 10)
         self.create_subscription(UInt8, f"{namespace}/mode", lambda m: self.modes.append(m.data), MODE_QOS)
         self.create_subscription(TimeReference, f"{namespace}/events", self.events.append, EVENTS_QOS)
         self.create_subscription(TimeReference, f"{namespace}/forecasts", self.forecasts.append, FORECASTS_QOS)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
+        for side, received in self.phases.items():
+            self.create_subscription(Float32, f"{namespace}/{side}/phase", lambda m, r=received: r.append(m.data),
+                                     PHASE_QOS)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         self.diagnostics.extend(status for status in msg.status if status.name.startswith("gait_phase_node"))

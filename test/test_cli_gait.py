@@ -31,6 +31,11 @@ def test_train_evaluate_info_end_to_end(walking_dir, tmp_path):
         "offset_ms_mae", "delay_ms_mean", "delay_ms_p95"}
     assert abs(report["duration_s"] - 32.0) < 0.1 and report["n_modes"] >= 2
     assert plot.stat().st_size > 10_000
+    for side in ("left", "right"):  # the gait phase against the truth phase, % of the stride
+        assert 0 < report["phase"][side]["rmse_pct"] < 5 and report["phase"][side]["coverage"] > 0.95
+    text = ncd("evaluate", pre, "--model", model, "--start", 25)
+    assert text.returncode == 0, text.stderr
+    assert f"gait phase RMSE, % of stride: left {report['phase']['left']['rmse_pct']:.1f}" in text.stdout
     info = ncd("info", model, "--json")
     assert info.returncode == 0 and json.loads(info.stdout)["joint_names"][0] == "left_hip"
 

@@ -27,6 +27,7 @@ from ncd_ros.estimator import UNKNOWN_MODE, StreamingEstimator
 from ncd_ros.model import GaitModel
 from ncd_ros.nodes.bag_player import BagPlayer
 from ncd_ros.nodes.gait_phase_node import DESCRIPTORS
+from ncd_ros.phase import stride_phases
 from ncd_ros.recording import event_source
 
 DIAGNOSTICS_PERIOD_S = 0.1  # the shortest allowed, so tests see a status soon
@@ -72,6 +73,12 @@ def test_replaying_a_bag_through_the_node_gives_exactly_the_batch_estimators_mod
     # forecasts are about the model's own events and carry the stamp of the sample they were made at
     assert harness.probe.forecasts
     assert {f.source for f in harness.probe.forecasts} <= {event_source(n) for n in dev_model.event_names}
+    # the phase of each leg, one per sample, is what ncd evaluate computes from the same events
+    phases = stride_phases(joints.stamps, expected.events, dev_model.event_names)
+    for side, published in harness.probe.phases.items():
+        assert harness.spin_until(lambda p=published: len(p) >= len(joints.stamps))
+        np.testing.assert_allclose(published, phases[side].astype(np.float32), rtol=0, atol=1e-6)
+        assert np.isfinite(published).mean() > 0.9
 
 
 def _nan(stamp, names, row):

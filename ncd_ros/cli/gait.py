@@ -81,7 +81,7 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from ncd_ros.evaluation import evaluate, table_rows
+    from ncd_ros.evaluation import evaluate, phase_line, table_rows
     from ncd_ros.model import GaitModel
     from ncd_ros.plots import plot_segmentation
 
@@ -105,6 +105,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
             print("\n".join(table_rows(report)))
         else:
             print(f"no contact truth to score against; {len(result.output.events)} events emitted")
+        if (line := phase_line(report)) is not None:
+            print(line)
     return 0
 
 

@@ -38,14 +38,15 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState, TimeReference
-from std_msgs.msg import Header, UInt8
+from std_msgs.msg import Float32, Header, UInt8
 
 from ncd_ros.errors import ModelFileError, NcdError
 from ncd_ros.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
 from ncd_ros.forecast import EventForecaster
 from ncd_ros.model import GaitModel
 from ncd_ros.nodes.runtime import EXECUTORS, create_node_or_exit, recent_percentiles_us, spin
-from ncd_ros.recording import event_source
+from ncd_ros.phase import UNKNOWN_PHASE, GaitPhase
+from ncd_ros.recording import SIDES, event_source
 
 NODE_NAME = "gait_phase_node"
 DEFAULT_NAMESPACE = "/gait"
@@ -61,6 +62,7 @@ INPUT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
 MODE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 EVENTS_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 FORECASTS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+PHASE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)  # like mode: one per sample
 
 # Parameters that define the model pipeline: setting any of them builds (and validates) a new one first.
 PIPELINE_PARAMETERS = ("model_path", "joint_names", "min_dwell_ms", "max_gap_ms", "forecast_history")
@@ -136,6 +138,7 @@ class _Pipeline:
     input_names: tuple[str, ...]  # JointState name of each model joint, in model order
     estimator: StreamingEstimator
     forecaster: EventForecaster
+    phase: GaitPhase = field(default_factory=GaitPhase)
     layouts: dict[tuple[str, ...], tuple[int, ...] | None] = field(default_factory=dict)
 
     def select(self, msg: JointState) -> tuple[list[float], list[float] | None]:
@@ -206,6 +209,10 @@ class GaitPhaseNode(Node):
         self._forecasts_publisher = self.create_publisher(TimeReference, "forecasts", FORECASTS_QOS)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._mode_message = UInt8()
+        # <side>/phase: the stride phase of each leg (ncd_ros.phase), NaN when unknown, one per sample like mode
+        self._phase_publishers = tuple(self.create_publisher(Float32, f"{side}/phase", PHASE_QOS) for side in SIDES)
+        self._phase_messages = tuple(Float32() for _ in SIDES)
+        self._unknown_phase = (UNKNOWN_PHASE,) * len(SIDES)
 
         self._received = 0
         self._dropped = 0
@@ -301,26 +308,33 @@ class GaitPhaseNode(Node):
             self.get_logger().warning(f"sample at t={stamp:.6f} rejected ({rejected.reason}): {rejected}",
                                       throttle_duration_sec=1.0)
             self._publish_mode(UNKNOWN_MODE)
+            self._publish_phase(self._unknown_phase)
         except Exception:  # a fault in the estimator must cost one sample, not the node: restart from scratch
             self._rejected["internal_error"] = self._rejected.get("internal_error", 0) + 1
             self.get_logger().error(f"estimator failed at t={stamp:.6f}, restarting it:\n{traceback.format_exc()}",
                                     throttle_duration_sec=1.0)
             pipeline.estimator.reset()
             pipeline.forecaster.reset()
+            pipeline.phase.reset()
             self._published_forecasts.clear()
             self._publish_mode(UNKNOWN_MODE)
+            self._publish_phase(self._unknown_phase)
         else:
             self._publish_mode(output.mode)
             if output.reset:
                 self._resets += 1
                 pipeline.forecaster.reset()
+                pipeline.phase.reset()
                 self._published_forecasts.clear()
             for event in output.events:
                 self._events_publisher.publish(TimeReference(
                     header=msg.header, time_ref=time_message(event.time), source=event_source(event.name)))
                 pipeline.forecaster.observe(event.name, event.time)
+                pipeline.phase.observe(event.name, event.time)
             self._events += len(output.events)
-            self._publish_forecasts(msg, pipeline.forecaster.forecast(stamp))
+            forecasts = pipeline.forecaster.forecast(stamp)
+            self._publish_phase(pipeline.phase.update(stamp, forecasts))
+            self._publish_forecasts(msg, forecasts)
         self._callback_ns.append(time.perf_counter_ns() - started)
 
     def _on_message_lost(self, info: QoSMessageLostInfo) -> None:
@@ -330,6 +344,11 @@ class GaitPhaseNode(Node):
         self._mode = mode
         self._mode_message.data = mode
         self._mode_publisher.publish(self._mode_message)
+
+    def _publish_phase(self, phases: tuple[float, ...]) -> None:
+        for publisher, message, phase in zip(self._phase_publishers, self._phase_messages, phases, strict=True):
+            message.data = phase
+            publisher.publish(message)
 
     def _publish_forecasts(self, msg: JointState, forecasts: dict[str, float]) -> None:
         """Publish the forecasts that changed; an unchanged forecast is not repeated every sample."""
@@ -349,6 +368,7 @@ class GaitPhaseNode(Node):
             return
         self._stale = True
         self._publish_mode(UNKNOWN_MODE)
+        self._publish_phase(self._unknown_phase)
         self.get_logger().warning(f"no JointState for {timeout_s * 1000:.0f} ms: mode unknown (255)")
 
     def _publish_diagnostics(self) -> None:

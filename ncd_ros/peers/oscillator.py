@@ -172,6 +172,16 @@ class AdaptiveOscillatorPhase(PeerDetector):
         return {side: self._oscillator().run(state.stamps, state.positions[:, state.leg(side)[0]], initial)[0]
                 for side, initial in self.initial_states_.items()}
 
+    def stride_phase(self, recording: Recording) -> dict[str, np.ndarray]:
+        """Each leg's phase in [0, 1), 0 at the phase the oscillator learned for that leg's heel strike: the
+        continuous gait phase an oscillator-based controller would use (NaN for a leg with no heel strike)."""
+        phases = {}
+        for side, phase in self.gait_phase(recording).items():
+            heel_strike = [e.phase for e in self.events_[side] if e.event == f"{side}_heel_strike"]
+            phases[side] = (((phase - heel_strike[0]) / (2 * np.pi)) % 1.0 if heel_strike
+                            else np.full(len(phase), np.nan))
+        return phases
+
     def detect(self, recording: Recording) -> list[Event]:
         stamps = recording.joints.stamps
         events = []

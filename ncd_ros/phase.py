@@ -1,0 +1,156 @@
+"""Continuous gait phase per leg for controllers: 0 at heel strike, rising to 1 at the next (pure Python, no ROS).
+
+Exoskeleton controllers index their assistance profiles by the percent of the stride, so a phase is
+estimated causally from what the estimator commits and the forecaster expects:
+
+- a leg's stride starts at its latest heel strike whose estimated time has passed (an event announced before
+  it happens starts the new stride at its time, not at the sample that announced it);
+- the phase rises linearly towards 1 at the forecaster's expected time of that leg's next heel strike;
+- whenever that forecast changes (each committed event re-anchors it, see :mod:`ncd_ros.forecast`), the ramp
+  continues from the phase it has reached now towards 1 at the new forecast, so the phase never jumps and
+  never runs backwards within a stride; past the forecast (the heel strike is overdue) it holds at 1.
+
+The phase is NaN (unknown) until the leg has had a heel strike and the forecaster has a stride estimate for it,
+and after a reset. :class:`GaitPhase` is what the node runs per sample; :func:`stride_phases` feeds the same
+classes from a batch of events exactly as the node would, for ``ncd evaluate``; :func:`truth_phase` and
+:func:`phase_error` score it against the phase computed from contact truth.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from ncd_ros.forecast import EventForecaster
+from ncd_ros.metrics import Event
+from ncd_ros.recording import SIDES
+
+UNKNOWN_PHASE = math.nan
+
+
+class _LegPhase:
+    """One leg's ramp: stride start, where the ramp was last re-anchored, and the heel strike it aims at."""
+
+    __slots__ = ("anchor_phase", "anchor_time", "heel_strikes", "stride_start", "target")
+
+    def __init__(self) -> None:
+        self.heel_strikes: list[float] = []  # announced heel strike times not yet passed, plus the latest passed
+        self.stride_start: float | None = None
+        self.anchor_time = 0.0
+        self.anchor_phase = 0.0
+        self.target: float | None = None
+
+    def update(self, now: float, expected: float | None) -> float:
+        # the stride starts at the latest announced heel strike whose time has come
+        while self.heel_strikes and self.heel_strikes[0] <= now:
+            start = self.heel_strikes.pop(0)
+            if self.stride_start is None or start > self.stride_start:
+                self.stride_start, self.anchor_time, self.anchor_phase, self.target = start, start, 0.0, None
+        if self.stride_start is None or expected is None or expected <= self.stride_start:
+            return UNKNOWN_PHASE
+        if expected != self.target:
+            if self.target is not None:  # continue from where the old ramp is now
+                self.anchor_phase, self.anchor_time = self._ramp(now), now
+            self.target = expected
+        return self._ramp(now)
+
+    def _ramp(self, now: float) -> float:
+        span = self.target - self.anchor_time
+        if span <= 0.0:
+            return self.anchor_phase if self.anchor_phase <= 1.0 else 1.0
+        phase = self.anchor_phase + (1.0 - self.anchor_phase) * (now - self.anchor_time) / span
+        return min(1.0, max(self.anchor_phase, phase))
+
+
+class GaitPhase:
+    """The stride phase of each side from the committed events and the forecasts of its next heel strike.
+
+    Per sample: :meth:`observe` every event committed at it, then :meth:`update` with the sample's stamp and
+    ``EventForecaster.forecast(stamp)``. Sides follow ``sides``; a side whose heel strike the model does not
+    emit stays NaN.
+    """
+
+    def __init__(self, sides: Sequence[str] = SIDES) -> None:
+        self.sides = tuple(sides)
+        self._heel_strike = {f"{side}_heel_strike": index for index, side in enumerate(self.sides)}
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the strides (after a gap in the input or a restart): NaN until the next heel strike."""
+        self._legs = [_LegPhase() for _ in self.sides]
+
+    def observe(self, name: str, time: float) -> None:
+        """An emitted event; only heel strikes start strides (others move the forecasts)."""
+        index = self._heel_strike.get(name)
+        if index is not None:
+            heel_strikes = self._legs[index].heel_strikes
+            heel_strikes.append(time)
+            heel_strikes.sort()
+
+    def update(self, now: float, forecasts: Mapping[str, float]) -> tuple[float, ...]:
+        """Phase of each side at ``now`` in [0, 1], NaN where unknown."""
+        return tuple(leg.update(now, forecasts.get(name))
+                     for name, leg in zip(self._heel_strike, self._legs, strict=True))
+
+
+def stride_phases(stamps: np.ndarray, events: Sequence[Event], event_names: Sequence[str], *,
+                  history: int = 8, max_gap_s: float = math.inf, sides: Sequence[str] = SIDES
+                  ) -> dict[str, np.ndarray]:
+    """The phase the node publishes at every sample of ``stamps``, per side, from the events it committed.
+
+    The same classes and the same order as the node's callback: the events emitted at a sample go to the
+    forecaster and to :class:`GaitPhase`, then the phase is read with that sample's forecasts. A stamp gap of
+    more than ``max_gap_s`` (where the node's estimator restarts) resets both.
+    """
+    stamps = np.asarray(stamps, dtype=float)
+    forecaster = EventForecaster(event_names, history=history)
+    phase = GaitPhase(sides)
+    ordered = sorted(events, key=lambda event: event.stamp)
+    phases = np.full((len(stamps), len(phase.sides)), np.nan)
+    next_event, previous = 0, None
+    for row, stamp in enumerate(stamps.tolist()):
+        if previous is not None and stamp - previous > max_gap_s:
+            forecaster.reset()
+            phase.reset()
+        previous = stamp
+        while next_event < len(ordered) and ordered[next_event].stamp <= stamp:
+            event = ordered[next_event]
+            forecaster.observe(event.name, event.time)
+            phase.observe(event.name, event.time)
+            next_event += 1
+        phases[row] = phase.update(stamp, forecaster.forecast(stamp))
+    return {side: phases[:, column] for column, side in enumerate(phase.sides)}
+
+
+def truth_phase(stamps: np.ndarray, heel_strikes: np.ndarray) -> np.ndarray:
+    """The phase from contact truth: (t - HS_k) / (HS_k+1 - HS_k) between two true heel strikes, else NaN."""
+    stamps = np.asarray(stamps, dtype=float)
+    heel_strikes = np.asarray(heel_strikes, dtype=float)
+    phase = np.full(len(stamps), np.nan)
+    if heel_strikes.size < 2:
+        return phase
+    stride = np.searchsorted(heel_strikes, stamps, side="right") - 1
+    inside = (stride >= 0) & (stride < heel_strikes.size - 1)
+    start = heel_strikes[stride[inside]]
+    phase[inside] = (stamps[inside] - start) / (heel_strikes[stride[inside] + 1] - start)
+    return phase
+
+
+def phase_error(estimate: np.ndarray, truth: np.ndarray) -> dict:
+    """RMSE in percent of the stride over the samples where the truth phase is defined.
+
+    The difference is taken around the circle (an estimate of 0.99 against a truth of 0.01 is 2 %, not 98 %),
+    since phase 1 of one stride is phase 0 of the next. ``coverage``: the share of those samples that had an
+    estimate (NaN before the first stride estimate).
+    """
+    defined = np.isfinite(truth)
+    scored = defined & np.isfinite(estimate)
+    if not scored.any():
+        return {"rmse_pct": None, "mae_pct": None, "samples": 0, "coverage": 0.0}
+    difference = (estimate[scored] - truth[scored] + 0.5) % 1.0 - 0.5
+    return {"rmse_pct": round(float(100.0 * np.sqrt(np.mean(difference ** 2))), 2),
+            "mae_pct": round(float(100.0 * np.mean(np.abs(difference))), 2),
+            "samples": int(scored.sum()),
+            "coverage": round(float(scored.sum() / defined.sum()), 4)}
