@@ -4,6 +4,7 @@ stamps; later passes of a loop shifted so stamps keep increasing; paced by the r
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import time
@@ -14,7 +15,7 @@ import pytest
 from conftest import REPO
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from ros_harness import TIMEOUT_S, ros_context
+from ros_harness import DOMAIN_ID, TIMEOUT_S, ros_context
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
@@ -108,3 +109,51 @@ def test_ncd_replay_of_a_missing_bag_is_one_line_and_status_2(tmp_path):
                             cwd=REPO, capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and str(missing) in result.stderr
+
+
+def _unique_topic_bag(recording, folder: Path) -> tuple[Path, list[str]]:
+    """The recording on topics of this test process only (other processes on this machine may share the domain)."""
+    topics = [f"/replay_{os.getpid()}/joint_states", *(f"/replay_{os.getpid()}{t}" for t in CONTACT_TOPICS)]
+    bag = write_recording_bag(recording.joints, folder / "bag", contact=recording.truth.contact,
+                              joint_topic=topics[0], contact_topics=topics[1:])
+    return bag, topics
+
+
+def _ncd_replay(bag: Path, *args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "ncd_ros.cli", "replay", str(bag), *args], cwd=REPO,
+                            env={**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID)}, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def test_ncd_replay_waits_for_discovery_so_a_subscriber_that_comes_later_loses_no_sample(short_bag, tmp_path):
+    """A best-effort subscriber in another process that starts after the replay, like a node started second,
+    gets every sample: the replay waits for it, and then for it to have discovered the publisher in turn."""
+    bag, topics = _unique_topic_bag(short_bag[1], tmp_path)
+    replay = _ncd_replay(bag, "--wait", "20", "--topics", topics[0])
+    time.sleep(1.0)
+    received: list[JointState] = []
+    with ros_context() as context:
+        node = Node("replay_listener", context=context)
+        node.create_subscription(JointState, topics[0], received.append,
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+        executor = create_executor("events", context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 60
+        while replay.poll() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        end = time.monotonic() + 1.0
+        while len(received) < len(short_bag[1].joints) and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+        _, stderr = replay.communicate(timeout=10)
+        executor.shutdown()
+        node.destroy_node()
+    assert replay.returncode == 0, stderr
+    assert len(received) == len(short_bag[1].joints)
+
+
+def test_ncd_replay_names_the_topics_that_have_no_subscriber(short_bag, tmp_path):
+    bag, topics = _unique_topic_bag(short_bag[1], tmp_path)
+    replay = _ncd_replay(bag, "--wait", "0.2", "--rate", "inf")
+    _, stderr = replay.communicate(timeout=60)
+    assert replay.returncode == 0, stderr
+    assert f"no subscriber after 0.2 s on {', '.join(sorted(topics))}" in stderr

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import yaml
 from conftest import REPO
+from diagnostic_msgs.msg import DiagnosticStatus
 from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_context)
     TIMEOUT_S,
     diagnostic_values,
@@ -180,6 +181,21 @@ def test_stale_input_gives_255_and_a_warning_then_the_node_answers_again(
     modes += [harness.send(joint_state(s, names, row)) for s, row in zip(stamps[half:], positions[half:], strict=True)]
     assert modes == _expected_modes(dev_model, stamps, positions)
     assert harness.spin_until(lambda: harness.probe.diagnostics[-1].message == "ok")
+
+
+def test_waiting_for_the_first_sample_is_not_stale(start_node, dev_model_path, stream):
+    """Before any data: no 255 (with its WARN log line) from the stale timer and OK diagnostics that say what
+    the node waits for; staleness starts with the first sample."""
+    stamps, names, positions = stream
+    harness = start_node(model_path=str(dev_model_path), diagnostics_period_s=DIAGNOSTICS_PERIOD_S,
+                         stale_timeout_ms=50)
+    assert harness.spin_until(lambda: len(harness.probe.diagnostics) >= 5)
+    assert harness.probe.modes == []
+    assert all(s.level == DiagnosticStatus.OK and s.message == "waiting for the first JointState on /joint_states"
+               for s in harness.probe.diagnostics)
+    harness.send(joint_state(stamps[0], names, positions[0]))
+    assert harness.spin_until(lambda: harness.probe.modes[-1:] == [UNKNOWN_MODE] and len(harness.probe.modes) == 2)
+    assert harness.spin_until(lambda: harness.probe.diagnostics[-1].level == DiagnosticStatus.WARN)
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,8 @@ def run_replay(args: argparse.Namespace) -> int:
         node = Node("bag_player")
         player = BagPlayer(node, args.bag, args.topics)
         if not player.wait_for_subscribers(args.wait):
-            node.get_logger().warning(f"not every topic has a subscriber after {args.wait:g} s; playing anyway")
+            node.get_logger().warning(f"no subscriber after {args.wait:g} s on {', '.join(player.unsubscribed())}; "
+                                      "playing anyway")
         sent = player.play(args.rate, passes=None if args.loop else 1)
         print(f"ncd replay: {sent} messages from {args.bag} on {', '.join(sorted(player.publishers))}")
     finally:

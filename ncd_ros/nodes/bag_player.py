@@ -28,6 +28,7 @@ from ncd_ros.errors import InputDataError
 # Reliable like the drivers that recorded such topics (ros2_control's joint_state_broadcaster): it reaches
 # both reliable and best-effort subscribers.
 REPLAY_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+DISCOVERY_SETTLE_S = 0.5  # after the publisher has matched the subscribers, for them to match it in turn
 
 
 def message_class(msgtype: str) -> type:
@@ -67,15 +68,24 @@ class BagPlayer:
         steps = np.diff(np.unique(log_times))
         self.loop_shift_ns = int(log_times[-1] - log_times[0] + (np.median(steps) if steps.size else 0))
 
-    def wait_for_subscribers(self, timeout_s: float) -> bool:
-        """Wait (up to ``timeout_s``) until every topic has a subscriber, so the first messages are not lost."""
-        deadline = time.monotonic() + timeout_s
-        while not self._all_matched() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        return self._all_matched()
+    def wait_for_subscribers(self, timeout_s: float, settle_s: float = DISCOVERY_SETTLE_S) -> bool:
+        """Wait (up to ``timeout_s``) until every topic has a subscriber, then ``settle_s`` more, so the first
+        messages are not lost; whether every topic has one (:meth:`unsubscribed` names those that have none).
 
-    def _all_matched(self) -> bool:
-        return all(publisher.get_subscription_count() > 0 for publisher in self.publishers.values())
+        A publisher counts a subscriber as soon as it has discovered it, but the subscriber only accepts
+        messages once it has discovered the publisher in turn (a best-effort subscriber drops the others):
+        without the settling time the first replay through a node lost its first samples.
+        """
+        deadline = time.monotonic() + timeout_s
+        while self.unsubscribed() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if len(self.unsubscribed()) < len(self.publishers):
+            time.sleep(settle_s)
+        return not self.unsubscribed()
+
+    def unsubscribed(self) -> list[str]:
+        """The topics that no subscriber has been matched to (yet)."""
+        return sorted(topic for topic, publisher in self.publishers.items() if publisher.get_subscription_count() == 0)
 
     def play(self, rate: float = 1.0, passes: int | None = 1,
              after_publish: Callable[[str], None] | None = None) -> int:

@@ -225,8 +225,9 @@ class GaitPhaseNode(Node):
         self._compute_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
         self._callback_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
         self._window_start = (time.monotonic(), 0, 0)  # (time, received, rejected) at the last diagnostics
-        self._last_arrival = time.monotonic()
+        self._last_arrival: float | None = None  # None until the first sample: waiting is not stale
         self._stale = False
+        self._input_topic = values["input_topic"]
 
         self.create_subscription(
             JointState, values["input_topic"], self._on_joint_state, INPUT_QOS,
@@ -364,7 +365,7 @@ class GaitPhaseNode(Node):
         return self.create_timer(timeout_ms / 4000.0, lambda: self._check_stale(timeout_ms / 1000.0))
 
     def _check_stale(self, timeout_s: float) -> None:
-        if self._stale or time.monotonic() - self._last_arrival < timeout_s:
+        if self._stale or self._last_arrival is None or time.monotonic() - self._last_arrival < timeout_s:
             return
         self._stale = True
         self._publish_mode(UNKNOWN_MODE)
@@ -381,7 +382,9 @@ class GaitPhaseNode(Node):
         callback_p50, callback_p99 = recent_percentiles_us(self._callback_ns, window)
         model = self._pipeline.model
         mode_name = model.mode_names[self._mode] if self._mode < len(model.mode_names) else "unknown"
-        if self._stale:
+        if self._last_arrival is None:
+            level, message = DiagnosticStatus.OK, f"waiting for the first JointState on {self._input_topic}"
+        elif self._stale:
             level, message = DiagnosticStatus.WARN, "stale: no JointState within stale_timeout_ms, mode unknown"
         elif rejected > rejected_before:
             level, message = DiagnosticStatus.WARN, f"{rejected - rejected_before} samples rejected"
