@@ -5,8 +5,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
 import subprocess
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -299,6 +302,29 @@ def test_bench_node_sends_a_real_recording_to_the_node_process_and_counts_what_c
     assert 0 < report["node_received"] <= report["sent"]
     assert (report["latency_us"] is None) == (report["lost"] > 0)
     assert report["ramp"] == []
+
+
+def _children(pid: int) -> list[int]:
+    return [int(child) for task in Path(f"/proc/{pid}/task").iterdir()
+            for child in (task / "children").read_text().split()]
+
+
+def test_ctrl_c_in_bench_node_is_one_line_and_no_traceback_from_any_of_its_processes(dev_model_path, walking_dir):
+    """Ctrl-C reaches the whole process group: bench, node and publisher. Sent while the publisher waits for
+    the node (or sends), it used to print a KeyboardInterrupt traceback from the publisher process."""
+    bench = subprocess.Popen(
+        [sys.executable, "-m", "ncd_ros.cli", "bench-node", "--model", str(dev_model_path), "--recording",
+         str(walking_dir / "moore2015_s15_pre.csv"), "--seconds", "20", "--no-ramp"],
+        cwd=REPO, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while len(_children(bench.pid)) < 3 and time.monotonic() < deadline:  # node, spawn tracker, publisher
+        time.sleep(0.05)
+    time.sleep(0.5)
+    os.killpg(bench.pid, signal.SIGINT)
+    _, stderr = bench.communicate(timeout=60)
+    assert bench.returncode == 130, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1] == "ncd bench-node: interrupted"
 
 
 @pytest.mark.benchmark

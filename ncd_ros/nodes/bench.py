@@ -22,11 +22,13 @@ import math
 import multiprocessing
 import os
 import queue
+import signal
 import subprocess
 import sys
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,6 +38,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8
@@ -69,9 +72,13 @@ def resampled_positions(recording_path: str | Path, joint_names: Sequence[str], 
 
 
 def _publisher_process(domain_id: int, topic: str, names: list[str], commands, results) -> None:
-    """Runs in its own process: waits for the node, then sends each requested phase on schedule."""
+    """Runs in its own process: waits for the node, then sends each requested phase on schedule.
+
+    It starts with SIGINT ignored (see :func:`_children_ignore_ctrl_c`) and keeps it so: the bench process
+    stops it (:meth:`NodeBench.close`).
+    """
     context = Context()
-    rclpy.init(context=context, domain_id=domain_id)
+    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
     node = Node("bench_publisher", context=context)
     publisher = node.create_publisher(JointState, topic, PUBLISH_QOS)
     deadline = time.monotonic() + READY_TIMEOUT_S
@@ -95,6 +102,21 @@ def _publisher_process(domain_id: int, topic: str, names: list[str], commands, r
         results.put(sent_ns)
     node.destroy_node()
     rclpy.try_shutdown(context=context)
+
+
+@contextmanager
+def _children_ignore_ctrl_c() -> Iterator[None]:
+    """Processes started inside inherit an ignored SIGINT (Python then installs no KeyboardInterrupt handler).
+
+    Ctrl-C reaches every process of the terminal's group. The bench process handles it (one line, status 130)
+    and stops its children; without this the publisher printed a KeyboardInterrupt traceback, and so did the
+    node when interrupted during its imports (once up, rclpy's own handler shuts it down cleanly).
+    """
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 class RelayNode(Node):
@@ -190,6 +212,7 @@ class NodeBench:
     def __init__(self, model_path: str, recording_path: str, executor: str = "events", baseline: bool = False
                  ) -> None:
         self.model = GaitModel.load(model_path)
+        self.model_path = model_path
         self.recording_path = recording_path
         self.domain_id = int(os.environ.get("ROS_DOMAIN_ID", 101 + os.getpid() % 100))
         namespace = f"/bench_{os.getpid()}"
@@ -199,10 +222,21 @@ class NodeBench:
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [package_root, env.get("PYTHONPATH")]))
         module, source = (("ncd_ros.nodes.bench", RELAY_NAME) if baseline
                           else ("ncd_ros.nodes.gait_phase_node", NODE_NAME))
-        self.node_process = subprocess.Popen(
-            [sys.executable, "-m", module, "--executor", executor, "--ros-args",
-             "-r", f"__ns:={namespace}", "-p", f"model_path:={model_path}", "-p", f"input_topic:={self.topic}",
-             "-p", "stale_timeout_ms:=60000", "--log-level", "warn"], env=env)
+        self.publisher: multiprocessing.process.BaseProcess | None = None
+        self.context: Context | None = None
+        self.executor = self.probe_node = None
+        with _children_ignore_ctrl_c():
+            self.node_process = subprocess.Popen(
+                [sys.executable, "-m", module, "--executor", executor, "--ros-args",
+                 "-r", f"__ns:={namespace}", "-p", f"model_path:={model_path}", "-p", f"input_topic:={self.topic}",
+                 "-p", "stale_timeout_ms:=60000", "--log-level", "warn"], env=env)
+        try:  # from here on, whatever stops the start-up (Ctrl-C included) stops the node process too
+            self._start_probe_and_publisher(namespace, source)
+        except BaseException:
+            self.close()
+            raise
+
+    def _start_probe_and_publisher(self, namespace: str, source: str) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id)
         self.probe = _Probe(source)
@@ -215,11 +249,11 @@ class NodeBench:
         self.commands, self.results = spawn.Queue(), spawn.Queue()
         self.publisher = spawn.Process(target=_publisher_process, daemon=True, args=(
             self.domain_id, self.topic, list(self.model.joint_names), self.commands, self.results))
-        self.publisher.start()
+        with _children_ignore_ctrl_c():
+            self.publisher.start()
         ready = self._spin_until_result(READY_TIMEOUT_S + 5)
         if not ready or not self._spin_until(lambda: bool(self.probe.diagnostics), READY_TIMEOUT_S):
-            self.close()
-            raise InputDataError(f"the {source} node did not come up (model {model_path})")
+            raise InputDataError(f"the {source} node did not come up (model {self.model_path})")
 
     def _spin_until(self, condition: Callable[[], bool], timeout_s: float) -> bool:
         """Run the probe (in this thread) until ``condition()`` or the timeout; the node must stay alive."""
@@ -280,13 +314,25 @@ class NodeBench:
         return report
 
     def close(self) -> None:
-        self.commands.put(None)
-        self.publisher.join(timeout=10)
+        """Stop the publisher, the node and the probe; also of a bench interrupted while it started."""
+        if self.publisher is not None and self.publisher.is_alive():
+            self.commands.put(None)
+            self.publisher.join(timeout=5)
+            if self.publisher.is_alive():  # interrupted in the middle of a phase: stop sending now
+                self.publisher.terminate()
+                self.publisher.join(timeout=5)
         self.node_process.terminate()  # SIGTERM: rclpy's signal handler shuts the node down cleanly
-        self.node_process.wait(timeout=10)
-        self.executor.shutdown()
-        self.probe_node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        try:
+            self.node_process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.node_process.kill()
+            self.node_process.wait()
+        if self.executor is not None:
+            self.executor.shutdown()
+        if self.probe_node is not None:
+            self.probe_node.destroy_node()
+        if self.context is not None:
+            rclpy.try_shutdown(context=self.context)
 
 
 def run_bench(model_path: str, recording_path: str, rate_hz: float, seconds: float, *, ramp: bool,
