@@ -24,6 +24,10 @@ from ncd_ros.plots import plot_offsets, plot_segmentation, plot_transition_graph
 TRAIN_START_S, TRAIN_DURATION_S, TEST_START_S = 5.0, 20.0, 25.0
 
 
+# what each test of a case is, in the figures' titles
+TEST_TITLES = {"test": "held out", "protocol_a": "Protocol A (held out)", "protocol_b": "Protocol B (other recording)"}
+
+
 @dataclass(frozen=True)
 class WalkingCase:
     """One recording to train on, and the recordings (with their scored start) to evaluate that model on."""
@@ -55,8 +59,9 @@ def run_walking_case(case: WalkingCase, out: Path, say: Callable[[str], None]) -
     for label, path, start in case.tests:
         result = evaluate(GaitModel.load(model_path), load_recording(path), model_path=str(model_path), start=start)
         _write_json(folder / f"{label}.json", result.report)
-        plot_segmentation(model, result, folder / f"{label}_segmentation.png")
-        plot_offsets(result, folder / f"{label}_offsets.png")
+        title = TEST_TITLES.get(label, label)
+        plot_segmentation(model, result, folder / f"{label}_segmentation.png", title=title)
+        plot_offsets(result, folder / f"{label}_offsets.png", title=title)
         say(f"    {label}: {_headline(result)}")
         lines += [f"**{label}**: `{path}` from {start:g} s. Figures: `{case.name}/{label}_segmentation.png`, "
                   f"`{case.name}/{label}_offsets.png`; scores: `{case.name}/{label}.json`.", "", "```",
