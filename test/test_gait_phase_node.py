@@ -332,3 +332,26 @@ def test_bench_node_at_500_hz_for_20_s_with_the_rate_ramp(dev_model_path, walkin
     report = _bench_node(dev_model_path, walking_dir / "moore2015_s15_pre.csv", "--rate", "500", "--seconds", "20")
     print(json.dumps(report, indent=2))
     assert report["sent"] == 500 * 20
+
+
+@pytest.mark.parametrize("count", [1, 2, 7, 500, 8192])
+def test_diagnostics_percentiles_are_numpys_over_the_most_recent_durations(count):
+    from ncd_ros.nodes.runtime import recent_percentiles_us
+
+    durations = np.random.default_rng(count).integers(1_000, 5_000_000, size=count + 100).tolist()
+    expected = np.percentile(durations[-count:], [50, 99]) / 1000.0
+    np.testing.assert_allclose(recent_percentiles_us(durations, count), expected, rtol=1e-12)
+    assert all(math.isnan(value) for value in recent_percentiles_us(durations, 0))
+
+
+def test_the_node_spin_freezes_the_start_up_objects_out_of_the_collectors_way():
+    """A full collection over the node's start-up objects blocked the executor for 15-23 ms."""
+    import gc
+
+    from ncd_ros.nodes.runtime import freeze_startup_objects
+
+    try:
+        freeze_startup_objects()
+        assert gc.get_freeze_count() > 1000
+    finally:
+        gc.unfreeze()

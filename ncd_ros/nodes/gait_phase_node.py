@@ -19,6 +19,7 @@ import traceback
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import rclpy
@@ -140,6 +141,15 @@ class _Pipeline:
     forecaster: EventForecaster
     phase: GaitPhase = field(default_factory=GaitPhase)
     layouts: dict[tuple[str, ...], tuple[int, ...] | None] = field(default_factory=dict)
+
+    @cached_property
+    def model_id(self) -> str:
+        """The model's id, computed once: it hashes the whole model (0.6 ms), and the diagnostics report it."""
+        return self.model.model_id
+
+    @cached_property
+    def mode_names(self) -> tuple[str, ...]:
+        return self.model.mode_names
 
     def select(self, msg: JointState) -> tuple[list[float], list[float] | None]:
         """Positions (and velocities, if given for every joint) in model joint order; InvalidSample if not.
@@ -380,8 +390,9 @@ class GaitPhaseNode(Node):
         self._window_start = (now, self._received, rejected)
         compute_p50, compute_p99 = recent_percentiles_us(self._compute_ns, window - (rejected - rejected_before))
         callback_p50, callback_p99 = recent_percentiles_us(self._callback_ns, window)
-        model = self._pipeline.model
-        mode_name = model.mode_names[self._mode] if self._mode < len(model.mode_names) else "unknown"
+        pipeline = self._pipeline
+        mode_names = pipeline.mode_names
+        mode_name = mode_names[self._mode] if self._mode < len(mode_names) else "unknown"
         if self._last_arrival is None:
             level, message = DiagnosticStatus.OK, f"waiting for the first JointState on {self._input_topic}"
         elif self._stale:
@@ -402,13 +413,13 @@ class GaitPhaseNode(Node):
             "compute_p99_us": f"{compute_p99:.1f}",
             "callback_p50_us": f"{callback_p50:.1f}",
             "callback_p99_us": f"{callback_p99:.1f}",
-            "model_id": model.model_id,
-            "model_path": self._pipeline.model_path,
+            "model_id": pipeline.model_id,
+            "model_path": pipeline.model_path,
             "mode": self._mode,
             "mode_name": mode_name,
         }
         status = DiagnosticStatus(
-            level=level, name=f"{self.get_name()}: gait phase", message=message, hardware_id=model.model_id,
+            level=level, name=f"{self.get_name()}: gait phase", message=message, hardware_id=pipeline.model_id,
             values=[KeyValue(key=key, value=str(value)) for key, value in values.items()])
         self._diagnostics_publisher.publish(
             DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[status]))

@@ -1,15 +1,15 @@
 """What every node executable shares: its executor, start-up that fails in one line, the spin loop until a
-signal, and the percentiles its diagnostics report."""
+signal (with the start-up garbage out of the collector's way), and the percentiles its diagnostics report."""
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 from collections.abc import Callable, Reversible
 from itertools import islice
 from typing import TypeVar
 
-import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
@@ -39,8 +39,21 @@ def create_node_or_exit(name: str, factory: Callable[[], NodeType]) -> NodeType:
         sys.exit(2)
 
 
+def freeze_startup_objects() -> None:
+    """Collect once, then move every object that survived start-up (modules, the model, rclpy) out of the
+    garbage collector's reach (``gc.freeze``).
+
+    A full collection walks every tracked object: about 50,000 after the gait-phase node's start-up, 15-23 ms
+    with the executor blocked and samples waiting, the largest latency spike of the node's own. Frozen
+    objects are skipped, so the collections that still run see only what came after, in microseconds.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def spin(node: Node, executor_kind: str = "events") -> None:
     """Run ``node`` on the default context until SIGINT/SIGTERM, then shut down cleanly."""
+    freeze_startup_objects()
     executor = create_executor(executor_kind)
     executor.add_node(node)
     try:
@@ -57,9 +70,18 @@ def spin(node: Node, executor_kind: str = "events") -> None:
 
 
 def recent_percentiles_us(durations_ns: Reversible[int], count: int) -> tuple[float, float]:
-    """p50 and p99 (us) of the last ``count`` durations (NaN when there are none)."""
-    recent = list(islice(reversed(durations_ns), max(0, count)))
+    """p50 and p99 (us) of the last ``count`` durations (NaN when there are none), interpolated like
+    ``numpy.percentile``'s default; in plain Python, since it runs on the executor thread between samples and
+    numpy's percentile costs about 100 us a call there (23 ms the first time).
+    """
+    recent = sorted(islice(reversed(durations_ns), max(0, count)))
     if not recent:
         return math.nan, math.nan
-    p50, p99 = np.percentile(recent, [50, 99]) / 1000.0
-    return float(p50), float(p99)
+    return _percentile(recent, 50) / 1000.0, _percentile(recent, 99) / 1000.0
+
+
+def _percentile(ordered: list[int], q: float) -> float:
+    position = (len(ordered) - 1) * q / 100.0
+    low = math.floor(position)
+    high = min(low + 1, len(ordered) - 1)
+    return ordered[low] + (ordered[high] - ordered[low]) * (position - low)
