@@ -41,23 +41,28 @@ def main() -> None:
             fitted[protocol.train] = (GaitNCD().fit(window).model_, AdaptiveOscillatorPhase().fit(window))
         model, oscillator = fitted[protocol.train]
         test = recordings[protocol.test]
-        ncd = evaluate(model, test, start=protocol.test_start).report["phase"]
-        stamps = test.joints.stamps
-        peer = score_phase(oscillator.stride_phase(test), stamps, test, test.window(protocol.test_start))
+        result = evaluate(model, test, start=protocol.test_start)
+        ncd, stamps, scored = result.report["phase"], test.joints.stamps, test.window(protocol.test_start)
+        peer_phases = oscillator.stride_phase(test)
+        peer = score_phase(peer_phases, stamps, test, scored)
+        # the oscillator on the samples NCD has a phase for (NCD has none until it has seen two strides)
+        same = score_phase({side: np.where(np.isfinite(result.phases[side]), phase, np.nan)
+                            for side, phase in peer_phases.items()}, stamps, test, scored)
         for side in ncd:
             rows.append({"protocol": protocol.label, "side": side, "ncd": ncd[side], "oscillator": peer[side],
+                         "oscillator_same_samples": same[side],
                          "stride_s": float(np.median(np.diff(test.truth.events[f"{side}_heel_strike"])))})
     if args.json:
         print(json.dumps({"rows": rows, "skipped": skipped}, indent=2))
         return
     print("| protocol | leg | samples | NCD RMSE / MAE (% stride) | NCD coverage | oscillator RMSE / MAE "
-          "| median stride |")
-    print("|---|---|---|---|---|---|---|")
+          "| oscillator RMSE on NCD's samples | median stride |")
+    print("|---|---|---|---|---|---|---|---|")
     for row in rows:
         ncd, peer = row["ncd"], row["oscillator"]
         print(f"| {row['protocol']} | {row['side']} | {ncd['samples']} | {ncd['rmse_pct']:.2f} / {ncd['mae_pct']:.2f} "
               f"| {100 * ncd['coverage']:.1f} % | {peer['rmse_pct']:.2f} / {peer['mae_pct']:.2f} "
-              f"| {row['stride_s']:.2f} s |")
+              f"| {row['oscillator_same_samples']['rmse_pct']:.2f} | {row['stride_s']:.2f} s |")
     for note in skipped:
         print(f"skipped {note}")
 

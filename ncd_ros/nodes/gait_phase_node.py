@@ -1,7 +1,8 @@
-"""``gait_phase_node``: JointState in; gait mode, events, forecasts and diagnostics out (CONTRACTS.md §2).
+"""``gait_phase_node``: JointState in; gait mode, events, forecasts, phase per leg and diagnostics out.
 
 A thin ROS layer: every mode and event comes from :class:`~ncd_ros.estimator.StreamingEstimator`, the code
-``ncd evaluate`` scores, and every forecast from :class:`~ncd_ros.forecast.EventForecaster`. This module only
+``ncd evaluate`` scores, every forecast from :class:`~ncd_ros.forecast.EventForecaster` and every phase from
+:class:`~ncd_ros.phase.GaitPhase`. This module only
 maps messages and parameters onto them, and guards the input so that a bad sample costs one ``255`` on
 ``mode``, a count and a throttled log line, never the node.
 
