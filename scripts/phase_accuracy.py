@@ -5,7 +5,7 @@
 The protocols of ``ncd benchmark`` on the recording folder (default ``../shared/data/walking``): A trains on
 [5, 25) s of a recording and scores [25 s, end), B scores the ``_pre`` model on all of ``_post``. NCD: the
 default ``GaitNCD`` model, run as ``ncd evaluate`` runs it (from the recording's first sample), its phase from
-``ncd_ros.phase`` (the node's code). Oscillator: the benchmark's ``AdaptiveOscillatorPhase`` peer fitted on the
+``ncd_ros.gait.phase`` (the node's code). Oscillator: the benchmark's ``AdaptiveOscillatorPhase`` peer fitted on the
 same window, its phase 0 at its learned heel-strike phase. Error: RMSE around the circle, % of the stride.
 """
 
@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ncd_ros.bag_io import load_recording
-from ncd_ros.benchmark import plan_protocols, recording_name, recording_paths
-from ncd_ros.evaluation import evaluate, score_phase
-from ncd_ros.gait import GaitNCD
-from ncd_ros.peers.oscillator import AdaptiveOscillatorPhase
+from ncd_ros.data.bag_io import load_recording
+from ncd_ros.evaluation.benchmark import plan_protocols, recording_name, recording_paths
+from ncd_ros.evaluation.evaluation import evaluate, score_phase
+from ncd_ros.evaluation.peers.oscillator import AdaptiveOscillatorPhase
+from ncd_ros.gait.training import GaitNCD
 
 WALKING = Path(os.environ.get("NCD_WALKING_DIR", Path(__file__).resolve().parents[2] / "shared/data/walking"))
 

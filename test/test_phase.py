@@ -1,4 +1,4 @@
-"""The continuous gait phase (ncd_ros.phase): exact on periodic gait, never jumping within a stride, unknown until
+"""The continuous gait phase (ncd_ros.gait.phase): exact on periodic gait, never jumping within a stride, unknown until
 it can be known, scored around the circle, and within a few percent of the contact-truth phase on real walking."""
 
 from __future__ import annotations
@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from ncd_ros.evaluation import evaluate, score_phase
-from ncd_ros.metrics import Event
-from ncd_ros.peers.oscillator import AdaptiveOscillatorPhase
-from ncd_ros.phase import GaitPhase, phase_error, stride_phases, truth_phase
+from ncd_ros.evaluation.evaluation import evaluate, score_phase
+from ncd_ros.evaluation.peers.oscillator import AdaptiveOscillatorPhase
+from ncd_ros.gait.phase import GaitPhase, phase_error, stride_phases, truth_phase
+from ncd_ros.vocabulary import Event
 
 NAMES = ("left_heel_strike", "left_toe_off", "right_heel_strike", "right_toe_off")
 DELAYS = {"left_heel_strike": 0.0, "right_toe_off": 0.1, "left_toe_off": 0.62, "right_heel_strike": 0.5}

@@ -7,10 +7,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from ncd_ros import plots
-from ncd_ros.evaluation import evaluate
-from ncd_ros.gait import GaitNCD
-from ncd_ros.model import Transition
+from ncd_ros.evaluation import plots
+from ncd_ros.evaluation.evaluation import evaluate
+from ncd_ros.gait.model import Transition
+from ncd_ros.gait.training import GaitNCD
 
 
 @pytest.fixture()
