@@ -5,8 +5,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
 import subprocess
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -14,6 +17,7 @@ import numpy as np
 import pytest
 import yaml
 from conftest import REPO
+from diagnostic_msgs.msg import DiagnosticStatus
 from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_context)
     TIMEOUT_S,
     diagnostic_values,
@@ -25,6 +29,7 @@ from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_conte
 from ncd_ros.data.bag_io import import_walking_csv, load_recording
 from ncd_ros.gait.estimator import UNKNOWN_MODE, StreamingEstimator
 from ncd_ros.gait.model import GaitModel
+from ncd_ros.gait.phase import stride_phases
 from ncd_ros.ros.bag_player import BagPlayer
 from ncd_ros.ros.gait_phase_node import DESCRIPTORS
 from ncd_ros.vocabulary import event_source
@@ -72,6 +77,12 @@ def test_replaying_a_bag_through_the_node_gives_exactly_the_batch_estimators_mod
     # forecasts are about the model's own events and carry the stamp of the sample they were made at
     assert harness.probe.forecasts
     assert {f.source for f in harness.probe.forecasts} <= {event_source(n) for n in dev_model.event_names}
+    # the phase of each leg, one per sample, is what ncd evaluate computes from the same events
+    phases = stride_phases(joints.stamps, expected.events, dev_model.event_names)
+    for side, published in harness.probe.phases.items():
+        assert harness.spin_until(lambda p=published: len(p) >= len(joints.stamps))
+        np.testing.assert_allclose(published, phases[side].astype(np.float32), rtol=0, atol=1e-6)
+        assert np.isfinite(published).mean() > 0.9
 
 
 def _nan(stamp, names, row):
@@ -173,6 +184,21 @@ def test_stale_input_gives_255_and_a_warning_then_the_node_answers_again(
     modes += [harness.send(joint_state(s, names, row)) for s, row in zip(stamps[half:], positions[half:], strict=True)]
     assert modes == _expected_modes(dev_model, stamps, positions)
     assert harness.spin_until(lambda: harness.probe.diagnostics[-1].message == "ok")
+
+
+def test_waiting_for_the_first_sample_is_not_stale(start_node, dev_model_path, stream):
+    """Before any data: no 255 (with its WARN log line) from the stale timer and OK diagnostics that say what
+    the node waits for; staleness starts with the first sample."""
+    stamps, names, positions = stream
+    harness = start_node(model_path=str(dev_model_path), diagnostics_period_s=DIAGNOSTICS_PERIOD_S,
+                         stale_timeout_ms=50)
+    assert harness.spin_until(lambda: len(harness.probe.diagnostics) >= 5)
+    assert harness.probe.modes == []
+    assert all(s.level == DiagnosticStatus.OK and s.message == "waiting for the first JointState on /joint_states"
+               for s in harness.probe.diagnostics)
+    harness.send(joint_state(stamps[0], names, positions[0]))
+    assert harness.spin_until(lambda: harness.probe.modes[-1:] == [UNKNOWN_MODE] and len(harness.probe.modes) == 2)
+    assert harness.spin_until(lambda: harness.probe.diagnostics[-1].level == DiagnosticStatus.WARN)
 
 
 @pytest.fixture(scope="module")
@@ -278,8 +304,54 @@ def test_bench_node_sends_a_real_recording_to_the_node_process_and_counts_what_c
     assert report["ramp"] == []
 
 
+def _children(pid: int) -> list[int]:
+    return [int(child) for task in Path(f"/proc/{pid}/task").iterdir()
+            for child in (task / "children").read_text().split()]
+
+
+def test_ctrl_c_in_bench_node_is_one_line_and_no_traceback_from_any_of_its_processes(dev_model_path, walking_dir):
+    """Ctrl-C reaches the whole process group: bench, node and publisher. Sent while the publisher waits for
+    the node (or sends), it used to print a KeyboardInterrupt traceback from the publisher process."""
+    bench = subprocess.Popen(
+        [sys.executable, "-m", "ncd_ros.cli", "bench-node", "--model", str(dev_model_path), "--recording",
+         str(walking_dir / "moore2015_s15_pre.csv"), "--seconds", "20", "--no-ramp"],
+        cwd=REPO, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while len(_children(bench.pid)) < 3 and time.monotonic() < deadline:  # node, spawn tracker, publisher
+        time.sleep(0.05)
+    time.sleep(0.5)
+    os.killpg(bench.pid, signal.SIGINT)
+    _, stderr = bench.communicate(timeout=60)
+    assert bench.returncode == 130, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1] == "ncd bench-node: interrupted"
+
+
 @pytest.mark.benchmark
 def test_bench_node_at_500_hz_for_20_s_with_the_rate_ramp(dev_model_path, walking_dir):
     report = _bench_node(dev_model_path, walking_dir / "moore2015_s15_pre.csv", "--rate", "500", "--seconds", "20")
     print(json.dumps(report, indent=2))
     assert report["sent"] == 500 * 20
+
+
+@pytest.mark.parametrize("count", [1, 2, 7, 500, 8192])
+def test_diagnostics_percentiles_are_numpys_over_the_most_recent_durations(count):
+    from ncd_ros.ros.runtime import recent_percentiles_us
+
+    durations = np.random.default_rng(count).integers(1_000, 5_000_000, size=count + 100).tolist()
+    expected = np.percentile(durations[-count:], [50, 99]) / 1000.0
+    np.testing.assert_allclose(recent_percentiles_us(durations, count), expected, rtol=1e-12)
+    assert all(math.isnan(value) for value in recent_percentiles_us(durations, 0))
+
+
+def test_the_node_spin_freezes_the_start_up_objects_out_of_the_collectors_way():
+    """A full collection over the node's start-up objects blocked the executor for 15-23 ms."""
+    import gc
+
+    from ncd_ros.ros.runtime import freeze_startup_objects
+
+    try:
+        freeze_startup_objects()
+        assert gc.get_freeze_count() > 1000
+    finally:
+        gc.unfreeze()

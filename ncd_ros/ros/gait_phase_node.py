@@ -1,7 +1,9 @@
-"""``gait_phase_node``: JointState in; gait mode, events, forecasts and diagnostics out (docs/interfaces.md).
+"""``gait_phase_node``: JointState in; gait mode, events, forecasts, phase per leg and diagnostics out
+(docs/interfaces.md).
 
 A thin ROS layer: every mode and event comes from :class:`~ncd_ros.gait.estimator.StreamingEstimator`, the code
-``ncd evaluate`` scores, and every forecast from :class:`~ncd_ros.gait.forecast.EventForecaster`. This module only
+``ncd evaluate`` scores, every forecast from :class:`~ncd_ros.gait.forecast.EventForecaster` and every phase from
+:class:`~ncd_ros.gait.phase.GaitPhase`. This module only
 maps messages and parameters onto them, and guards the input so that a bad sample costs one ``255`` on
 ``mode``, a count and a throttled log line, never the node.
 
@@ -19,6 +21,7 @@ import traceback
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import rclpy
@@ -36,12 +39,13 @@ from rclpy.parameter import Parameter
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState, TimeReference
-from std_msgs.msg import Header, UInt8
+from std_msgs.msg import Float32, Header, UInt8
 
 from ncd_ros.errors import ModelFileError, NcdError
 from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
 from ncd_ros.gait.forecast import EventForecaster
 from ncd_ros.gait.model import GaitModel
+from ncd_ros.gait.phase import UNKNOWN_PHASE, GaitPhase
 from ncd_ros.ros.messages import (
     EVENTS_QOS,
     FORECASTS_QOS,
@@ -49,11 +53,12 @@ from ncd_ros.ros.messages import (
     LATENCY_BUFFER,
     MODE_QOS,
     NODE_NAME,
+    PHASE_QOS,
     stamp_seconds,
     time_message,
 )
 from ncd_ros.ros.runtime import EXECUTORS, create_node_or_exit, recent_percentiles_us, spin
-from ncd_ros.vocabulary import event_source
+from ncd_ros.vocabulary import SIDES, event_source
 
 DEFAULT_NAMESPACE = "/gait"
 MODEL_DEFAULT = -1.0  # min_dwell_ms / max_gap_ms: "use the model's (estimator's) own value"
@@ -122,7 +127,17 @@ class _Pipeline:
     input_names: tuple[str, ...]  # JointState name of each model joint, in model order
     estimator: StreamingEstimator
     forecaster: EventForecaster
+    phase: GaitPhase = field(default_factory=GaitPhase)
     layouts: dict[tuple[str, ...], tuple[int, ...] | None] = field(default_factory=dict)
+
+    @cached_property
+    def model_id(self) -> str:
+        """The model's id, computed once: it hashes the whole model (0.6 ms), and the diagnostics report it."""
+        return self.model.model_id
+
+    @cached_property
+    def mode_names(self) -> tuple[str, ...]:
+        return self.model.mode_names
 
     def select(self, msg: JointState) -> tuple[list[float], list[float] | None]:
         """Positions (and velocities, if given for every joint) in model joint order; InvalidSample if not.
@@ -193,6 +208,10 @@ class GaitPhaseNode(Node):
         self._forecasts_publisher = self.create_publisher(TimeReference, "forecasts", FORECASTS_QOS)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._mode_message = UInt8()
+        # <side>/phase: the stride phase of each leg (ncd_ros.gait.phase), NaN when unknown, one per sample like mode
+        self._phase_publishers = tuple(self.create_publisher(Float32, f"{side}/phase", PHASE_QOS) for side in SIDES)
+        self._phase_messages = tuple(Float32() for _ in SIDES)
+        self._unknown_phase = (UNKNOWN_PHASE,) * len(SIDES)
 
         self._received = 0
         self._dropped = 0
@@ -205,8 +224,9 @@ class GaitPhaseNode(Node):
         self._compute_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
         self._callback_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
         self._window_start = (time.monotonic(), 0, 0)  # (time, received, rejected) at the last diagnostics
-        self._last_arrival = time.monotonic()
+        self._last_arrival: float | None = None  # None until the first sample: waiting is not stale
         self._stale = False
+        self._input_topic = values["input_topic"]
 
         self.create_subscription(
             JointState, values["input_topic"], self._on_joint_state, INPUT_QOS,
@@ -288,26 +308,33 @@ class GaitPhaseNode(Node):
             self.get_logger().warning(f"sample at t={stamp:.6f} rejected ({rejected.reason}): {rejected}",
                                       throttle_duration_sec=1.0)
             self._publish_mode(UNKNOWN_MODE)
+            self._publish_phase(self._unknown_phase)
         except Exception:  # a fault in the estimator must cost one sample, not the node: restart from scratch
             self._rejected["internal_error"] = self._rejected.get("internal_error", 0) + 1
             self.get_logger().error(f"estimator failed at t={stamp:.6f}, restarting it:\n{traceback.format_exc()}",
                                     throttle_duration_sec=1.0)
             pipeline.estimator.reset()
             pipeline.forecaster.reset()
+            pipeline.phase.reset()
             self._published_forecasts.clear()
             self._publish_mode(UNKNOWN_MODE)
+            self._publish_phase(self._unknown_phase)
         else:
             self._publish_mode(output.mode)
             if output.reset:
                 self._resets += 1
                 pipeline.forecaster.reset()
+                pipeline.phase.reset()
                 self._published_forecasts.clear()
             for event in output.events:
                 self._events_publisher.publish(TimeReference(
                     header=msg.header, time_ref=time_message(event.time), source=event_source(event.name)))
                 pipeline.forecaster.observe(event.name, event.time)
+                pipeline.phase.observe(event.name, event.time)
             self._events += len(output.events)
-            self._publish_forecasts(msg, pipeline.forecaster.forecast(stamp))
+            forecasts = pipeline.forecaster.forecast(stamp)
+            self._publish_phase(pipeline.phase.update(stamp, forecasts))
+            self._publish_forecasts(msg, forecasts)
         self._callback_ns.append(time.perf_counter_ns() - started)
 
     def _on_message_lost(self, info: QoSMessageLostInfo) -> None:
@@ -317,6 +344,11 @@ class GaitPhaseNode(Node):
         self._mode = mode
         self._mode_message.data = mode
         self._mode_publisher.publish(self._mode_message)
+
+    def _publish_phase(self, phases: tuple[float, ...]) -> None:
+        for publisher, message, phase in zip(self._phase_publishers, self._phase_messages, phases, strict=True):
+            message.data = phase
+            publisher.publish(message)
 
     def _publish_forecasts(self, msg: JointState, forecasts: dict[str, float]) -> None:
         """Publish the forecasts that changed; an unchanged forecast is not repeated every sample."""
@@ -332,10 +364,11 @@ class GaitPhaseNode(Node):
         return self.create_timer(timeout_ms / 4000.0, lambda: self._check_stale(timeout_ms / 1000.0))
 
     def _check_stale(self, timeout_s: float) -> None:
-        if self._stale or time.monotonic() - self._last_arrival < timeout_s:
+        if self._stale or self._last_arrival is None or time.monotonic() - self._last_arrival < timeout_s:
             return
         self._stale = True
         self._publish_mode(UNKNOWN_MODE)
+        self._publish_phase(self._unknown_phase)
         self.get_logger().warning(f"no JointState for {timeout_s * 1000:.0f} ms: mode unknown (255)")
 
     def _publish_diagnostics(self) -> None:
@@ -346,9 +379,12 @@ class GaitPhaseNode(Node):
         self._window_start = (now, self._received, rejected)
         compute_p50, compute_p99 = recent_percentiles_us(self._compute_ns, window - (rejected - rejected_before))
         callback_p50, callback_p99 = recent_percentiles_us(self._callback_ns, window)
-        model = self._pipeline.model
-        mode_name = model.mode_names[self._mode] if self._mode < len(model.mode_names) else "unknown"
-        if self._stale:
+        pipeline = self._pipeline
+        mode_names = pipeline.mode_names
+        mode_name = mode_names[self._mode] if self._mode < len(mode_names) else "unknown"
+        if self._last_arrival is None:
+            level, message = DiagnosticStatus.OK, f"waiting for the first JointState on {self._input_topic}"
+        elif self._stale:
             level, message = DiagnosticStatus.WARN, "stale: no JointState within stale_timeout_ms, mode unknown"
         elif rejected > rejected_before:
             level, message = DiagnosticStatus.WARN, f"{rejected - rejected_before} samples rejected"
@@ -366,13 +402,13 @@ class GaitPhaseNode(Node):
             "compute_p99_us": f"{compute_p99:.1f}",
             "callback_p50_us": f"{callback_p50:.1f}",
             "callback_p99_us": f"{callback_p99:.1f}",
-            "model_id": model.model_id,
-            "model_path": self._pipeline.model_path,
+            "model_id": pipeline.model_id,
+            "model_path": pipeline.model_path,
             "mode": self._mode,
             "mode_name": mode_name,
         }
         status = DiagnosticStatus(
-            level=level, name=f"{self.get_name()}: gait phase", message=message, hardware_id=model.model_id,
+            level=level, name=f"{self.get_name()}: gait phase", message=message, hardware_id=pipeline.model_id,
             values=[KeyValue(key=key, value=str(value)) for key, value in values.items()])
         self._diagnostics_publisher.publish(
             DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[status]))

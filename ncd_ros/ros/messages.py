@@ -20,6 +20,7 @@ INPUT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
 MODE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 EVENTS_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 FORECASTS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+PHASE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)  # <side>/phase: one per sample, like mode
 
 
 def time_message(seconds: float) -> Time:
