@@ -10,20 +10,20 @@ leg) and one channel over all joints (``scope="joint"``) compete in the same sea
 
 from __future__ import annotations
 
-import itertools
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from sklearn.base import BaseEstimator
+from sklearn.model_selection import ParameterGrid
 from threadpoolctl import threadpool_limits
 
 from ncd_ros.errors import InputDataError
-from ncd_ros.estimator import ModeFilter, StreamingEstimator, filter_lengths
+from ncd_ros.estimator import ModeFilter, StreamingEstimator, Switch, filter_lengths
 from ncd_ros.features import causal_velocities, channel_columns, velocity_taps
-from ncd_ros.metrics import Event, match_events, score_event_name
+from ncd_ros.metrics import Event, calibrated_offset, score_event_name
 from ncd_ros.model import Channel, GaitModel, Transition
 from ncd_ros.ncd import NCD
 from ncd_ros.presets import PRESETS
@@ -60,14 +60,14 @@ class Group:
     events: tuple[str, ...]
 
 
-@dataclass
+@dataclass(frozen=True)
 class Fitted:
-    """A candidate fitted on one group, with its validation cost for each dwell setting."""
+    """A candidate fitted on one group: its indicator's output over the whole window, its held-out cost per dwell."""
 
     group: Group
     candidate: Candidate
     channel: Channel
-    raw_modes: np.ndarray
+    track: ModeTrack
     costs: dict[float, float]
     n_modes: int
 
@@ -85,6 +85,45 @@ def event_cost(score: dict) -> float:
         return rates + 1.0
     lateness = max(0.0, score["delay_ms_p95"] - 15.0) / 20.0
     return rates + 0.02 * score["offset_ms_mae"] / 15.0 + 0.1 * lateness
+
+
+@dataclass(frozen=True)
+class TrainingData:
+    """The training window as the search sees it: causal states, their stamps, the truth, the held-out split."""
+
+    source: str
+    joint_names: tuple[str, ...]
+    stamps: np.ndarray
+    states: np.ndarray  # [q, qdot] per sample, velocities as the estimator computes them
+    valid: np.ndarray  # samples with a finite state (the velocity warm-up is not)
+    truth: dict[str, np.ndarray]
+    sample_rate_hz: float
+    velocity_taps: int
+    measured: bool  # the recording's own velocities, not estimated ones
+    split: float  # first stamp of the held-out part
+
+    @property
+    def fit_mask(self) -> np.ndarray:
+        return self.valid & (self.stamps < self.split)
+
+
+@dataclass(frozen=True)
+class ModeTrack:
+    """One channel's raw indicator output over a recording and the samples that count (``mask``)."""
+
+    stamps: np.ndarray
+    raw: np.ndarray
+    mask: np.ndarray
+
+    def before(self, stamp: float) -> ModeTrack:
+        return ModeTrack(self.stamps, self.raw, self.mask & (self.stamps < stamp))
+
+    def switches(self, mode_filter: ModeFilter) -> list[Switch]:
+        """The switches ``mode_filter`` commits on ``raw[mask]``, with stamps for ``switch`` and ``commit``."""
+        rows = np.flatnonzero(self.mask)
+        _, switches = mode_filter.run(self.raw[rows])
+        return [Switch(s.source, s.target, float(self.stamps[rows[int(s.switch)]]),
+                       float(self.stamps[rows[int(s.commit)]])) for s in switches]
 
 
 class GaitNCD(BaseEstimator):
@@ -137,34 +176,22 @@ class GaitNCD(BaseEstimator):
         if self.preset not in PRESETS:
             raise InputDataError(f"unknown preset {self.preset!r}; choose one of {', '.join(PRESETS)}")
         started = time.perf_counter()
-        joints = recording.joints
-        stamps = joints.stamps
         self._check_trainable(recording)
-        rate = float(1.0 / np.median(np.diff(stamps)))
-        self.sample_rate_hz_ = rate
-        taps = velocity_taps(rate, self.velocity_window_s)
-        measured = joints.velocities is not None
-        velocities = joints.velocities if measured else causal_velocities(stamps, joints.positions, taps)
-        self._check_moving(recording, velocities)
-        states = np.hstack([joints.positions, velocities])
-        valid = np.isfinite(states).all(axis=1)
-        truth = self._truth_events(recording)
-        split = stamps[0] + (1.0 - self.validation_fraction) * (stamps[-1] - stamps[0])
-        fit_mask = valid & (stamps < split)
-        groups = self._groups(joints.joint_names, truth)
+        data = self._training_data(recording)
+        groups = self._groups(data.joint_names, data.truth)
 
         results: list[Fitted] = []
-        candidates = list(itertools.product(*self._search_space()))
+        candidates = [Candidate(**point) for point in ParameterGrid(self._search_space())]
         total = sum(len(g) for g in groups.values()) * len(candidates)
         for scope, scope_groups in groups.items():
             for group in scope_groups:
-                for basis, window_s, fraction in candidates:
-                    fitted = self._fit_candidate(group, Candidate(basis, window_s, fraction), states, stamps,
-                                                 fit_mask, valid, rate, truth, split)
+                for candidate in candidates:
+                    fitted = self._fit_candidate(group, candidate, data)
                     if fitted is not None:
                         results.append(fitted)
-                    self._report(f"[{len(results):3d}/{total}] {scope:5s} {group.name:5s} {basis:36s} "
-                                 f"window {window_s * 1000:4.0f} ms  clusters {fraction:.2f}  "
+                    self._report(f"[{len(results):3d}/{total}] {scope:5s} {group.name:5s} {candidate.basis:36s} "
+                                 f"window {candidate.window_s * 1000:4.0f} ms  "
+                                 f"clusters {candidate.cluster_fraction:.2f}  "
                                  + (f"modes {fitted.n_modes}  cost {min(fitted.costs.values()):.3f}"
                                     if fitted else "no modes"))
         if not results:
@@ -174,25 +201,39 @@ class GaitNCD(BaseEstimator):
             )
         chosen, dwell = self._choose(results, groups)
         self.search_results_ = results
-        self.model_ = self._build_model(chosen, dwell, states, stamps, valid, truth,
-                                        joints.joint_names, rate, taps, measured, recording,
-                                        time.perf_counter() - started)
+        self.sample_rate_hz_ = data.sample_rate_hz
+        self.model_ = self._build_model(chosen, dwell, data, len(results), time.perf_counter() - started)
         return self
 
     def _report(self, line: str) -> None:
         if self.progress is not None:
             self.progress(line)
 
-    def _search_space(self) -> tuple[Sequence[str], Sequence[float], Sequence[float]]:
-        """Bases, window lengths and cluster fractions: the given ones, else the preset's."""
+    def _search_space(self) -> dict[str, Sequence]:
+        """Bases, window lengths and cluster fractions (``Candidate`` fields): the given ones, else the preset's."""
         preset = PRESETS[self.preset]
-        return (self.bases or preset["bases"], self.windows_s or preset["windows_s"],
-                self.cluster_fractions or preset["cluster_fractions"])
+        return {"basis": self.bases or preset["bases"], "window_s": self.windows_s or preset["windows_s"],
+                "cluster_fraction": self.cluster_fractions or preset["cluster_fractions"]}
+
+    def _training_data(self, recording: Recording) -> TrainingData:
+        joints = recording.joints
+        stamps = joints.stamps
+        rate = float(1.0 / np.median(np.diff(stamps)))
+        taps = velocity_taps(rate, self.velocity_window_s)
+        measured = joints.velocities is not None
+        velocities = joints.velocities if measured else causal_velocities(stamps, joints.positions, taps)
+        self._check_moving(recording, velocities)
+        states = np.hstack([joints.positions, velocities])
+        return TrainingData(
+            source=recording.source, joint_names=tuple(joints.joint_names), stamps=stamps, states=states,
+            valid=np.isfinite(states).all(axis=1), truth=self._truth_events(recording), sample_rate_hz=rate,
+            velocity_taps=taps, measured=measured,
+            split=stamps[0] + (1.0 - self.validation_fraction) * (stamps[-1] - stamps[0]))
 
     def _check_trainable(self, recording: Recording) -> None:
         """Errors that name the problem: too short, or a joint with no finite sample."""
         joints = recording.joints
-        longest = max(self._search_space()[1])
+        longest = max(self._search_space()["window_s"])
         if len(joints) < 3 or joints.duration < longest:
             raise InputDataError(
                 f"{recording.source}: the training window holds {len(joints)} samples ({joints.duration:.3f} s), "
@@ -242,38 +283,41 @@ class GaitNCD(BaseEstimator):
                 f"preset {self.preset!r} needs joints named left_* and right_*, got {list(joint_names)}")
         return groups
 
-    def _fit_candidate(self, group, candidate, states, stamps, fit_mask, valid, rate, truth, split
-                       ) -> Fitted | None:
-        columns = channel_columns(group.joints, states.shape[1] // 2)
+    def _fit_candidate(self, group: Group, candidate: Candidate, data: TrainingData) -> Fitted | None:
+        """NCD of one candidate on the fit part; its held-out cost for each dwell (named on the fit part only)."""
+        columns = channel_columns(group.joints, data.states.shape[1] // 2)
+        rate = data.sample_rate_hz
         window = max(2, round(candidate.window_s * rate))
         step = max(1, round(self.step_s * rate))
+        fit_mask = data.fit_mask
         n_windows = int(fit_mask.sum()) // step
         ncd = NCD(basis=candidate.basis, window=window, step=step, ridge=self.ridge,
                   min_cluster_size=max(5, round(candidate.cluster_fraction * n_windows)),
                   random_state=self.random_state)
         try:
-            ncd.fit(states[fit_mask][:, columns])
+            ncd.fit(data.states[fit_mask][:, columns])
         except InputDataError:
             return None
         channel = Channel(group.name, group.joints, candidate.basis, ncd.scaler_.mean_, ncd.scaler_.scale_,
                           ncd.indicator_.weights, ncd.indicator_.bias)
-        raw = np.full(len(stamps), -1)
-        raw[valid] = channel.modes(states[valid][:, columns])
+        raw = np.full(len(data.stamps), -1)
+        raw[data.valid] = channel.modes(data.states[data.valid][:, columns])
+        track = ModeTrack(data.stamps, raw, data.valid)
+        truth = {e: data.truth[e] for e in group.events}
         costs = {}
         for dwell_s in self.dwell_options_s:
-            dwell, resync = filter_lengths(dwell_s, rate)
-            naming = channel_switches(stamps, raw, valid & (stamps < split), ModeFilter(dwell, dwell, ALL_EDGES))
-            transitions = name_transitions(0, naming, {e: truth[e] for e in group.events}, self.tolerance_s)
-            events = transition_events(stamps, raw, valid, transitions, dwell, resync)
+            lengths = filter_lengths(dwell_s, rate)
+            transitions = learn_transitions(0, track.before(data.split), truth, lengths, self.tolerance_s)
+            events = transition_events(track, transitions, lengths)
             costs[dwell_s] = sum(
-                event_cost(score_event_name([e for e in events if e.name == name], truth[name], start=split,
-                                            end=stamps[-1], tolerance_s=self.tolerance_s))
+                event_cost(score_event_name([e for e in events if e.name == name], truth[name], start=data.split,
+                                            end=data.stamps[-1], tolerance_s=self.tolerance_s))
                 for name in group.events
             )
         wanted = PRESETS[self.preset]["n_modes"]
         if wanted is not None:  # a preset's decomposition first, the best events among those second
             costs = {d: c + 10.0 * abs(ncd.n_modes_ - wanted) for d, c in costs.items()}
-        return Fitted(group, candidate, channel, raw, costs, ncd.n_modes_)
+        return Fitted(group, candidate, channel, track, costs, ncd.n_modes_)
 
     def _choose(self, results: list[Fitted], groups: dict[str, list[Group]]) -> tuple[list[Fitted], float]:
         """Best candidate per group, best scope and dwell by total held-out cost."""
@@ -294,32 +338,31 @@ class GaitNCD(BaseEstimator):
             raise InputDataError("no channel grouping produced modes for every channel")
         return best[1], best[2]
 
-    def _build_model(self, chosen, dwell_s, states, stamps, valid, truth, joint_names, rate, taps,
-                     measured, recording, seconds) -> GaitModel:
-        channels, transitions = [], []
-        dwell, _ = filter_lengths(dwell_s, rate)
+    def _build_model(self, chosen: list[Fitted], dwell_s: float, data: TrainingData, n_candidates: int,
+                     seconds: float) -> GaitModel:
+        """The chosen channels, their transitions named and calibrated on the whole training window."""
+        lengths = filter_lengths(dwell_s, data.sample_rate_hz)
+        transitions = []
         for index, fitted in enumerate(chosen):
-            switches = channel_switches(stamps, fitted.raw_modes, valid, ModeFilter(dwell, dwell, ALL_EDGES))
-            group_truth = {e: truth[e] for e in fitted.group.events}
-            transitions.extend(name_transitions(index, switches, group_truth, self.tolerance_s,
-                                                self.transition_names, fitted.channel))
-            channels.append(fitted.channel)
+            transitions.extend(learn_transitions(index, fitted.track, {e: data.truth[e] for e in fitted.group.events},
+                                                 lengths, self.tolerance_s, self.transition_names, fitted.channel))
         training = {
-            "source": recording.source,
-            "start_s": float(stamps[0]), "end_s": float(stamps[-1]),
-            "samples": len(stamps), "sample_rate_hz": rate,
+            "source": data.source,
+            "start_s": float(data.stamps[0]), "end_s": float(data.stamps[-1]),
+            "samples": len(data.stamps), "sample_rate_hz": data.sample_rate_hz,
             "preset": self.preset,
             "validation_fraction": self.validation_fraction,
             "chosen": [{"channel": f.group.name, "basis": f.candidate.basis, "window_s": f.candidate.window_s,
                         "cluster_fraction": f.candidate.cluster_fraction, "n_modes": f.n_modes,
                         "validation_cost": f.costs[dwell_s]} for f in chosen],
             "min_dwell_s": dwell_s,
-            "candidates": len(self.search_results_),
+            "candidates": n_candidates,
             "seconds": round(seconds, 3),
             "random_state": self.random_state,
         }
-        return GaitModel(tuple(joint_names), rate, taps, dwell_s, tuple(channels), tuple(transitions),
-                         "measured" if measured else "estimated", training)
+        return GaitModel(data.joint_names, data.sample_rate_hz, data.velocity_taps, dwell_s,
+                         tuple(f.channel for f in chosen), tuple(transitions),
+                         "measured" if data.measured else "estimated", training)
 
     # --- predict --------------------------------------------------------------------------------------------
     def predict(self, recording: Recording) -> np.ndarray:
@@ -328,47 +371,60 @@ class GaitNCD(BaseEstimator):
         return StreamingEstimator(self.model_).run(joints.stamps, joints.positions, joints.velocities).modes
 
 
-def channel_switches(stamps: np.ndarray, raw: np.ndarray, mask: np.ndarray, mode_filter: ModeFilter
-                     ) -> list[tuple[int, int, float, float]]:
-    """(source, target, switch stamp, commit stamp) of the switches ``mode_filter`` commits on ``raw[mask]``."""
-    rows = np.flatnonzero(mask)
-    _, switches = mode_filter.run(raw[rows])
-    return [(s.source, s.target, float(stamps[rows[int(s.switch)]]), float(stamps[rows[int(s.commit)]]))
-            for s in switches]
+def graph_filter(transitions: Sequence[Transition], lengths: tuple[int, int]) -> ModeFilter:
+    """The estimator's filter of one channel: dwell along the transitions' graph, resync off it."""
+    dwell, resync = lengths
+    return ModeFilter(dwell, resync, {(t.source, t.target) for t in transitions})
 
 
-def transition_events(stamps: np.ndarray, raw: np.ndarray, mask: np.ndarray, transitions: Sequence[Transition],
-                      dwell: int, resync: int) -> list[Event]:
-    """The named events the estimator's filter (dwell, the transitions' graph) commits on ``raw[mask]``."""
+def transition_events(track: ModeTrack, transitions: Sequence[Transition], lengths: tuple[int, int]) -> list[Event]:
+    """The named events the estimator's filter (dwell and resync ``lengths``, the transitions' graph) commits."""
     named = {(t.source, t.target): t for t in transitions if t.event}
-    graph = ModeFilter(dwell, resync, {(t.source, t.target) for t in transitions})
-    return [Event(named[(a, b)].event, switch + named[(a, b)].offset_s, commit)
-            for a, b, switch, commit in channel_switches(stamps, raw, mask, graph) if (a, b) in named]
+    return [Event(named[(s.source, s.target)].event, s.switch + named[(s.source, s.target)].offset_s, s.commit)
+            for s in track.switches(graph_filter(transitions, lengths)) if (s.source, s.target) in named]
 
 
-def name_transitions(channel: int, switches: list[tuple[int, int, float, float]], truth: dict[str, np.ndarray],
-                     tolerance_s: float, names: dict[str, str] | None = None,
-                     model_channel: Channel | None = None) -> list[Transition]:
+def learn_transitions(channel: int, track: ModeTrack, truth: dict[str, np.ndarray], lengths: tuple[int, int],
+                      tolerance_s: float, names: dict[str, str] | None = None,
+                      model_channel: Channel | None = None) -> list[Transition]:
+    """A channel's transition graph with its events named (``name_transitions``) and their offsets calibrated on
+    the switches the estimator's own filter commits, so the emitted events have a median error of zero here."""
+    dwell, _ = lengths
+    transitions = name_transitions(channel, track.switches(ModeFilter(dwell, dwell, ALL_EDGES)), truth,
+                                   tolerance_s, names, model_channel)
+    switches = track.switches(graph_filter(transitions, lengths))
+    calibrated = []
+    for transition in transitions:
+        times = [s.switch for s in switches if (s.source, s.target) == (transition.source, transition.target)]
+        offset = (calibrated_offset(np.array(times), truth[transition.event], tolerance_s, start_s=transition.offset_s)
+                  if transition.event in truth and times else None)
+        calibrated.append(transition if offset is None else replace(transition, offset_s=offset))
+    return calibrated
+
+
+def name_transitions(channel: int, switches: Sequence[Switch], truth: dict[str, np.ndarray], tolerance_s: float,
+                     names: dict[str, str] | None = None, model_channel: Channel | None = None) -> list[Transition]:
     """The transition graph of a channel, each event named after the switch that recurs with it most consistently.
 
     Edges seen at least a fifth as often as the most frequent one form the graph (rarer ones are indicator
     noise, taken silently by the estimator). Each truth event is assigned, greedily by cost, to a distinct edge;
-    its offset is the median of (truth - switch) over the matched pairs.
+    an edge is a candidate for an event when some of its switches lie within the tolerance of it, and its offset
+    is ``metrics.calibrated_offset`` of the edge's switches (re-centred until the median error is zero, so a
+    switch that anticipates its event by about the tolerance gets its full offset, not one clipped by it).
     """
-    counts = Counter((source, target) for source, target, _, _ in switches)
+    counts = Counter((s.source, s.target) for s in switches)
     if not counts:
         return []
     floor = max(2, 0.2 * max(counts.values()))
     edges = sorted(edge for edge, count in counts.items() if count >= floor)
     options = []
-    for event, times in truth.items():
-        for edge in edges:
-            switch_times = np.array([s for a, b, s, _ in switches if (a, b) == edge])
-            commits = np.array([c for a, b, _, c in switches if (a, b) == edge])
-            pairs = match_events(switch_times, times, tolerance_s)
-            if not pairs:
+    for edge in edges:
+        switch_times = np.array([s.switch for s in switches if (s.source, s.target) == edge])
+        commits = np.array([s.commit for s in switches if (s.source, s.target) == edge])
+        for event, times in truth.items():
+            offset = calibrated_offset(switch_times, times, tolerance_s)
+            if offset is None:
                 continue
-            offset = float(np.median([times[t] - switch_times[e] for e, t in pairs]))
             emitted = [Event(event, s + offset, c) for s, c in zip(switch_times, commits, strict=True)]
             score = score_event_name(emitted, times, start=-np.inf, end=np.inf, tolerance_s=tolerance_s)
             options.append((event_cost(score), event, edge, offset))

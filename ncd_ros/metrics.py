@@ -64,6 +64,29 @@ def match_events(emitted: np.ndarray, truth: np.ndarray, tolerance_s: float) -> 
     return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if feasible[r, c]]
 
 
+def calibrated_offset(times: np.ndarray, truth_times: np.ndarray, tolerance_s: float, *, start_s: float = 0.0,
+                      reach_s: float | None = None) -> float | None:
+    """The constant that, added to ``times``, leaves a median error of zero under this module's matching.
+
+    The first round matches ``times + start_s`` within ``reach_s`` (default: the tolerance) and takes the median
+    error; each later round re-matches the shifted times within the tolerance and re-centres, until stable. One
+    round alone is biased toward ``start_s``: pairs that anticipate their event by more than the tolerance drop
+    out. ``None`` when nothing pairs in the first round.
+    """
+    times = np.asarray(times, dtype=np.float64)
+    truth_times = np.asarray(truth_times, dtype=np.float64)
+    offset, reach = start_s, tolerance_s if reach_s is None else reach_s
+    for round_ in range(10):  # converges in two or three rounds: a round only moves pairs across the tolerance
+        pairs = match_events(times + offset, truth_times, reach)
+        if not pairs:
+            return None if round_ == 0 else offset
+        step = float(np.median([truth_times[t] - times[e] - offset for e, t in pairs]))
+        offset, reach = offset + step, tolerance_s
+        if round_ > 0 and abs(step) < 1e-9:
+            break
+    return float(offset)
+
+
 def _ms_stats(values_s: np.ndarray) -> dict[str, float | None]:
     if values_s.size == 0:
         return {"mean": None, "std": None, "mae": None, "p95": None}

@@ -4,8 +4,9 @@ A peer sees what NCD sees: joint positions and the same causal velocity estimate
 ``velocity_window_s``, 20 ms like ``GaitNCD``). Each peer turns that state into *triggers*: a sample at which
 it commits to an event (``stamp``, what a controller learns and when) and the time the event is taken to have
 happened before calibration (``basis``: the trigger sample itself, or the first sample of a debounced mode
-switch). On the training window each event gets one constant offset, the median of (truth - basis) over the
-matched pairs, as NCD's transitions do; emitted ``Event.time = basis + offset``, ``Event.stamp = stamp``.
+switch). On the training window each event gets one constant offset, ``metrics.calibrated_offset`` (the
+median error of the scorer's pairs is zero), as NCD's transitions do; emitted ``Event.time = basis + offset``,
+``Event.stamp = stamp``.
 """
 
 from __future__ import annotations
@@ -18,10 +19,10 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from ncd_ros.errors import InputDataError
-from ncd_ros.estimator import ModeFilter, filter_lengths
+from ncd_ros.estimator import filter_lengths
 from ncd_ros.features import causal_velocities, velocity_taps
-from ncd_ros.gait import ALL_EDGES, channel_switches, event_cost, name_transitions, transition_events
-from ncd_ros.metrics import DEFAULT_TOLERANCE_S, Event, match_events, score_event_name
+from ncd_ros.gait import ModeTrack, event_cost, learn_transitions, transition_events
+from ncd_ros.metrics import DEFAULT_TOLERANCE_S, Event, calibrated_offset, score_event_name
 from ncd_ros.model import Transition
 from ncd_ros.recording import SIDES, Recording
 
@@ -105,23 +106,15 @@ class Triggers:
         return [Event(name, float(b) + offset_s, float(s)) for b, s in zip(self.basis, self.stamp, strict=True)]
 
 
-def median_offset(triggers: Triggers, truth_times: np.ndarray, search_s: float) -> float | None:
-    """Median (truth - basis) over the optimal pairs within ``search_s``; ``None`` when nothing pairs."""
-    pairs = match_events(triggers.basis, truth_times, search_s)
-    if not pairs:
-        return None
-    return float(np.median([truth_times[t] - triggers.basis[e] for e, t in pairs]))
-
-
 def calibrate(triggers: Triggers, name: str, truth_times: np.ndarray, tolerance_s: float) -> tuple[float, float]:
     """(offset, cost) of one trigger set on the training truth: the cost is ``gait.event_cost`` after calibration.
 
-    The offset is searched within half a stride, not within the scoring tolerance: a rule that fires a constant
-    150 ms early (the hip-flexion maximum before heel strike) must get its full offset, not one clipped at the
-    tolerance.
+    The offset is ``metrics.calibrated_offset``, first searched within half a stride, not within the scoring
+    tolerance, so a rule that fires a constant 150 ms early (the hip-flexion maximum before heel strike) gets its
+    full offset, not one clipped at the tolerance.
     """
-    search_s = max(tolerance_s, 0.5 * float(np.median(np.diff(truth_times)))) if len(truth_times) > 1 else tolerance_s
-    offset = median_offset(triggers, truth_times, search_s)
+    reach = max(tolerance_s, 0.5 * float(np.median(np.diff(truth_times)))) if len(truth_times) > 1 else tolerance_s
+    offset = calibrated_offset(triggers.basis, truth_times, tolerance_s, reach_s=reach)
     if offset is None:
         return 0.0, np.inf
     score = score_event_name(triggers.events(name, offset), truth_times, start=-np.inf, end=np.inf,
@@ -149,16 +142,14 @@ def median_stride_s(truth: dict[str, np.ndarray]) -> float:
 def name_mode_switches(stamps: np.ndarray, modes: np.ndarray, valid: np.ndarray, truth: dict[str, np.ndarray],
                        min_dwell_s: float, sample_rate_hz: float, tolerance_s: float) -> list[Transition]:
     """NCD's naming applied to any per-sample mode sequence: each event goes to the switch that recurs with it."""
-    dwell, _ = filter_lengths(min_dwell_s, sample_rate_hz)
-    switches = channel_switches(stamps, modes, valid, ModeFilter(dwell, dwell, ALL_EDGES))
-    return name_transitions(0, switches, truth, tolerance_s)
+    return learn_transitions(0, ModeTrack(stamps, modes, valid), truth, filter_lengths(min_dwell_s, sample_rate_hz),
+                             tolerance_s)
 
 
 def mode_switch_events(stamps: np.ndarray, modes: np.ndarray, valid: np.ndarray, transitions: Sequence[Transition],
                        min_dwell_s: float, sample_rate_hz: float) -> list[Event]:
     """Events of the named transitions in a mode sequence, filtered like NCD's estimator (dwell, learned graph)."""
-    dwell, resync = filter_lengths(min_dwell_s, sample_rate_hz)
-    return transition_events(stamps, modes, valid, transitions, dwell, resync)
+    return transition_events(ModeTrack(stamps, modes, valid), transitions, filter_lengths(min_dwell_s, sample_rate_hz))
 
 
 def events_cost(events: Sequence[Event], truth: dict[str, np.ndarray], tolerance_s: float) -> float:
