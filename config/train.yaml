@@ -1,6 +1,7 @@
 # Training configuration for `ncd train --config config/train.yaml` (every key optional; these are the defaults).
-# The search fits each combination of bases x windows_s x cluster_fractions per channel, scores it on the held-out
-# last validation_fraction of the training window, and keeps the best; one value per list means no search.
+# The search fits each combination of bases x windows_s x cluster_fractions per channel on the first
+# 1 - validation_fraction of the training window, scores it by two folds in time (named on one half of the window,
+# scored on the other), and keeps the best; one value per list means no search.
 preset: auto                      # auto | 2-mode | 4-mode | 6-mode (each with its own search space, below)
 # The search space defaults to the preset's (ncd_ros/presets.py); the values of `auto` are:
 # bases: [constant+linear, constant+linear+quadratic:squares]   # lifts (terms: constant, linear, quadratic[:squares], cubic[:squares], trig[:freq])
@@ -8,7 +9,7 @@ preset: auto                      # auto | 2-mode | 4-mode | 6-mode (each with i
 # cluster_fractions: [0.01, 0.02, 0.04]   # HDBSCAN min cluster size as a fraction of the window count
 step_s: 0.02                      # window spacing (s)
 ridge: 0.001                      # ridge of the per-window fits
-velocity_window_s: 0.02           # causal velocity estimate: least-squares slope over this much history
+velocity_window_s: 0.04           # causal velocity estimate: least-squares slope over this much history
 dwell_options_s: [0.0, 0.01, 0.02]   # minimum dwell before a switch commits (chosen by the search)
 validation_fraction: 0.3
 tolerance_s: 0.15                 # event matching tolerance used for naming and scoring

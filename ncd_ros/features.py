@@ -16,6 +16,11 @@ from operator import mul
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
+# The differentiator's history: 40 ms, the best of 20, 30 and 40 ms over all dev recordings (at 20 ms the
+# velocities of unfiltered 120 Hz marker angles jitter the indicator by a sample or more). Its lag is constant,
+# so the calibrated offsets absorb it.
+VELOCITY_WINDOW_S = 0.04
+
 
 def velocity_taps(sample_rate_hz: float, window_s: float) -> int:
     """Samples in the differentiator window: at least two, about ``window_s`` of history."""

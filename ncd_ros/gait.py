@@ -22,7 +22,7 @@ from threadpoolctl import threadpool_limits
 
 from ncd_ros.errors import InputDataError
 from ncd_ros.estimator import ModeFilter, StreamingEstimator, Switch, filter_lengths
-from ncd_ros.features import causal_velocities, channel_columns, velocity_taps
+from ncd_ros.features import VELOCITY_WINDOW_S, causal_velocities, channel_columns, velocity_taps
 from ncd_ros.metrics import Event, calibrated_offset, score_event_name
 from ncd_ros.model import Channel, GaitModel, Transition
 from ncd_ros.ncd import NCD
@@ -30,6 +30,9 @@ from ncd_ros.presets import PRESETS
 from ncd_ros.recording import SIDES, Recording
 
 TOLERANCE_S = 0.150
+# A switch that anticipates its event by a ms adds about this fraction of a to the timing error once the gait
+# drifts from the training window (a constant offset does not follow the few-percent stride-to-stride variability).
+ANTICIPATION_ERROR = 0.05
 
 
 class _AllEdges:
@@ -76,7 +79,8 @@ def event_cost(score: dict) -> float:
     """One number per event: miss and false-alarm rates dominate; timing error and lateness break ties.
 
     Lateness beyond 15 ms (the controller must learn of an event within 20 ms) costs as much per 20 ms as
-    10 % of missed events, so transitions that precede their event win over late ones.
+    10 % of missed events, so transitions that precede their event win over late ones; a long anticipation
+    counts ``ANTICIPATION_ERROR`` of itself as timing error, so among early transitions the closest wins.
     """
     if not score["truth"]:
         return 0.0
@@ -84,7 +88,8 @@ def event_cost(score: dict) -> float:
     if score["matched"] == 0:
         return rates + 1.0
     lateness = max(0.0, score["delay_ms_p95"] - 15.0) / 20.0
-    return rates + 0.02 * score["offset_ms_mae"] / 15.0 + 0.1 * lateness
+    anticipation = ANTICIPATION_ERROR * max(0.0, -score["delay_ms_mean"])
+    return rates + 0.02 * (score["offset_ms_mae"] + anticipation) / 15.0 + 0.1 * lateness
 
 
 @dataclass(frozen=True)
@@ -106,6 +111,16 @@ class TrainingData:
     def fit_mask(self) -> np.ndarray:
         return self.valid & (self.stamps < self.split)
 
+    def folds(self) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+        """Two folds in time, ((naming start, end), (scoring start, end)) stamps: name on one half, score the other.
+
+        Each candidate is scored on every event of the window, its names and offsets always learned elsewhere:
+        one 30 % hold-out holds four or five strides per event, too few to rank candidates by a few ms.
+        """
+        first, last = float(self.stamps[0]), float(np.nextafter(self.stamps[-1], np.inf))
+        middle = 0.5 * (first + last)
+        return [((first, middle), (middle, last)), ((middle, last), (first, middle))]
+
 
 @dataclass(frozen=True)
 class ModeTrack:
@@ -115,8 +130,8 @@ class ModeTrack:
     raw: np.ndarray
     mask: np.ndarray
 
-    def before(self, stamp: float) -> ModeTrack:
-        return ModeTrack(self.stamps, self.raw, self.mask & (self.stamps < stamp))
+    def between(self, start: float, end: float) -> ModeTrack:
+        return ModeTrack(self.stamps, self.raw, self.mask & (self.stamps >= start) & (self.stamps < end))
 
     def switches(self, mode_filter: ModeFilter) -> list[Switch]:
         """The switches ``mode_filter`` commits on ``raw[mask]``, with stamps for ``switch`` and ``commit``."""
@@ -143,7 +158,7 @@ class GaitNCD(BaseEstimator):
         cluster_fractions: Sequence[float] | None = None,
         step_s: float = 0.02,
         ridge: float = 1e-3,
-        velocity_window_s: float = 0.02,
+        velocity_window_s: float = VELOCITY_WINDOW_S,
         dwell_options_s: Sequence[float] = (0.0, 0.01, 0.02),
         validation_fraction: float = 0.3,
         tolerance_s: float = TOLERANCE_S,
@@ -307,13 +322,15 @@ class GaitNCD(BaseEstimator):
         costs = {}
         for dwell_s in self.dwell_options_s:
             lengths = filter_lengths(dwell_s, rate)
-            transitions = learn_transitions(0, track.before(data.split), truth, lengths, self.tolerance_s)
-            events = transition_events(track, transitions, lengths)
-            costs[dwell_s] = sum(
-                event_cost(score_event_name([e for e in events if e.name == name], truth[name], start=data.split,
-                                            end=data.stamps[-1], tolerance_s=self.tolerance_s))
-                for name in group.events
-            )
+            costs[dwell_s] = 0.0
+            for (name_lo, name_hi), (score_lo, score_hi) in data.folds():
+                transitions = learn_transitions(0, track.between(name_lo, name_hi), truth, lengths, self.tolerance_s)
+                events = transition_events(track, transitions, lengths)
+                costs[dwell_s] += sum(
+                    event_cost(score_event_name([e for e in events if e.name == name], truth[name], start=score_lo,
+                                                end=score_hi, tolerance_s=self.tolerance_s))
+                    for name in group.events
+                )
         wanted = PRESETS[self.preset]["n_modes"]
         if wanted is not None:  # a preset's decomposition first, the best events among those second
             costs = {d: c + 10.0 * abs(ncd.n_modes_ - wanted) for d, c in costs.items()}

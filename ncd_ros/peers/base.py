@@ -1,12 +1,12 @@
 """What every peer detector shares: the causal state, leg columns, trigger calibration and the fit/detect interface.
 
 A peer sees what NCD sees: joint positions and the same causal velocity estimate (``causal_velocities`` over
-``velocity_window_s``, 20 ms like ``GaitNCD``). Each peer turns that state into *triggers*: a sample at which
-it commits to an event (``stamp``, what a controller learns and when) and the time the event is taken to have
-happened before calibration (``basis``: the trigger sample itself, or the first sample of a debounced mode
-switch). On the training window each event gets one constant offset, ``metrics.calibrated_offset`` (the
-median error of the scorer's pairs is zero), as NCD's transitions do; emitted ``Event.time = basis + offset``,
-``Event.stamp = stamp``.
+``velocity_window_s``, ``features.VELOCITY_WINDOW_S`` like ``GaitNCD``). Each peer turns that state into
+*triggers*: a sample at which it commits to an event (``stamp``, what a controller learns and when) and the time
+the event is taken to have happened before calibration (``basis``: the trigger sample itself, or the first sample
+of a debounced mode switch). On the training window each event gets one constant offset,
+``metrics.calibrated_offset`` (the median error of the scorer's pairs is zero), as NCD's transitions do; emitted
+``Event.time = basis + offset``, ``Event.stamp = stamp``.
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@ from sklearn.preprocessing import StandardScaler
 from threadpoolctl import threadpool_limits
 
 from ncd_ros.errors import InputDataError
+from ncd_ros.features import VELOCITY_WINDOW_S
 from ncd_ros.metrics import Event
 from ncd_ros.model import Transition
 from ncd_ros.peers.base import (
@@ -78,7 +79,7 @@ class GaussianHMMEvents(PeerDetector):
     def __init__(self, n_states_options: Sequence[int] = (2, 4, 6), dwell_options_s: Sequence[float] = (0.0, 0.01,
                                                                                                           0.02),
                  n_iter: int = 50, random_state: int = 0, tolerance_s: float = TOLERANCE_S,
-                 velocity_window_s: float = 0.02) -> None:
+                 velocity_window_s: float = VELOCITY_WINDOW_S) -> None:
         self.n_states_options = n_states_options
         self.dwell_options_s = dwell_options_s
         self.n_iter = n_iter

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ncd_ros.features import VELOCITY_WINDOW_S
 from ncd_ros.metrics import Event
 from ncd_ros.peers.base import (
     TOLERANCE_S,
@@ -74,8 +75,8 @@ class KinematicRules(PeerDetector):
     after a trigger, as a fraction of the training stride.
     """
 
-    def __init__(self, velocity_window_s: float = 0.02, n_thresholds: int = 9, refractory_fraction: float = 0.5,
-                 tolerance_s: float = TOLERANCE_S) -> None:
+    def __init__(self, velocity_window_s: float = VELOCITY_WINDOW_S, n_thresholds: int = 9,
+                 refractory_fraction: float = 0.5, tolerance_s: float = TOLERANCE_S) -> None:
         self.velocity_window_s = velocity_window_s
         self.n_thresholds = n_thresholds
         self.refractory_fraction = refractory_fraction

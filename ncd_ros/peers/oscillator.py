@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ncd_ros.features import VELOCITY_WINDOW_S
 from ncd_ros.metrics import Event
 from ncd_ros.peers.base import (
     TOLERANCE_S,
@@ -116,7 +117,7 @@ class AdaptiveOscillatorPhase(PeerDetector):
     def __init__(self, n_harmonics: int = 3, eta: float = 1.0, nu_phi: float = 10.0, nu_omega: float = 10.0,
                  settle_fraction: float = 0.25, band_hz: tuple[float, float] = (0.3, 3.0),
                  refractory_fraction: float = 0.5, tolerance_s: float = TOLERANCE_S,
-                 velocity_window_s: float = 0.02) -> None:
+                 velocity_window_s: float = VELOCITY_WINDOW_S) -> None:
         self.n_harmonics = n_harmonics
         self.eta = eta
         self.nu_phi = nu_phi

@@ -17,6 +17,7 @@ from sklearn.ensemble import HistGradientBoostingClassifier
 from sklearn.model_selection import KFold, cross_val_predict
 from threadpoolctl import threadpool_limits
 
+from ncd_ros.features import VELOCITY_WINDOW_S
 from ncd_ros.metrics import Event
 from ncd_ros.model import Transition
 from ncd_ros.peers.base import (
@@ -46,7 +47,7 @@ class SupervisedContact(PeerDetector):
 
     def __init__(self, dwell_options_s: Sequence[float] = (0.0, 0.01, 0.02, 0.04), n_folds: int = 5,
                  max_iter: int = 100, random_state: int = 0, tolerance_s: float = TOLERANCE_S,
-                 velocity_window_s: float = 0.02) -> None:
+                 velocity_window_s: float = VELOCITY_WINDOW_S) -> None:
         self.dwell_options_s = dwell_options_s
         self.n_folds = n_folds
         self.max_iter = max_iter
