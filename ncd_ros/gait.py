@@ -1,11 +1,13 @@
 """Training a gait model: NCD per channel, event naming from contact truth, and the truth-guided search.
 
 The method fixes no window, basis or clustering setting, so ``GaitNCD`` chooses them from the training window
-alone: it fits each candidate on the first part of the window (``1 - validation_fraction``), names its
-transitions there, and scores the causal estimator's events on the held-out rest with the same scorer as
-``ncd evaluate``. The best candidate per channel wins; its names and offsets are then re-estimated on the
-whole training window. Per-leg channels (``scope="legs"``, the paper's stance/swing decomposition for each
-leg) and one channel over all joints (``scope="joint"``) compete in the same search.
+alone: it fits each candidate's NCD on the first part of the window (``1 - validation_fraction``) and scores
+the causal estimator's events with the same scorer as ``ncd evaluate`` by two folds in time: names and offsets
+learned on one half of the window, events scored on the other. The best candidate per channel wins; its names
+and offsets are then learned on the whole training window, each offset re-centred on the switches the
+estimator's own filter commits so that the emitted events have a median error of zero there. Per-leg channels
+(``scope="legs"``, the paper's stance/swing decomposition for each leg) and one channel over all joints
+(``scope="joint"``) compete in the same search.
 """
 
 from __future__ import annotations

@@ -3,9 +3,11 @@
 import numpy as np
 import pytest
 
+from ncd_ros.bag_io import load_recording
 from ncd_ros.errors import InputDataError
 from ncd_ros.evaluation import evaluate
 from ncd_ros.gait import GaitNCD
+from ncd_ros.metrics import DEFAULT_TOLERANCE_S, calibrated_offset, match_events
 from ncd_ros.recording import EVENT_NAMES, JointSeries, Recording
 from ncd_ros.resample import resample_table
 from ncd_ros.walking_csv import read_walking_table
@@ -46,10 +48,42 @@ def test_training_is_deterministic(dev_recordings, dev_model):
     assert again.model_id == dev_model.model_id
 
 
-def test_training_names_every_event_once_with_its_offset(dev_model):
+def test_training_names_every_event_once_with_its_offset(dev_model, dev_recordings):
     named = [t for t in dev_model.transitions if t.event]
     assert sorted(t.event for t in named) == sorted(EVENT_NAMES)
-    assert all(abs(t.offset_s) < 0.15 for t in named)
+    strides = np.diff(dev_recordings[0].window(5, 20).truth.events["left_heel_strike"])
+    assert all(abs(t.offset_s) < 0.5 * np.median(strides) for t in named)
+
+
+@pytest.mark.parametrize("name", ["moore2015_s15_pre", "moore2015_s15_post", "vanderzee2022_p10_t3"])
+def test_offsets_leave_no_bias_on_the_training_window(walking_dir, name):
+    """Scored on its own training window, every named event's median emitted error is within one sample of zero,
+    also for a transition that anticipates its event by more than the scoring tolerance."""
+    recording = load_recording(walking_dir / f"{name}.csv")
+    model = GaitNCD().fit(recording.window(5, 20)).model_
+    emitted = evaluate(model, recording, start=5.0, end=25.0).output.events
+    truth = recording.window(5, 20).truth.events
+    for event in model.event_names:
+        if event not in truth:
+            continue
+        times = np.array([e.time for e in emitted if e.name == event and 5.0 <= e.time < 25.0])
+        pairs = match_events(times, truth[event], DEFAULT_TOLERANCE_S)
+        assert len(pairs) >= 0.9 * len(truth[event]), (event, len(pairs))
+        median = np.median([times[e] - truth[event][t] for e, t in pairs])
+        assert abs(median) <= 1.0 / model.sample_rate_hz + 1e-9, (event, median)
+
+
+def test_calibrated_offset_is_not_clipped_by_the_tolerance():
+    """Switches 160 ms (+- 20 ms) before their events: a median over the pairs within 150 ms of the raw switch
+    times alone would come out about 17 ms short; re-centring finds the full offset."""
+    rng = np.random.default_rng(0)
+    truth = np.arange(40) * 1.0 + 0.5
+    switches = truth - 0.16 + rng.uniform(-0.02, 0.02, truth.size)
+    clipped = np.median([truth[t] - switches[e] for e, t in match_events(switches, truth, 0.15)])
+    assert clipped < 0.150
+    offset = calibrated_offset(switches, truth, 0.15)
+    assert offset == pytest.approx(np.median(truth - switches), abs=1e-9)
+    assert calibrated_offset(switches, truth + 0.5, 0.15) is None  # nothing within the tolerance: no offset
 
 
 def test_without_truth_transitions_keep_generic_names_or_configured_ones(dev_recordings):
