@@ -22,7 +22,7 @@ import numpy as np
 from ncd_ros.errors import InputDataError
 from ncd_ros.features import causal_velocities, channel_columns, state_vector, window_slope
 from ncd_ros.metrics import Event
-from ncd_ros.model import GaitModel
+from ncd_ros.model import GaitModel, Transition
 
 UNKNOWN_MODE = 255
 DEFAULT_MAX_GAP_S = 0.1
@@ -132,6 +132,25 @@ class ModeFilter:
         return committed, switches
 
 
+class EventClock:
+    """Event times of committed switches, each transition's offset following its own recurrence (the stride).
+
+    Remembers the last switch stamp of every transition; ``reset`` forgets them (a gap or a new time base).
+    """
+
+    def __init__(self) -> None:
+        self._last: dict[tuple[int, int, int], float] = {}
+
+    def reset(self) -> None:
+        self._last.clear()
+
+    def time(self, transition: Transition, switch_s: float) -> float:
+        key = (transition.channel, transition.source, transition.target)
+        previous = self._last.get(key)
+        self._last[key] = switch_s
+        return transition.event_time(switch_s, None if previous is None else switch_s - previous)
+
+
 def _sample_values(values: Sequence[float], n: int, what: str) -> list[float]:
     """One sample's ``n`` joint values as a list; InvalidSample("wrong_length") for anything but n numbers."""
     if isinstance(values, np.ndarray):
@@ -173,8 +192,10 @@ class StreamingEstimator:
         self._positions: deque[list[float]] = deque(maxlen=self._taps)
         self._last_stamp: float | None = None
         self._backward_run: tuple[float, float] | None = None  # first and last stamp of samples before the last
+        self._clock = EventClock()
 
     def reset(self) -> None:
+        self._clock.reset()
         self._stamps.clear()
         self._positions.clear()
         self._last_stamp = None
@@ -187,7 +208,7 @@ class StreamingEstimator:
         transition = self._transitions.get((channel, switch.source, switch.target))
         if transition is None:
             return None
-        return Event(self.model.transition_name(transition), switch_stamp + transition.offset_s, commit_stamp)
+        return Event(self.model.transition_name(transition), self._clock.time(transition, switch_stamp), commit_stamp)
 
     # --- one sample -----------------------------------------------------------------------------------------
     def update(
@@ -263,6 +284,7 @@ class StreamingEstimator:
         modes = np.full(len(stamps), UNKNOWN_MODE, dtype=np.int64)
         events: list[tuple[int, int, Event]] = []
         for segment in np.split(np.arange(len(stamps)), np.flatnonzero(np.diff(stamps) > self.max_gap_s) + 1):
+            self._clock.reset()  # as ``update`` resets at a gap
             seg_velocities = (np.asarray(velocities, dtype=float)[segment] if measured
                               else causal_velocities(stamps[segment], positions[segment], self._taps))
             rows = segment[np.isfinite(seg_velocities).all(axis=1)]

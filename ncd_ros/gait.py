@@ -23,7 +23,7 @@ from sklearn.model_selection import ParameterGrid
 from threadpoolctl import threadpool_limits
 
 from ncd_ros.errors import InputDataError
-from ncd_ros.estimator import ModeFilter, StreamingEstimator, Switch, filter_lengths
+from ncd_ros.estimator import EventClock, ModeFilter, StreamingEstimator, Switch, filter_lengths
 from ncd_ros.features import VELOCITY_WINDOW_S, causal_velocities, channel_columns, velocity_taps
 from ncd_ros.metrics import Event, calibrated_offset, score_event_name
 from ncd_ros.model import Channel, GaitModel, Transition
@@ -397,27 +397,34 @@ def graph_filter(transitions: Sequence[Transition], lengths: tuple[int, int]) ->
 
 
 def transition_events(track: ModeTrack, transitions: Sequence[Transition], lengths: tuple[int, int]) -> list[Event]:
-    """The named events the estimator's filter (dwell and resync ``lengths``, the transitions' graph) commits."""
+    """The named events the estimator's filter (dwell and resync ``lengths``, the transitions' graph) commits, timed
+    by the estimator's ``EventClock``."""
     named = {(t.source, t.target): t for t in transitions if t.event}
-    return [Event(named[(s.source, s.target)].event, s.switch + named[(s.source, s.target)].offset_s, s.commit)
-            for s in track.switches(graph_filter(transitions, lengths)) if (s.source, s.target) in named]
+    clock = EventClock()
+    return [Event(transition.event, clock.time(transition, s.switch), s.commit)
+            for s in track.switches(graph_filter(transitions, lengths))
+            if (transition := named.get((s.source, s.target))) is not None]
 
 
 def learn_transitions(channel: int, track: ModeTrack, truth: dict[str, np.ndarray], lengths: tuple[int, int],
                       tolerance_s: float, names: dict[str, str] | None = None,
                       model_channel: Channel | None = None) -> list[Transition]:
     """A channel's transition graph with its events named (``name_transitions``) and their offsets calibrated on
-    the switches the estimator's own filter commits, so the emitted events have a median error of zero here."""
+    the switches the estimator's own filter commits, so the emitted events have a median error of zero here; each
+    named transition also keeps its median recurrence (``period_s``), which its offset scales with at run time."""
     dwell, _ = lengths
     transitions = name_transitions(channel, track.switches(ModeFilter(dwell, dwell, ALL_EDGES)), truth,
                                    tolerance_s, names, model_channel)
     switches = track.switches(graph_filter(transitions, lengths))
     calibrated = []
     for transition in transitions:
-        times = [s.switch for s in switches if (s.source, s.target) == (transition.source, transition.target)]
-        offset = (calibrated_offset(np.array(times), truth[transition.event], tolerance_s, start_s=transition.offset_s)
-                  if transition.event in truth and times else None)
-        calibrated.append(transition if offset is None else replace(transition, offset_s=offset))
+        times = np.array([s.switch for s in switches if (s.source, s.target) == (transition.source, transition.target)])
+        offset = (calibrated_offset(times, truth[transition.event], tolerance_s, start_s=transition.offset_s)
+                  if transition.event in truth and times.size else None)
+        if offset is not None:
+            period = float(np.median(np.diff(times))) if times.size > 2 else 0.0
+            transition = replace(transition, offset_s=offset, period_s=period)
+        calibrated.append(transition)
     return calibrated
 
 

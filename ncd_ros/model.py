@@ -29,7 +29,7 @@ from ncd_ros.basis import Basis
 from ncd_ros.errors import ModelFileError
 
 FORMAT = "ncd_ros.gait_model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: transitions carry period_s (offsets that follow the stride)
 CHANNEL_ARRAYS = ("state_mean", "state_scale", "weights", "bias")
 VELOCITY_SOURCES = ("estimated", "measured")
 MAX_MODES = 255  # mode ids travel as UInt8 and 255 means "unknown"
@@ -149,6 +149,18 @@ class Transition:
     event: str = ""
     offset_s: float = 0.0  # median (event time - switch time) in training, added to emitted times
     count: int = 0  # occurrences in the training window
+    period_s: float = 0.0  # median interval between its switches in training (the stride); 0: a constant offset
+
+    def event_time(self, switch_s: float, period_s: float | None) -> float:
+        """The event time a switch announces: the offset, scaled by the current stride over the training one.
+
+        ``period_s``: the interval since this transition's previous switch (None: no previous one). Within a
+        factor 1.5 of the training stride the offset follows it (a walk 20 % faster shortens the anticipation
+        with it); outside (a missed or spurious switch in between) the training offset holds.
+        """
+        if self.period_s > 0 and period_s is not None and 1 / 1.5 <= period_s / self.period_s <= 1.5:
+            return switch_s + self.offset_s * period_s / self.period_s
+        return switch_s + self.offset_s
 
 
 @dataclass(frozen=True)
@@ -374,8 +386,10 @@ def _check_header(header: dict[str, Any]) -> None:
             and _is_int(t.get("source"), 0, channels[t["channel"]]["n_modes"])
             and _is_int(t.get("target"), 0, channels[t["channel"]]["n_modes"])
             and isinstance(t.get("event", ""), str) and _is_finite(t.get("offset_s", 0.0))
+            and _is_finite(t.get("period_s", 0.0)) and t.get("period_s", 0.0) >= 0
             for t in transitions):
-        problems.append("transitions must name a channel and two of its modes, an event name and a finite offset")
+        problems.append("transitions must name a channel and two of its modes, an event name, a finite offset and "
+                        "a period >= 0")
     if problems:
         raise ValueError(", ".join(problems))
 

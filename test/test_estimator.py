@@ -1,6 +1,8 @@
 """The causal estimator: streaming == batch (also its plain-float arithmetic), no look-ahead, typed rejection of bad
 samples, resets on gaps."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -8,8 +10,11 @@ from hypothesis import strategies as st
 
 from ncd_ros.basis import Basis
 from ncd_ros.estimator import UNKNOWN_MODE, InvalidSample, ModeFilter, StreamingEstimator
+from ncd_ros.evaluation import evaluate
 from ncd_ros.features import causal_velocities, state_vector, window_slope
-from ncd_ros.model import Channel, PowerIndicator
+from ncd_ros.model import Channel, PowerIndicator, Transition
+from ncd_ros.resample import stretch_table
+from ncd_ros.walking_csv import read_walking_table
 
 
 def stream(estimator: StreamingEstimator, stamps, positions):
@@ -77,7 +82,30 @@ def test_a_gap_resets_the_estimator_and_it_recovers(dev_model, dev_recordings):
     assert outputs[500].reset and outputs[500].mode == UNKNOWN_MODE
     batch = StreamingEstimator(dev_model, max_gap_s=0.1).run(stamps, joints.positions)
     np.testing.assert_array_equal([o.mode for o in outputs], batch.modes)
+    assert [event for o in outputs for event in o.events] == batch.events  # the event clock restarts too
     assert all(o.mode != UNKNOWN_MODE for o in outputs[500 + dev_model.velocity_taps:])
+
+
+def test_an_offset_follows_the_stride_within_a_factor_of_one_and_a_half():
+    transition = Transition(0, 0, 1, "left_heel_strike", offset_s=0.1, period_s=1.0)
+    assert transition.event_time(5.0, None) == pytest.approx(5.1)  # no previous switch: the training offset
+    assert transition.event_time(5.0, 0.8) == pytest.approx(5.08)
+    assert transition.event_time(5.0, 1.25) == pytest.approx(5.125)
+    assert transition.event_time(5.0, 2.0) == pytest.approx(5.1)  # a missed switch in between: training offset
+    assert transition.event_time(5.0, 0.5) == pytest.approx(5.1)  # a spurious one
+    assert Transition(0, 0, 1, "x", offset_s=0.1).event_time(5.0, 0.8) == pytest.approx(5.1)  # no period: constant
+
+
+def test_stride_scaled_offsets_keep_the_timing_when_the_cadence_changes(dev_model, walking_dir):
+    """Trained at the recorded cadence, tested on the same walk 25 % slower: the offsets that follow each
+    transition's recurrence keep the events on time, constant ones arrive early by a quarter of the anticipation."""
+    slow = stretch_table(read_walking_table(walking_dir / "moore2015_s15_pre.csv"), 1.25).recording()
+    constant = replace(dev_model, transitions=tuple(replace(t, period_s=0.0) for t in dev_model.transitions))
+    maes = []
+    for model in (dev_model, constant):
+        report = evaluate(model, slow, start=25.0 * 1.25).report
+        maes.append(np.mean([score["offset_ms_mae"] for score in report["events"].values()]))
+    assert maes[0] < maes[1] - 1.0, maes
 
 
 @settings(max_examples=200, deadline=None)
