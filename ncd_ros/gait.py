@@ -67,7 +67,7 @@ class Group:
 
 @dataclass(frozen=True)
 class Fitted:
-    """A candidate fitted on one group: its indicator's output over the whole window, its held-out cost per dwell."""
+    """A candidate fitted on one group: its indicator's output over the whole window, its fold cost per dwell."""
 
     group: Group
     candidate: Candidate
@@ -96,7 +96,7 @@ def event_cost(score: dict) -> float:
 
 @dataclass(frozen=True)
 class TrainingData:
-    """The training window as the search sees it: causal states, their stamps, the truth, the held-out split."""
+    """The training window as the search sees it: causal states, their stamps, the truth, the folds."""
 
     source: str
     joint_names: tuple[str, ...]
@@ -107,7 +107,7 @@ class TrainingData:
     sample_rate_hz: float
     velocity_taps: int
     measured: bool  # the recording's own velocities, not estimated ones
-    split: float  # first stamp of the held-out part
+    split: float  # first stamp the candidates' NCD fits do not see
 
     @property
     def fit_mask(self) -> np.ndarray:
@@ -301,7 +301,7 @@ class GaitNCD(BaseEstimator):
         return groups
 
     def _fit_candidate(self, group: Group, candidate: Candidate, data: TrainingData) -> Fitted | None:
-        """NCD of one candidate on the fit part; its held-out cost for each dwell (named on the fit part only)."""
+        """NCD of one candidate on the fit part; its cost for each dwell over the folds (``TrainingData.folds``)."""
         columns = channel_columns(group.joints, data.states.shape[1] // 2)
         rate = data.sample_rate_hz
         window = max(2, round(candidate.window_s * rate))
@@ -339,7 +339,7 @@ class GaitNCD(BaseEstimator):
         return Fitted(group, candidate, channel, track, costs, ncd.n_modes_)
 
     def _choose(self, results: list[Fitted], groups: dict[str, list[Group]]) -> tuple[list[Fitted], float]:
-        """Best candidate per group, best scope and dwell by total held-out cost."""
+        """Best candidate per group, best scope and dwell by total fold cost."""
         best: tuple[float, list[Fitted], float] | None = None
         for dwell in self.dwell_options_s:
             for scope_groups in groups.values():
@@ -371,6 +371,7 @@ class GaitNCD(BaseEstimator):
             "samples": len(data.stamps), "sample_rate_hz": data.sample_rate_hz,
             "preset": self.preset,
             "validation_fraction": self.validation_fraction,
+            "search_folds": len(data.folds()),
             "chosen": [{"channel": f.group.name, "basis": f.candidate.basis, "window_s": f.candidate.window_s,
                         "cluster_fraction": f.candidate.cluster_fraction, "n_modes": f.n_modes,
                         "validation_cost": f.costs[dwell_s]} for f in chosen],

@@ -69,7 +69,7 @@ def run_train(args: argparse.Namespace) -> int:
     for chosen in model.training["chosen"]:
         print(f"  channel {chosen['channel']}: basis {chosen['basis']}, window {chosen['window_s'] * 1000:.0f} ms, "
               f"cluster fraction {chosen['cluster_fraction']}, {chosen['n_modes']} modes, "
-              f"held-out cost {chosen['validation_cost']:.3f}")
+              f"fold cost {chosen['validation_cost']:.3f}")
     for transition in model.transitions:
         if transition.event:
             channel = model.channels[transition.channel]
