@@ -55,6 +55,21 @@ def test_other_format_version_is_reported_with_what_to_do(dev_model_path, tmp_pa
         GaitModel.load(other)
 
 
+def test_a_version_1_file_from_before_stride_scaled_offsets_is_refused_with_what_to_do(dev_model_path, tmp_path):
+    old = tmp_path / "v1.npz"
+
+    def as_version_1(contents):
+        header = json.loads(contents["header"].tobytes())
+        header["format_version"] = 1
+        for transition in header["transitions"]:
+            del transition["period_s"]
+        contents["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+
+    rewrite(dev_model_path, old, as_version_1)
+    with pytest.raises(ModelFileError, match=r"version 1 but this ncd_ros reads version 2.*re-train"):
+        GaitModel.load(old)
+
+
 def test_corrupted_arrays_fail_the_checksum(dev_model_path, tmp_path):
     corrupted = tmp_path / "corrupted.npz"
     rewrite(dev_model_path, corrupted, lambda c: c.__setitem__("channel0_bias", c["channel0_bias"] + 1.0))

@@ -161,6 +161,8 @@ CRAFTED_HEADERS = {
     "basis not text": (_set("channels", 0, "basis", 5), "basis"),
     "no channels": (_set("channels", []), "channels"),
     "transition of a channel that does not exist": (_set("transitions", 0, "channel", 5), "transitions"),
+    "negative stride period": (_set("transitions", 0, "period_s", -1.0), "period"),
+    "stride period infinite": (_set("transitions", 0, "period_s", float("inf")), "period"),
     "unknown velocity source": (_set("velocity_source", "psychic"), "velocity_source"),
     "more modes than UInt8 holds": (_set("channels", 0, "n_modes", MAX_MODES + 1), "modes"),
 }
