@@ -22,7 +22,7 @@ import numpy as np
 from ncd_ros.errors import InputDataError
 from ncd_ros.features import causal_velocities, channel_columns, state_vector, window_slope
 from ncd_ros.metrics import Event
-from ncd_ros.model import GaitModel, Transition
+from ncd_ros.model import Channel, GaitModel, Transition
 
 UNKNOWN_MODE = 255
 DEFAULT_MAX_GAP_S = 0.1
@@ -83,6 +83,10 @@ class ModeFilter:
         self._candidate: int | None = None
         self._candidate_start = 0.0
         self._candidate_count = 0
+
+    def starts_candidate(self, raw: int) -> bool:
+        """Whether ``step(at, raw)`` would make ``raw`` a new candidate, ``at`` the first sample of its switch."""
+        return self.mode is not None and raw != self.mode and raw != self._candidate
 
     def needed(self, source: int, target: int) -> int:
         return self.dwell if (source, target) in self.graph else self.resync
@@ -151,6 +155,20 @@ class EventClock:
         return transition.event_time(switch_s, None if previous is None else switch_s - previous)
 
 
+def crossing_time(channel: Channel, source: int, target: int, before: float, before_state: list[float], at: float,
+                  state: list[float]) -> float:
+    """Where the indicator's ``target``-over-``source`` score margin crosses zero between two samples, linearly.
+
+    A switch then has a time between samples instead of the first sample of the new mode (a sample is 7-10 ms at
+    100-150 Hz). ``at`` when the margin does not cross there (a NaN score, or a third mode in between).
+    """
+    old, new = channel.scores(before_state), channel.scores(state)
+    margin_before, margin = old[target] - old[source], new[target] - new[source]
+    if not margin_before < 0 <= margin:
+        return at
+    return before + (at - before) * (-margin_before / (margin - margin_before))
+
+
 def _sample_values(values: Sequence[float], n: int, what: str) -> list[float]:
     """One sample's ``n`` joint values as a list; InvalidSample("wrong_length") for anything but n numbers."""
     if isinstance(values, np.ndarray):
@@ -193,9 +211,13 @@ class StreamingEstimator:
         self._last_stamp: float | None = None
         self._backward_run: tuple[float, float] | None = None  # first and last stamp of samples before the last
         self._clock = EventClock()
+        self._previous: tuple[float, list[float]] | None = None  # stamp and state of the last sample with a state
+        self._crossings: dict[int, tuple[float, float]] = {}  # channel: (candidate's first stamp, crossing time)
 
     def reset(self) -> None:
         self._clock.reset()
+        self._previous = None
+        self._crossings.clear()
         self._stamps.clear()
         self._positions.clear()
         self._last_stamp = None
@@ -231,10 +253,21 @@ class StreamingEstimator:
                 return StepOutput(UNKNOWN_MODE, reset=reset)
             velocities = window_slope(self._stamps, self._positions)
         state = positions + velocities
+        previous, self._previous = self._previous, (stamp, state)
         events = []
         for index, channel, columns, mode_filter in self._channels:
-            switch = mode_filter.step(stamp, channel.mode([state[column] for column in columns]))
-            if switch is not None and (event := self._event(index, switch, switch.switch, stamp)) is not None:
+            channel_state = [state[column] for column in columns]
+            raw = channel.mode(channel_state)
+            if previous is not None and mode_filter.starts_candidate(raw):
+                self._crossings[index] = (stamp, crossing_time(channel, mode_filter.mode, raw, previous[0],
+                                                               [previous[1][column] for column in columns], stamp,
+                                                               channel_state))
+            switch = mode_filter.step(stamp, raw)
+            if switch is None:
+                continue
+            first, crossing = self._crossings.get(index, (None, switch.switch))
+            if (event := self._event(index, switch, crossing if first == switch.switch else switch.switch,
+                                     stamp)) is not None:
                 events.append(event)
         return StepOutput(self.model.mode_id([f.mode for f in self._filters]), tuple(events), reset)
 
@@ -293,11 +326,15 @@ class StreamingEstimator:
             states = state_vector(positions[rows], seg_velocities[np.isfinite(seg_velocities).all(axis=1)])
             channel_modes = []
             for index, channel, columns, mode_filter in self._channels:
-                committed, switches = mode_filter.run(channel.modes(states[:, columns]))
+                channel_states = states[:, columns]
+                committed, switches = mode_filter.run(channel.modes(channel_states))
                 channel_modes.append(committed)
                 for switch in switches:
-                    commit_row = rows[int(switch.commit)]
-                    event = self._event(index, switch, stamps[rows[int(switch.switch)]], stamps[commit_row])
+                    commit_row, first = rows[int(switch.commit)], int(switch.switch)
+                    basis = stamps[rows[first]] if first == 0 else crossing_time(
+                        channel, switch.source, switch.target, stamps[rows[first - 1]],
+                        channel_states[first - 1].tolist(), stamps[rows[first]], channel_states[first].tolist())
+                    event = self._event(index, switch, basis, stamps[commit_row])
                     if event is not None:
                         events.append((commit_row, index, event))
             modes[rows] = self.model.mode_ids(np.stack(channel_modes, axis=1))

@@ -23,7 +23,7 @@ from sklearn.model_selection import ParameterGrid
 from threadpoolctl import threadpool_limits
 
 from ncd_ros.errors import InputDataError
-from ncd_ros.estimator import EventClock, ModeFilter, StreamingEstimator, Switch, filter_lengths
+from ncd_ros.estimator import EventClock, ModeFilter, StreamingEstimator, Switch, crossing_time, filter_lengths
 from ncd_ros.features import VELOCITY_WINDOW_S, causal_velocities, channel_columns, velocity_taps
 from ncd_ros.metrics import Event, calibrated_offset, score_event_name
 from ncd_ros.model import Channel, GaitModel, Transition
@@ -126,21 +126,36 @@ class TrainingData:
 
 @dataclass(frozen=True)
 class ModeTrack:
-    """One channel's raw indicator output over a recording and the samples that count (``mask``)."""
+    """One channel's raw indicator output over a recording and the samples that count (``mask``).
+
+    With the ``channel`` and its ``states`` (one row per stamp), a switch is timed where the indicator's margin
+    crosses zero between samples, as the estimator times it (``estimator.crossing_time``); without them (a
+    peer's mode sequence), at the first sample of the new mode.
+    """
 
     stamps: np.ndarray
     raw: np.ndarray
     mask: np.ndarray
+    channel: Channel | None = None
+    states: np.ndarray | None = None
 
     def between(self, start: float, end: float) -> ModeTrack:
-        return ModeTrack(self.stamps, self.raw, self.mask & (self.stamps >= start) & (self.stamps < end))
+        return replace(self, mask=self.mask & (self.stamps >= start) & (self.stamps < end))
 
     def switches(self, mode_filter: ModeFilter) -> list[Switch]:
         """The switches ``mode_filter`` commits on ``raw[mask]``, with stamps for ``switch`` and ``commit``."""
         rows = np.flatnonzero(self.mask)
         _, switches = mode_filter.run(self.raw[rows])
-        return [Switch(s.source, s.target, float(self.stamps[rows[int(s.switch)]]),
-                       float(self.stamps[rows[int(s.commit)]])) for s in switches]
+        return [Switch(s.source, s.target, self._switch_time(s, rows), float(self.stamps[rows[int(s.commit)]]))
+                for s in switches]
+
+    def _switch_time(self, switch: Switch, rows: np.ndarray) -> float:
+        first = int(switch.switch)
+        if self.channel is None or self.states is None or first == 0:
+            return float(self.stamps[rows[first]])
+        before, at = rows[first - 1], rows[first]
+        return crossing_time(self.channel, switch.source, switch.target, float(self.stamps[before]),
+                             self.states[before].tolist(), float(self.stamps[at]), self.states[at].tolist())
 
 
 class GaitNCD(BaseEstimator):
@@ -319,7 +334,7 @@ class GaitNCD(BaseEstimator):
                           ncd.indicator_.weights, ncd.indicator_.bias)
         raw = np.full(len(data.stamps), -1)
         raw[data.valid] = channel.modes(data.states[data.valid][:, columns])
-        track = ModeTrack(data.stamps, raw, data.valid)
+        track = ModeTrack(data.stamps, raw, data.valid, channel, data.states[:, columns])
         truth = {e: data.truth[e] for e in group.events}
         costs = {}
         for dwell_s in self.dwell_options_s:

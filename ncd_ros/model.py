@@ -126,17 +126,22 @@ class Channel:
         (as at 500 Hz) each numpy call costs tens of microseconds: plain-float dot products take a fraction
         of that. Rounding differs from ``modes`` only in the last bits (tests compare the two on recordings).
         """
+        scores = self.scores(state)
+        if any(score != score for score in scores):  # NaN (an overflowing state): np.argmax picks the first one
+            return next(index for index, score in enumerate(scores) if score != score)
+        return scores.index(max(scores))
+
+    def scores(self, state: list[float]) -> list[float]:
+        """The indicator's score of each mode for one state (``mode`` is their argmax), plain floats."""
         folded = self.power_indicator
         if folded is None:
-            return int(self.modes(np.asarray(state)))
+            lifted = self.lift.transform((np.asarray(state, dtype=float) - self.state_mean) / self.state_scale)
+            return (lifted @ self.weights.T + self.bias).tolist()
         features, power = list(state), state
         for _ in range(folded.degree - 1):
             power = list(map(mul, power, state))
             features += power
-        scores = [sum(map(mul, weights, features), offset) for weights, offset in folded.rows]
-        if any(score != score for score in scores):  # NaN (an overflowing state): np.argmax picks the first one
-            return next(index for index, score in enumerate(scores) if score != score)
-        return scores.index(max(scores))
+        return [sum(map(mul, weights, features), offset) for weights, offset in folded.rows]
 
 
 @dataclass(frozen=True)

@@ -9,9 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ncd_ros.basis import Basis
-from ncd_ros.estimator import UNKNOWN_MODE, InvalidSample, ModeFilter, StreamingEstimator
+from ncd_ros.estimator import UNKNOWN_MODE, InvalidSample, ModeFilter, StreamingEstimator, crossing_time
 from ncd_ros.evaluation import evaluate
 from ncd_ros.features import causal_velocities, state_vector, window_slope
+from ncd_ros.gait import GaitNCD
 from ncd_ros.model import Channel, PowerIndicator, Transition
 from ncd_ros.resample import stretch_table
 from ncd_ros.walking_csv import read_walking_table
@@ -26,12 +27,19 @@ def stream(estimator: StreamingEstimator, stamps, positions):
     return np.array(modes), events
 
 
+def assert_same_events(a, b, atol=1e-9):
+    """The same events from the two paths: names and stamps exactly, times up to rounding (the sub-sample
+    switch times come from plain-float and numpy velocities, which differ in the last bits)."""
+    assert [(e.name, e.stamp) for e in a] == [(e.name, e.stamp) for e in b]
+    np.testing.assert_allclose([e.time for e in a], [e.time for e in b], rtol=0, atol=atol)
+
+
 def test_streaming_and_batch_give_identical_modes_and_events(dev_model, dev_recordings):
     joints = dev_recordings[1].window(0, 20).joints
     batch = StreamingEstimator(dev_model).run(joints.stamps, joints.positions)
     modes, events = stream(StreamingEstimator(dev_model), joints.stamps, joints.positions)
     np.testing.assert_array_equal(modes, batch.modes)
-    assert events == batch.events
+    assert_same_events(events, batch.events)
     assert len(events) > 40 and (modes != UNKNOWN_MODE).mean() > 0.99
 
 
@@ -82,7 +90,7 @@ def test_a_gap_resets_the_estimator_and_it_recovers(dev_model, dev_recordings):
     assert outputs[500].reset and outputs[500].mode == UNKNOWN_MODE
     batch = StreamingEstimator(dev_model, max_gap_s=0.1).run(stamps, joints.positions)
     np.testing.assert_array_equal([o.mode for o in outputs], batch.modes)
-    assert [event for o in outputs for event in o.events] == batch.events  # the event clock restarts too
+    assert_same_events([event for o in outputs for event in o.events], batch.events)  # the clock restarts too
     assert all(o.mode != UNKNOWN_MODE for o in outputs[500 + dev_model.velocity_taps:])
 
 
@@ -96,16 +104,19 @@ def test_an_offset_follows_the_stride_within_a_factor_of_one_and_a_half():
     assert Transition(0, 0, 1, "x", offset_s=0.1).event_time(5.0, 0.8) == pytest.approx(5.1)  # no period: constant
 
 
-def test_stride_scaled_offsets_keep_the_timing_when_the_cadence_changes(dev_model, walking_dir):
-    """Trained at the recorded cadence, tested on the same walk 25 % slower: the offsets that follow each
-    transition's recurrence keep the events on time, constant ones arrive early by a quarter of the anticipation."""
-    slow = stretch_table(read_walking_table(walking_dir / "moore2015_s15_pre.csv"), 1.25).recording()
-    constant = replace(dev_model, transitions=tuple(replace(t, period_s=0.0) for t in dev_model.transitions))
+def test_stride_scaled_offsets_keep_the_timing_when_the_cadence_changes(walking_dir):
+    """Trained at the recorded cadence, tested on the same walk 25 % slower: where transitions anticipate their
+    events by tens of ms (van der Zee: 30-90 ms), offsets that follow each transition's recurrence keep the events
+    on time; constant ones arrive early by a quarter of the anticipation."""
+    table = read_walking_table(walking_dir / "vanderzee2022_p10_t3.csv")
+    model = GaitNCD().fit(table.recording().window(5, 20)).model_
+    slow = stretch_table(table, 1.25).recording()
+    constant = replace(model, transitions=tuple(replace(t, period_s=0.0) for t in model.transitions))
     maes = []
-    for model in (dev_model, constant):
-        report = evaluate(model, slow, start=25.0 * 1.25).report
+    for candidate in (model, constant):
+        report = evaluate(candidate, slow, start=25.0 * 1.25).report
         maes.append(np.mean([score["offset_ms_mae"] for score in report["events"].values()]))
-    assert maes[0] < maes[1] - 1.0, maes
+    assert maes[0] < maes[1] - 5.0, maes
 
 
 @settings(max_examples=200, deadline=None)
@@ -188,5 +199,15 @@ def test_streaming_and_batch_agree_on_epoch_stamps(dev_model, dev_recordings):
     batch = StreamingEstimator(dev_model).run(stamps, joints.positions)
     modes, events = stream(StreamingEstimator(dev_model), stamps, joints.positions)
     np.testing.assert_array_equal(modes, batch.modes)
-    assert events == batch.events
+    assert_same_events(events, batch.events, atol=1e-6)
     np.testing.assert_array_equal(modes, StreamingEstimator(dev_model).run(joints.stamps, joints.positions).modes)
+
+
+def test_a_switch_is_timed_where_the_indicator_margin_crosses_zero():
+    """Mode 1 scores the joint angle, mode 0 scores zero: from -1 to +3 between two samples 10 ms apart, the
+    margin crosses a quarter of the way, 2.5 ms after the first."""
+    channel = Channel("c", (0,), "constant+linear", np.zeros(2), np.ones(2), np.array([[0.0, 0.0, 0.0],
+                                                                                        [0.0, 1.0, 0.0]]), np.zeros(2))
+    assert channel.mode([-1.0, 0.0]) == 0 and channel.mode([3.0, 0.0]) == 1
+    assert crossing_time(channel, 0, 1, 1.0, [-1.0, 0.0], 1.01, [3.0, 0.0]) == pytest.approx(1.0025)
+    assert crossing_time(channel, 0, 1, 1.0, [1.0, 0.0], 1.01, [3.0, 0.0]) == 1.01  # no crossing in between
