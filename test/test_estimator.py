@@ -8,14 +8,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ncd_ros.basis import Basis
-from ncd_ros.estimator import UNKNOWN_MODE, InvalidSample, ModeFilter, StreamingEstimator, crossing_time
-from ncd_ros.evaluation import evaluate
-from ncd_ros.features import causal_velocities, state_vector, window_slope
-from ncd_ros.gait import GaitNCD
-from ncd_ros.model import Channel, PowerIndicator, Transition
-from ncd_ros.resample import stretch_table
-from ncd_ros.walking_csv import read_walking_table
+from ncd_ros.data.resample import stretch_table
+from ncd_ros.data.walking_csv import read_walking_table
+from ncd_ros.evaluation.evaluation import evaluate
+from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, ModeFilter, StreamingEstimator, crossing_time
+from ncd_ros.gait.features import causal_velocities, state_vector, window_slope
+from ncd_ros.gait.model import Channel, PowerIndicator, Transition
+from ncd_ros.gait.training import GaitNCD
+from ncd_ros.method.basis import Basis
 
 
 def stream(estimator: StreamingEstimator, stamps, positions):

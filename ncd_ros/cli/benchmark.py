@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from ncd_ros.cli.arguments import non_negative, positive
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S
 
 # Relative to the working directory, as ``ncd demo`` resolves its folders: the repository root on a clone.
 SHARED_WALKING = Path("../shared/data/walking")
@@ -58,7 +59,7 @@ def table_lines(rows: list[dict]) -> list[str]:
 def run_benchmark_command(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
-    from ncd_ros.benchmark import METHODS, run_benchmark, summarise
+    from ncd_ros.evaluation.benchmark import METHODS, run_benchmark, summarise
 
     methods = {name: METHODS[name] for name in args.methods} if args.methods else None
     folder = Path(args.data) if args.data else default_data_dir()
@@ -74,7 +75,7 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
         return 0
     train_end = args.train_start + args.train_duration
     print(f"{folder}: {len(result.protocols)} protocol(s), train [{args.train_start:g}, {train_end:g}) s, "
-          "tolerance 150 ms")
+          f"tolerance {DEFAULT_TOLERANCE_S * 1000:g} ms")
     print("\n".join(table_lines(result.rows)))
     print("\n".join(summary_lines(summaries)))
     for note in result.skipped:
@@ -84,7 +85,7 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from ncd_ros.benchmark import METHODS
+    from ncd_ros.evaluation.benchmark import METHODS
 
     benchmark = subparsers.add_parser(
         "benchmark", help="NCD against kinematic rules, adaptive oscillator, HMM and supervised classifier",

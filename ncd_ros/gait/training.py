@@ -1,0 +1,490 @@
+"""Training a gait model: NCD per channel, event naming from contact truth, and the truth-guided search.
+
+The method fixes no window, basis or clustering setting, so ``GaitNCD`` chooses them from the training window
+alone: it fits each candidate's NCD on the first part of the window (``1 - validation_fraction``) and scores
+the causal estimator's events with the same scorer as ``ncd evaluate`` by two folds in time: names and offsets
+learned on one half of the window, events scored on the other. The best candidate per channel wins; its names
+and offsets are then learned on the whole training window, each offset re-centred on the switches the
+estimator's own filter commits so that the emitted events have a median error of zero there. Per-leg channels
+(``scope="legs"``, the paper's stance/swing decomposition for each leg) and one channel over all joints
+(``scope="joint"``) compete in the same search.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.model_selection import ParameterGrid
+from threadpoolctl import threadpool_limits
+
+from ncd_ros.data.recording import Recording
+from ncd_ros.errors import InputDataError
+from ncd_ros.gait.estimator import (
+    EventClock,
+    ModeFilter,
+    StreamingEstimator,
+    Switch,
+    crossing_time,
+    filter_lengths,
+)
+from ncd_ros.gait.features import VELOCITY_WINDOW_S, causal_velocities, channel_columns, velocity_taps
+from ncd_ros.gait.metrics import calibrated_offset, score_event_name
+from ncd_ros.gait.model import Channel, GaitModel, Transition
+from ncd_ros.gait.presets import PRESETS
+from ncd_ros.method.ncd import NCD
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, SIDES, Event
+
+# A switch that anticipates its event by a ms adds about this fraction of a to the timing error once the gait
+# drifts from the training window (a constant offset does not follow the few-percent stride-to-stride variability).
+ANTICIPATION_ERROR = 0.05
+
+
+class _AllEdges:
+    """A transition graph that holds every edge: naming looks at all switches before the graph is known."""
+
+    def __contains__(self, edge: object) -> bool:
+        return True
+
+
+ALL_EDGES = _AllEdges()
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One point of the search space, in rate-independent units (seconds, fractions of the window count)."""
+
+    basis: str
+    window_s: float
+    cluster_fraction: float
+
+
+@dataclass(frozen=True)
+class Group:
+    """A channel to fit: its name, joint columns and the truth events it is responsible for."""
+
+    name: str
+    joints: tuple[int, ...]
+    events: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Fitted:
+    """A candidate fitted on one group: its indicator's output over the whole window, its fold cost per dwell."""
+
+    group: Group
+    candidate: Candidate
+    channel: Channel
+    track: ModeTrack
+    costs: dict[float, float]
+    n_modes: int
+
+
+def event_cost(score: dict) -> float:
+    """One number per event: miss and false-alarm rates dominate; timing error and lateness break ties.
+
+    Lateness beyond 15 ms (the controller must learn of an event within 20 ms) costs as much per 20 ms as
+    10 % of missed events, so transitions that precede their event win over late ones; a long anticipation
+    counts ``ANTICIPATION_ERROR`` of itself as timing error, so among early transitions the closest wins.
+    """
+    if not score["truth"]:
+        return 0.0
+    rates = score["false_negatives"] / score["truth"] + score["false_positives"] / score["truth"]
+    if score["matched"] == 0:
+        return rates + 1.0
+    lateness = max(0.0, score["delay_ms_p95"] - 15.0) / 20.0
+    anticipation = ANTICIPATION_ERROR * max(0.0, -score["delay_ms_mean"])
+    return rates + 0.02 * (score["offset_ms_mae"] + anticipation) / 15.0 + 0.1 * lateness
+
+
+@dataclass(frozen=True)
+class TrainingData:
+    """The training window as the search sees it: causal states, their stamps, the truth, the folds."""
+
+    source: str
+    joint_names: tuple[str, ...]
+    stamps: np.ndarray
+    states: np.ndarray  # [q, qdot] per sample, velocities as the estimator computes them
+    valid: np.ndarray  # samples with a finite state (the velocity warm-up is not)
+    truth: dict[str, np.ndarray]
+    sample_rate_hz: float
+    velocity_taps: int
+    measured: bool  # the recording's own velocities, not estimated ones
+    split: float  # first stamp the candidates' NCD fits do not see
+
+    @property
+    def fit_mask(self) -> np.ndarray:
+        return self.valid & (self.stamps < self.split)
+
+    def folds(self) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+        """Two folds in time, ((naming start, end), (scoring start, end)) stamps: name on one half, score the other.
+
+        Each candidate is scored on every event of the window, its names and offsets always learned elsewhere:
+        one 30 % hold-out holds four or five strides per event, too few to rank candidates by a few ms.
+        """
+        first, last = float(self.stamps[0]), float(np.nextafter(self.stamps[-1], np.inf))
+        middle = 0.5 * (first + last)
+        return [((first, middle), (middle, last)), ((middle, last), (first, middle))]
+
+
+@dataclass(frozen=True)
+class ModeTrack:
+    """One channel's raw indicator output over a recording and the samples that count (``mask``).
+
+    With the ``channel`` and its ``states`` (one row per stamp), a switch is timed where the indicator's margin
+    crosses zero between samples, as the estimator times it (``estimator.crossing_time``); without them (a
+    peer's mode sequence), at the first sample of the new mode.
+    """
+
+    stamps: np.ndarray
+    raw: np.ndarray
+    mask: np.ndarray
+    channel: Channel | None = None
+    states: np.ndarray | None = None
+
+    def between(self, start: float, end: float) -> ModeTrack:
+        return replace(self, mask=self.mask & (self.stamps >= start) & (self.stamps < end))
+
+    def switches(self, mode_filter: ModeFilter) -> list[Switch]:
+        """The switches ``mode_filter`` commits on ``raw[mask]``, with stamps for ``switch`` and ``commit``."""
+        rows = np.flatnonzero(self.mask)
+        _, switches = mode_filter.run(self.raw[rows])
+        return [Switch(s.source, s.target, self._switch_time(s, rows), float(self.stamps[rows[int(s.commit)]]))
+                for s in switches]
+
+    def _switch_time(self, switch: Switch, rows: np.ndarray) -> float:
+        first = int(switch.switch)
+        if self.channel is None or self.states is None or first == 0:
+            return float(self.stamps[rows[first]])
+        before, at = rows[first - 1], rows[first]
+        return crossing_time(self.channel, switch.source, switch.target, float(self.stamps[before]),
+                             self.states[before].tolist(), float(self.stamps[at]), self.states[at].tolist())
+
+
+class GaitNCD(BaseEstimator):
+    """Learn a gait model from a recording; ``model_`` is the deployable :class:`GaitModel`.
+
+    ``preset``: a decomposition from ``PRESETS``; ``bases``, ``windows_s`` and ``cluster_fractions`` span the
+    search (None: the preset's; one value each means no search); ``dwell_options_s``: candidate minimum dwell times;
+    ``transition_names``: names for transitions when the recording has no truth (``{"left0->left1":
+    "left_heel_strike"}``).
+    """
+
+    def __init__(
+        self,
+        preset: str = "auto",
+        bases: Sequence[str] | None = None,
+        windows_s: Sequence[float] | None = None,
+        cluster_fractions: Sequence[float] | None = None,
+        step_s: float = 0.02,
+        ridge: float = 1e-3,
+        velocity_window_s: float = VELOCITY_WINDOW_S,
+        dwell_options_s: Sequence[float] = (0.0, 0.01, 0.02),
+        validation_fraction: float = 0.3,
+        tolerance_s: float = DEFAULT_TOLERANCE_S,
+        transition_names: dict[str, str] | None = None,
+        random_state: int = 0,
+        progress: Callable[[str], None] | None = None,
+    ) -> None:
+        self.preset = preset
+        self.bases = bases
+        self.windows_s = windows_s
+        self.cluster_fractions = cluster_fractions
+        self.step_s = step_s
+        self.ridge = ridge
+        self.velocity_window_s = velocity_window_s
+        self.dwell_options_s = dwell_options_s
+        self.validation_fraction = validation_fraction
+        self.tolerance_s = tolerance_s
+        self.transition_names = transition_names
+        self.random_state = random_state
+        self.progress = progress
+
+    # --- fit ------------------------------------------------------------------------------------------------
+    def fit(self, recording: Recording) -> GaitNCD:
+        """Search, choose and build ``model_`` from ``recording`` (its contact truth, if any, names events)."""
+        # The fits are many small matrix problems, where BLAS threads cost more than they give.
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._fit(recording)
+
+    def _fit(self, recording: Recording) -> GaitNCD:
+        if self.preset not in PRESETS:
+            raise InputDataError(f"unknown preset {self.preset!r}; choose one of {', '.join(PRESETS)}")
+        started = time.perf_counter()
+        self._check_trainable(recording)
+        data = self._training_data(recording)
+        groups = self._groups(data.joint_names, data.truth)
+
+        results: list[Fitted] = []
+        candidates = [Candidate(**point) for point in ParameterGrid(self._search_space())]
+        total = sum(len(g) for g in groups.values()) * len(candidates)
+        for scope, scope_groups in groups.items():
+            for group in scope_groups:
+                for candidate in candidates:
+                    fitted = self._fit_candidate(group, candidate, data)
+                    if fitted is not None:
+                        results.append(fitted)
+                    self._report(f"[{len(results):3d}/{total}] {scope:5s} {group.name:5s} {candidate.basis:36s} "
+                                 f"window {candidate.window_s * 1000:4.0f} ms  "
+                                 f"clusters {candidate.cluster_fraction:.2f}  "
+                                 + (f"modes {fitted.n_modes}  cost {min(fitted.costs.values()):.3f}"
+                                    if fitted else "no modes"))
+        if not results:
+            raise InputDataError(
+                f"{recording.source}: no candidate setting found distinct gait modes in the training window "
+                "(is the subject walking? try a longer window)"
+            )
+        chosen, dwell = self._choose(results, groups)
+        self.search_results_ = results
+        self.sample_rate_hz_ = data.sample_rate_hz
+        self.model_ = self._build_model(chosen, dwell, data, len(results), time.perf_counter() - started)
+        return self
+
+    def _report(self, line: str) -> None:
+        if self.progress is not None:
+            self.progress(line)
+
+    def _search_space(self) -> dict[str, Sequence]:
+        """Bases, window lengths and cluster fractions (``Candidate`` fields): the given ones, else the preset's."""
+        preset = PRESETS[self.preset]
+        return {"basis": self.bases or preset["bases"], "window_s": self.windows_s or preset["windows_s"],
+                "cluster_fraction": self.cluster_fractions or preset["cluster_fractions"]}
+
+    def _training_data(self, recording: Recording) -> TrainingData:
+        joints = recording.joints
+        stamps = joints.stamps
+        rate = float(1.0 / np.median(np.diff(stamps)))
+        taps = velocity_taps(rate, self.velocity_window_s)
+        measured = joints.velocities is not None
+        velocities = (joints.velocities if joints.velocities is not None
+                      else causal_velocities(stamps, joints.positions, taps))
+        self._check_moving(recording, velocities)
+        states = np.hstack([joints.positions, velocities])
+        return TrainingData(
+            source=recording.source, joint_names=tuple(joints.joint_names), stamps=stamps, states=states,
+            valid=np.isfinite(states).all(axis=1), truth=self._truth_events(recording), sample_rate_hz=rate,
+            velocity_taps=taps, measured=measured,
+            split=stamps[0] + (1.0 - self.validation_fraction) * (stamps[-1] - stamps[0]))
+
+    def _check_trainable(self, recording: Recording) -> None:
+        """Errors that name the problem: too short, or a joint with no finite sample."""
+        joints = recording.joints
+        longest = max(self._search_space()["window_s"])
+        if len(joints) < 3 or joints.duration < longest:
+            raise InputDataError(
+                f"{recording.source}: the training window holds {len(joints)} samples ({joints.duration:.3f} s), "
+                f"shorter than one analysis window ({longest * 1000:.0f} ms); give a longer window (--duration)"
+            )
+        for column, name in enumerate(joints.joint_names):
+            if not np.isfinite(joints.positions[:, column]).any():
+                raise InputDataError(f"{recording.source}: joint {name!r} has no finite position in the training "
+                                     "window (all NaN/inf): check the encoder or the joint names")
+        if not np.isfinite(joints.positions).all():
+            row = int(np.flatnonzero(~np.isfinite(joints.positions).all(axis=1))[0])
+            raise InputDataError(f"{recording.source}: non-finite joint position at t={joints.stamps[row]:.3f} s in "
+                                 "the training window; train on a window without dropouts")
+
+    @staticmethod
+    def _check_moving(recording: Recording, velocities: np.ndarray) -> None:
+        """A standing subject gives no gait modes: say so instead of clustering sensor noise."""
+        speed = np.nanpercentile(np.abs(velocities), 90, axis=0)
+        if not np.isfinite(speed).any() or np.nanmax(speed) < 0.2:  # rad/s; walking joints move at >1 rad/s
+            raise InputDataError(
+                f"{recording.source}: the joints barely move in the training window (90th percentile speed "
+                f"{np.nanmax(speed):.3f} rad/s): no gait to learn; choose a window where the subject walks"
+            )
+
+    @staticmethod
+    def _truth_events(recording: Recording) -> dict[str, np.ndarray]:
+        if recording.truth is None:
+            return {}
+        return {name: times for name, times in recording.truth.events.items() if len(times)}
+
+    def _groups(self, joint_names: Sequence[str], truth: dict[str, np.ndarray]) -> dict[str, list[Group]]:
+        """Channel groupings per scope the preset allows (per-leg needs ``left_*`` / ``right_*`` joints)."""
+        groups: dict[str, list[Group]] = {}
+        for scope in PRESETS[self.preset]["scopes"]:
+            if scope == "joint":
+                groups[scope] = [Group("all", tuple(range(len(joint_names))), tuple(sorted(truth)))]
+                continue
+            legs = []
+            for side in SIDES:
+                columns = tuple(i for i, name in enumerate(joint_names) if name.startswith(f"{side}_"))
+                if columns:
+                    legs.append(Group(side, columns, tuple(n for n in sorted(truth) if n.startswith(f"{side}_"))))
+            if len(legs) == len(SIDES) and sum(len(g.joints) for g in legs) == len(joint_names):
+                groups[scope] = legs
+        if not groups:
+            raise InputDataError(
+                f"preset {self.preset!r} needs joints named left_* and right_*, got {list(joint_names)}")
+        return groups
+
+    def _fit_candidate(self, group: Group, candidate: Candidate, data: TrainingData) -> Fitted | None:
+        """NCD of one candidate on the fit part; its cost for each dwell over the folds (``TrainingData.folds``)."""
+        columns = channel_columns(group.joints, data.states.shape[1] // 2)
+        rate = data.sample_rate_hz
+        window = max(2, round(candidate.window_s * rate))
+        step = max(1, round(self.step_s * rate))
+        fit_mask = data.fit_mask
+        n_windows = int(fit_mask.sum()) // step
+        ncd = NCD(basis=candidate.basis, window=window, step=step, ridge=self.ridge,
+                  min_cluster_size=max(5, round(candidate.cluster_fraction * n_windows)),
+                  random_state=self.random_state)
+        try:
+            ncd.fit(data.states[fit_mask][:, columns])
+        except InputDataError:
+            return None
+        channel = Channel(group.name, group.joints, candidate.basis, ncd.scaler_.mean_, ncd.scaler_.scale_,
+                          ncd.indicator_.weights, ncd.indicator_.bias)
+        raw = np.full(len(data.stamps), -1)
+        raw[data.valid] = channel.modes(data.states[data.valid][:, columns])
+        track = ModeTrack(data.stamps, raw, data.valid, channel, data.states[:, columns])
+        truth = {e: data.truth[e] for e in group.events}
+        costs = {}
+        for dwell_s in self.dwell_options_s:
+            lengths = filter_lengths(dwell_s, rate)
+            costs[dwell_s] = 0.0
+            for (name_lo, name_hi), (score_lo, score_hi) in data.folds():
+                transitions = learn_transitions(0, track.between(name_lo, name_hi), truth, lengths, self.tolerance_s)
+                events = transition_events(track, transitions, lengths)
+                costs[dwell_s] += sum(
+                    event_cost(score_event_name([e for e in events if e.name == name], truth[name], start=score_lo,
+                                                end=score_hi, tolerance_s=self.tolerance_s))
+                    for name in group.events
+                )
+        wanted = PRESETS[self.preset]["n_modes"]
+        if wanted is not None:  # a preset's decomposition first, the best events among those second
+            costs = {d: c + 10.0 * abs(ncd.n_modes_ - wanted) for d, c in costs.items()}
+        return Fitted(group, candidate, channel, track, costs, ncd.n_modes_)
+
+    def _choose(self, results: list[Fitted], groups: dict[str, list[Group]]) -> tuple[list[Fitted], float]:
+        """Best candidate per group, best scope and dwell by total fold cost."""
+        best: tuple[float, list[Fitted], float] | None = None
+        for dwell in self.dwell_options_s:
+            for scope_groups in groups.values():
+                picks = []
+                for group in scope_groups:
+                    options = [r for r in results if r.group == group]
+                    if not options:
+                        break
+                    picks.append(min(options, key=lambda r: r.costs[dwell]))
+                else:
+                    cost = sum(r.costs[dwell] for r in picks)
+                    if best is None or cost < best[0] - 1e-12:
+                        best = (cost, picks, dwell)
+        if best is None:
+            raise InputDataError("no channel grouping produced modes for every channel")
+        return best[1], best[2]
+
+    def _build_model(self, chosen: list[Fitted], dwell_s: float, data: TrainingData, n_candidates: int,
+                     seconds: float) -> GaitModel:
+        """The chosen channels, their transitions named and calibrated on the whole training window."""
+        lengths = filter_lengths(dwell_s, data.sample_rate_hz)
+        transitions = []
+        for index, fitted in enumerate(chosen):
+            transitions.extend(learn_transitions(index, fitted.track, {e: data.truth[e] for e in fitted.group.events},
+                                                 lengths, self.tolerance_s, self.transition_names, fitted.channel))
+        training = {
+            "source": data.source,
+            "start_s": float(data.stamps[0]), "end_s": float(data.stamps[-1]),
+            "samples": len(data.stamps), "sample_rate_hz": data.sample_rate_hz,
+            "preset": self.preset,
+            "validation_fraction": self.validation_fraction,
+            "search_folds": len(data.folds()),
+            "chosen": [{"channel": f.group.name, "basis": f.candidate.basis, "window_s": f.candidate.window_s,
+                        "cluster_fraction": f.candidate.cluster_fraction, "n_modes": f.n_modes,
+                        "validation_cost": f.costs[dwell_s]} for f in chosen],
+            "min_dwell_s": dwell_s,
+            "candidates": n_candidates,
+            "seconds": round(seconds, 3),
+            "random_state": self.random_state,
+        }
+        return GaitModel(data.joint_names, data.sample_rate_hz, data.velocity_taps, dwell_s,
+                         tuple(f.channel for f in chosen), tuple(transitions),
+                         "measured" if data.measured else "estimated", training)
+
+    # --- predict --------------------------------------------------------------------------------------------
+    def predict(self, recording: Recording) -> np.ndarray:
+        """Combined mode per sample by the causal estimator (255 while warming up)."""
+        joints = recording.joints
+        return StreamingEstimator(self.model_).run(joints.stamps, joints.positions, joints.velocities).modes
+
+
+def graph_filter(transitions: Sequence[Transition], lengths: tuple[int, int]) -> ModeFilter:
+    """The estimator's filter of one channel: dwell along the transitions' graph, resync off it."""
+    dwell, resync = lengths
+    return ModeFilter(dwell, resync, {(t.source, t.target) for t in transitions})
+
+
+def transition_events(track: ModeTrack, transitions: Sequence[Transition], lengths: tuple[int, int]) -> list[Event]:
+    """The named events the estimator's filter (dwell and resync ``lengths``, the transitions' graph) commits, timed
+    by the estimator's ``EventClock``."""
+    named = {(t.source, t.target): t for t in transitions if t.event}
+    clock = EventClock()
+    return [Event(transition.event, clock.time(transition, s.switch), s.commit)
+            for s in track.switches(graph_filter(transitions, lengths))
+            if (transition := named.get((s.source, s.target))) is not None]
+
+
+def learn_transitions(channel: int, track: ModeTrack, truth: dict[str, np.ndarray], lengths: tuple[int, int],
+                      tolerance_s: float, names: dict[str, str] | None = None,
+                      model_channel: Channel | None = None) -> list[Transition]:
+    """A channel's transition graph with its events named (``name_transitions``) and their offsets calibrated on
+    the switches the estimator's own filter commits, so the emitted events have a median error of zero here; each
+    named transition also keeps its median recurrence (``period_s``), which its offset scales with at run time."""
+    dwell, _ = lengths
+    transitions = name_transitions(channel, track.switches(ModeFilter(dwell, dwell, ALL_EDGES)), truth,
+                                   tolerance_s, names, model_channel)
+    switches = track.switches(graph_filter(transitions, lengths))
+    calibrated = []
+    for transition in transitions:
+        times = np.array([s.switch for s in switches if (s.source, s.target) == (transition.source, transition.target)])
+        offset = (calibrated_offset(times, truth[transition.event], tolerance_s, start_s=transition.offset_s)
+                  if transition.event in truth and times.size else None)
+        if offset is not None:
+            period = float(np.median(np.diff(times))) if times.size > 2 else 0.0
+            transition = replace(transition, offset_s=offset, period_s=period)
+        calibrated.append(transition)
+    return calibrated
+
+
+def name_transitions(channel: int, switches: Sequence[Switch], truth: dict[str, np.ndarray], tolerance_s: float,
+                     names: dict[str, str] | None = None, model_channel: Channel | None = None) -> list[Transition]:
+    """The transition graph of a channel, each event named after the switch that recurs with it most consistently.
+
+    Edges seen at least a fifth as often as the most frequent one form the graph (rarer ones are indicator
+    noise, taken silently by the estimator). Each truth event is assigned, greedily by cost, to a distinct edge;
+    an edge is a candidate for an event when some of its switches lie within the tolerance of it, and its offset
+    is ``metrics.calibrated_offset`` of the edge's switches (re-centred until the median error is zero, so a
+    switch that anticipates its event by about the tolerance gets its full offset, not one clipped by it).
+    """
+    counts = Counter((s.source, s.target) for s in switches)
+    if not counts:
+        return []
+    floor = max(2, 0.2 * max(counts.values()))
+    edges = sorted(edge for edge, count in counts.items() if count >= floor)
+    options = []
+    for edge in edges:
+        switch_times = np.array([s.switch for s in switches if (s.source, s.target) == edge])
+        commits = np.array([s.commit for s in switches if (s.source, s.target) == edge])
+        for event, times in truth.items():
+            offset = calibrated_offset(switch_times, times, tolerance_s)
+            if offset is None:
+                continue
+            emitted = [Event(event, s + offset, c) for s, c in zip(switch_times, commits, strict=True)]
+            score = score_event_name(emitted, times, start=-np.inf, end=np.inf, tolerance_s=tolerance_s)
+            options.append((event_cost(score), event, edge, offset))
+    named: dict[tuple[int, int], tuple[str, float]] = {}
+    for _, event, edge, offset in sorted(options):
+        if edge not in named and event not in {e for e, _ in named.values()}:
+            named[edge] = (event, offset)
+    if names and model_channel is not None:
+        for edge in edges:
+            generic = f"{model_channel.mode_name(edge[0])}->{model_channel.mode_name(edge[1])}"
+            if edge not in named and generic in names:
+                named[edge] = (names[generic], 0.0)
+    return [Transition(channel, a, b, *named.get((a, b), ("", 0.0)), count=counts[(a, b)]) for a, b in edges]
