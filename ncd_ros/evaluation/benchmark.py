@@ -197,7 +197,7 @@ def summarise(rows: Sequence[dict]) -> list[MethodSummary]:
     by_row: dict[tuple, list[dict]] = {}
     for row in rows:
         by_row.setdefault((row["protocol"], row["train"], row["test"], row["event"]), []).append(row)
-    lowest = Counter()
+    lowest: Counter[str] = Counter()
     for group in by_row.values():
         maes = [row["offset_ms_mae"] for row in group if row["offset_ms_mae"] is not None]
         if maes:

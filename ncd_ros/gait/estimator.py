@@ -258,8 +258,9 @@ class StreamingEstimator:
         for index, channel, columns, mode_filter in self._channels:
             channel_state = [state[column] for column in columns]
             raw = channel.mode(channel_state)
-            if previous is not None and mode_filter.starts_candidate(raw):
-                self._crossings[index] = (stamp, crossing_time(channel, mode_filter.mode, raw, previous[0],
+            source = mode_filter.mode
+            if previous is not None and source is not None and mode_filter.starts_candidate(raw):
+                self._crossings[index] = (stamp, crossing_time(channel, source, raw, previous[0],
                                                                [previous[1][column] for column in columns], stamp,
                                                                channel_state))
             switch = mode_filter.step(stamp, raw)
