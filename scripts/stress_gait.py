@@ -9,12 +9,12 @@ pre model, score all of post), van der Zee protocol A. Conditions (one row each)
 
 - ``original``: the protocol as it is;
 - ``cadence x0.8`` / ``x1.25``: train on the original, test on a copy with the time axis scaled by that factor
-  (strides 20 % shorter / 25 % longer) at the original sample rate (``ncd_ros.resample.stretch_table``); the
+  (strides 20 % shorter / 25 % longer) at the original sample rate (``ncd_ros.data.resample.stretch_table``); the
   test window starts at the scaled start;
 - ``noise 0.2 deg`` / ``quantised 0.05 deg``: white noise (seed 0) / rounding on every joint angle of the whole
   recording, training included (an encoder degrades its calibration data too);
 - ``offset +10 deg``: +10 degrees on every joint angle of the test recording only (applied after training);
-- ``150 Hz`` / ``500 Hz``: the whole recording resampled (``ncd_ros.resample``), trained and tested there;
+- ``150 Hz`` / ``500 Hz``: the whole recording resampled (``ncd_ros.data.resample``), trained and tested there;
 - ``N strides``: training window [5 s, 5 s + N median strides) for N in 5, 10, 15, 20, 30; the scored window
   is the same for every N: [5 s + 30 strides, end) for protocol A, all of post for B.
 
@@ -38,11 +38,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from ncd_ros.benchmark import METHODS, score  # noqa: E402
-from ncd_ros.metrics import DEFAULT_TOLERANCE_S  # noqa: E402
-from ncd_ros.recording import Recording  # noqa: E402
-from ncd_ros.resample import resample_table, stretch_table  # noqa: E402
-from ncd_ros.walking_csv import WalkingTable, read_walking_table  # noqa: E402
+from ncd_ros.data.recording import Recording  # noqa: E402
+from ncd_ros.data.resample import resample_table, stretch_table  # noqa: E402
+from ncd_ros.data.walking_csv import WalkingTable, read_walking_table  # noqa: E402
+from ncd_ros.evaluation.benchmark import METHODS, score  # noqa: E402
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S  # noqa: E402
 
 PRE, POST, VDZ = "moore2015_s15_pre", "moore2015_s15_post", "vanderzee2022_p10_t3"
 CASES = (("Moore pre A", PRE, PRE), ("Moore post B", PRE, POST), ("van der Zee A", VDZ, VDZ))
