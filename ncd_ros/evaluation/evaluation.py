@@ -8,12 +8,12 @@ import numpy as np
 
 from ncd_ros.data.recording import Recording
 from ncd_ros.errors import InputDataError
-from ncd_ros.gait.estimator import BatchOutput, ModeFilter, StreamingEstimator, filter_lengths
+from ncd_ros.gait.estimator import BatchOutput, StreamingEstimator, filter_lengths
 from ncd_ros.gait.features import causal_velocities, channel_columns
 from ncd_ros.gait.metrics import evaluation_report
 from ncd_ros.gait.model import GaitModel
 from ncd_ros.gait.phase import phase_error, stride_phases, truth_phase
-from ncd_ros.gait.training import ALL_EDGES, channel_switches, name_transitions
+from ncd_ros.gait.training import ModeTrack, learn_transitions
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
 
@@ -95,21 +95,21 @@ def name_after_the_fact(model: GaitModel, recording: Recording, tolerance_s: flo
     if recording.truth is None:
         raise InputDataError(f"{recording.source}: no contact truth to name the transitions from")
     joints = recording.joints
-    measured = model.velocity_source == "measured" and joints.velocities is not None
-    velocities = joints.velocities if measured else causal_velocities(joints.stamps, joints.positions,
-                                                                       model.velocity_taps)
+    velocities = (joints.velocities if model.velocity_source == "measured" and joints.velocities is not None
+                  else causal_velocities(joints.stamps, joints.positions, model.velocity_taps))
     states = np.hstack([joints.positions, velocities])
     valid = np.isfinite(states).all(axis=1)
-    dwell, _ = filter_lengths(model.min_dwell_s, model.sample_rate_hz)
+    lengths = filter_lengths(model.min_dwell_s, model.sample_rate_hz)
     truth = {name: times for name, times in recording.truth.events.items() if len(times)}
     transitions = []
     for index, channel in enumerate(model.channels):
+        channel_states = states[:, channel_columns(channel.joint_indices, len(joints.joint_names))]
         raw = np.full(len(joints), -1)
-        raw[valid] = channel.modes(states[valid][:, channel_columns(channel.joint_indices, len(joints.joint_names))])
-        switches = channel_switches(joints.stamps, raw, valid, ModeFilter(dwell, dwell, ALL_EDGES))
+        raw[valid] = channel.modes(channel_states[valid])
         events = {name: times for name, times in truth.items()
                   if channel.name == "all" or name.startswith(f"{channel.name}_")}
-        transitions.extend(name_transitions(index, switches, events, tolerance_s))
+        transitions.extend(learn_transitions(index, ModeTrack(joints.stamps, raw, valid, channel, channel_states),
+                                             events, lengths, tolerance_s))
     return replace(model, transitions=tuple(transitions))
 
 

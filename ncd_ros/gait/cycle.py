@@ -86,8 +86,8 @@ def largest_phase_gap(switches: Switches) -> float:
         stride = np.searchsorted(marks, times, side="right") - 1
         fraction = (times - marks[stride]) / (marks[stride + 1] - marks[stride])
         phases.append(float(np.angle(np.mean(np.exp(2j * np.pi * fraction))) / (2 * np.pi)) % 1.0)
-    phases = np.sort(phases)
-    return float(np.max(np.diff(np.append(phases, phases[0] + 1.0))))
+    ordered = np.sort(phases)
+    return float(np.max(np.diff(np.append(ordered, ordered[0] + 1.0))))
 
 
 def cycle_cost(switches: Switches, min_edges: int = 2) -> float:

@@ -33,6 +33,7 @@ from ncd_ros.evaluation.peers.base import (
     sides_of,
     training_truth,
 )
+from ncd_ros.gait.features import VELOCITY_WINDOW_S
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
 
@@ -73,8 +74,8 @@ class KinematicRules(PeerDetector):
     after a trigger, as a fraction of the training stride.
     """
 
-    def __init__(self, velocity_window_s: float = 0.02, n_thresholds: int = 9, refractory_fraction: float = 0.5,
-                 tolerance_s: float = DEFAULT_TOLERANCE_S) -> None:
+    def __init__(self, velocity_window_s: float = VELOCITY_WINDOW_S, n_thresholds: int = 9,
+                 refractory_fraction: float = 0.5, tolerance_s: float = DEFAULT_TOLERANCE_S) -> None:
         self.velocity_window_s = velocity_window_s
         self.n_thresholds = n_thresholds
         self.refractory_fraction = refractory_fraction

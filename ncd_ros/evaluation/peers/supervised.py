@@ -30,6 +30,7 @@ from ncd_ros.evaluation.peers.base import (
     sides_of,
     training_truth,
 )
+from ncd_ros.gait.features import VELOCITY_WINDOW_S
 from ncd_ros.gait.model import Transition
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
@@ -45,7 +46,7 @@ class SupervisedContact(PeerDetector):
 
     def __init__(self, dwell_options_s: Sequence[float] = (0.0, 0.01, 0.02, 0.04), n_folds: int = 5,
                  max_iter: int = 100, random_state: int = 0, tolerance_s: float = DEFAULT_TOLERANCE_S,
-                 velocity_window_s: float = 0.02) -> None:
+                 velocity_window_s: float = VELOCITY_WINDOW_S) -> None:
         self.dwell_options_s = dwell_options_s
         self.n_folds = n_folds
         self.max_iter = max_iter
