@@ -8,6 +8,7 @@ Lifting is vectorised over samples and equally cheap for one sample, since the n
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,6 +28,45 @@ class Term:
 TERM_KINDS = ("constant", "linear", "quadratic", "cubic", "trig")
 
 
+def _term_size(term: Term, n_inputs: int) -> int:
+    """Coordinates one term adds on ``n_inputs`` inputs, in closed form; ValueError for a term that is not one."""
+    if term.kind == "constant":
+        return 1
+    if term.kind == "linear":
+        return n_inputs
+    if term.kind in ("quadratic", "cubic"):
+        if term.option not in ("", "squares"):
+            raise ValueError(f"basis term {term.spec()!r}: option must be empty or 'squares'")
+        degree = 2 if term.kind == "quadratic" else 3
+        return n_inputs if term.option == "squares" else math.comb(n_inputs + degree - 1, degree)
+    if term.kind == "trig":
+        try:
+            frequency = float(term.option or 1.0)
+        except ValueError:
+            frequency = math.nan
+        if not math.isfinite(frequency):
+            raise ValueError(f"basis term {term.spec()!r}: the frequency must be a finite number")
+        return 2 * n_inputs
+    raise ValueError(f"unknown basis term {term.kind!r}; known: {', '.join(TERM_KINDS)}")
+
+
+def parse_terms(spec: str) -> tuple[Term, ...]:
+    """The terms of ``"constant+linear+quadratic:squares+trig:2"``."""
+    terms = []
+    for part in spec.split("+"):
+        kind, _, option = part.strip().partition(":")
+        terms.append(Term(kind, option))
+    if not terms or not terms[0].kind:
+        raise ValueError(f"empty basis spec {spec!r}")
+    return tuple(terms)
+
+
+def feature_count(spec: str, n_inputs: int) -> int:
+    """Lifted coordinates of ``spec`` on ``n_inputs`` inputs, computed without building the lift: a model file's
+    shapes are checked with it before anything of that size is allocated. ValueError for an invalid spec."""
+    return sum(_term_size(term, n_inputs) for term in parse_terms(spec))
+
+
 def _monomials(n_inputs: int, degree: int, cross: bool) -> list[tuple[int, ...]]:
     if cross:
         return list(itertools.combinations_with_replacement(range(n_inputs), degree))
@@ -44,33 +84,23 @@ class Basis:
     def __post_init__(self) -> None:
         plan = []
         for term in self.terms:
+            _term_size(term, self.n_inputs)  # validates the term
             if term.kind == "constant":
                 plan.append(("constant", None))
             elif term.kind == "linear":
                 plan.append(("linear", None))
             elif term.kind in ("quadratic", "cubic"):
-                if term.option not in ("", "squares"):
-                    raise ValueError(f"basis term {term.spec()!r}: option must be empty or 'squares'")
                 degree = 2 if term.kind == "quadratic" else 3
                 index = np.array(_monomials(self.n_inputs, degree, cross=term.option != "squares"), dtype=np.intp)
                 plan.append(("monomial", index))
-            elif term.kind == "trig":
-                frequency = float(term.option or 1.0)
-                plan.append(("trig", frequency))
             else:
-                raise ValueError(f"unknown basis term {term.kind!r}; known: {', '.join(TERM_KINDS)}")
+                plan.append(("trig", float(term.option or 1.0)))
         object.__setattr__(self, "_plan", tuple(plan))
 
     @classmethod
     def from_spec(cls, spec: str, n_inputs: int) -> Basis:
         """Parse ``"constant+linear+quadratic:squares+trig:2"``."""
-        terms = []
-        for part in spec.split("+"):
-            kind, _, option = part.strip().partition(":")
-            terms.append(Term(kind, option))
-        if not terms or not terms[0].kind:
-            raise ValueError(f"empty basis spec {spec!r}")
-        return cls(tuple(terms), n_inputs)
+        return cls(parse_terms(spec), n_inputs)
 
     @property
     def spec(self) -> str:
@@ -78,7 +108,7 @@ class Basis:
 
     @property
     def n_features(self) -> int:
-        return self.transform(np.zeros((1, self.n_inputs))).shape[1]
+        return sum(_term_size(term, self.n_inputs) for term in self.terms)
 
     def feature_names(self, input_names: list[str] | tuple[str, ...]) -> list[str]:
         """Readable names of the lifted coordinates, in column order (for `ncd info` and plots)."""

@@ -4,36 +4,47 @@ A model is one or more *channels* (an NCD segmentation of a subset of joints: ea
 learned guard of each (a linear indicator on the lifted standardised state), and the transitions learned
 between their modes, each optionally named after a gait event with its calibrated time offset.
 
-File format (``.npz``, read with ``allow_pickle=False``, so a file from elsewhere cannot run code): plain
-numeric arrays plus ``header``, a UTF-8 JSON document (format name and version, joint names, channels,
-transitions, training record) stored as bytes, and ``checksum``, the SHA-256 of header and arrays.
+File format: the package's model file (:mod:`ncd_ros.model_file`, no pickle, bounded reading) with a header
+of joint names, channels, transitions and training record, and four float arrays per channel.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import os
-import zipfile
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from functools import cached_property
 from operator import mul
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ncd_ros.atomic import atomic_output
-from ncd_ros.basis import Basis
+from ncd_ros.basis import Basis, feature_count
 from ncd_ros.errors import ModelFileError
+from ncd_ros.model_file import (
+    GAIT_MODEL,
+    array_problems,
+    checksum,
+    header_bytes,
+    is_int,
+    is_number,
+    is_text,
+    read_model_file,
+    write_model_file,
+)
 
-FORMAT = "ncd_ros.gait_model"
-FORMAT_VERSION = 1
 CHANNEL_ARRAYS = ("state_mean", "state_scale", "weights", "bias")
 VELOCITY_SOURCES = ("estimated", "measured")
 MAX_MODES = 255  # mode ids travel as UInt8 and 255 means "unknown"
-MAX_FILE_BYTES = 64 * 2**20  # a gait model is a few kB: anything near this is not one (or is a zip bomb)
+# Ranges of a model file's fields, far beyond any gait model but small enough that nothing built from them
+# (lift tables, indicator matrices, sample buffers) can exhaust memory.
+MAX_JOINTS = 64
+MAX_CHANNELS = 16
+MAX_FEATURES = 4096
+MAX_NAME = 256
+MAX_VELOCITY_TAPS = 1000
+SAMPLE_RATE_RANGE_HZ = (1.0, 100_000.0)
+MAX_DURATION_S = 10.0  # dwell and event offsets
 
 
 @dataclass(frozen=True)
@@ -151,6 +162,9 @@ class Transition:
     count: int = 0  # occurrences in the training window
 
 
+TRANSITION_FIELDS = {f.name for f in fields(Transition)}
+
+
 @dataclass(frozen=True)
 class GaitModel:
     """Everything the streaming estimator needs, and a record of how the model was trained."""
@@ -214,14 +228,12 @@ class GaitModel:
     @property
     def model_id(self) -> str:
         """Hash of what decides the output (not of the training record, which holds e.g. the time it took)."""
-        behaviour = replace(self, training={})
-        return _checksum(*behaviour._payload())[:12]
+        header, arrays = replace(self, training={})._payload()
+        return checksum(header_bytes(GAIT_MODEL, header), arrays)[:12]
 
     # --- file format ----------------------------------------------------------------------------------------
-    def _payload(self) -> tuple[bytes, dict[str, np.ndarray]]:
+    def _payload(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         header = {
-            "format": FORMAT,
-            "format_version": FORMAT_VERSION,
             "joint_names": list(self.joint_names),
             "sample_rate_hz": self.sample_rate_hz,
             "velocity_taps": self.velocity_taps,
@@ -240,40 +252,42 @@ class GaitModel:
             for i, channel in enumerate(self.channels)
             for name in CHANNEL_ARRAYS
         }
-        return json.dumps(header, sort_keys=True).encode(), arrays
+        return header, arrays
 
     def save(self, path: str | os.PathLike) -> None:
         """Write atomically (temporary file beside the target, then rename): never a half-written model."""
-        header, arrays = self._payload()
-        with atomic_output(path) as tmp, tmp.open("wb") as stream:
-            np.savez(stream, header=np.frombuffer(header, dtype=np.uint8),
-                     checksum=np.frombuffer(_checksum(header, arrays).encode(), dtype=np.uint8), **arrays)
+        write_model_file(path, GAIT_MODEL, *self._payload())
 
     @classmethod
     def load(cls, path: str | os.PathLike, joint_names: tuple[str, ...] | list[str] | None = None) -> GaitModel:
-        """Read and validate a model file; ``joint_names`` (the data's) must contain the model's joints."""
-        header, arrays = _read_file(Path(path))
-        try:
-            _check_header(header)
-            channels = tuple(
-                Channel(c["name"], tuple(c["joint_indices"]), c["basis"],
-                        *(arrays[f"channel{i}_{name}"] for name in CHANNEL_ARRAYS))
-                for i, c in enumerate(header["channels"])
-            )
-            model = cls(
-                joint_names=tuple(header["joint_names"]),
-                sample_rate_hz=float(header["sample_rate_hz"]),
-                velocity_taps=int(header["velocity_taps"]),
-                min_dwell_s=float(header["min_dwell_s"]),
-                channels=channels,
-                transitions=tuple(Transition(**t) for t in header["transitions"]),
-                velocity_source=header["velocity_source"],
-                training=header["training"],
-            )
-            for i, (channel, spec) in enumerate(zip(channels, header["channels"], strict=True)):
-                _check_channel_shapes(i, channel, spec, len(model.joint_names))
-        except (KeyError, TypeError, ValueError) as error:
-            raise ModelFileError(f"{path}: inconsistent model file ({error}); re-train it with `ncd train`") from None
+        """Read and validate a model file; ``joint_names`` (the data's) must contain the model's joints.
+
+        Every field and array shape is checked in closed form before anything is built from it, so a
+        crafted file (with a valid checksum) costs no more than its own size to refuse.
+        """
+        header, arrays = read_model_file(path, GAIT_MODEL)
+        problems = _header_problems(header)
+        if not problems:
+            problems = [f"channel {i}: {problem}" for i, spec in enumerate(header["channels"])
+                        for problem in _channel_problems(i, spec, arrays)]
+        if problems:
+            raise ModelFileError(f"{path}: inconsistent model file ({', '.join(problems)}); "
+                                 "re-train it with `ncd train`")
+        channels = tuple(
+            Channel(c["name"], tuple(c["joint_indices"]), c["basis"],
+                    *(arrays[f"channel{i}_{name}"] for name in CHANNEL_ARRAYS))
+            for i, c in enumerate(header["channels"])
+        )
+        model = cls(
+            joint_names=tuple(header["joint_names"]),
+            sample_rate_hz=float(header["sample_rate_hz"]),
+            velocity_taps=header["velocity_taps"],
+            min_dwell_s=float(header["min_dwell_s"]),
+            channels=channels,
+            transitions=tuple(Transition(**t) for t in header["transitions"]),
+            velocity_source=header["velocity_source"],
+            training=header["training"],
+        )
         if joint_names is not None:
             missing = [name for name in model.joint_names if name not in joint_names]
             if missing:
@@ -284,115 +298,73 @@ class GaitModel:
         return model
 
 
-def _checksum(header: bytes, arrays: dict[str, np.ndarray]) -> str:
-    digest = hashlib.sha256(header)
-    for name in sorted(arrays):
-        digest.update(name.encode())
-        digest.update(np.ascontiguousarray(arrays[name], dtype=np.float64).tobytes())
-    return digest.hexdigest()
-
-
-def _read_file(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """Header and arrays of a model file; sizes are checked before numpy allocates anything for them."""
-    try:
-        if path.stat().st_size > MAX_FILE_BYTES:
-            raise ModelFileError(f"{path}: {path.stat().st_size} bytes is not an ncd_ros model file (at most "
-                                 f"{MAX_FILE_BYTES})")
-        archive = np.load(path, allow_pickle=False)
-        if not isinstance(archive, np.lib.npyio.NpzFile):
-            raise ModelFileError(f"{path}: not an ncd_ros model file (a bare array, not an .npz archive)")
-        with archive:
-            unpacked = sum(member.file_size for member in archive.zip.infolist())
-            if unpacked > MAX_FILE_BYTES:
-                raise ModelFileError(f"{path}: the archive unpacks to {unpacked} bytes, not an ncd_ros model file")
-            contents = {name: archive[name] for name in archive.files}
-    except FileNotFoundError:
-        raise
-    # RuntimeError: zipfile's "encrypted" and (NotImplementedError) "compression method not supported"
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError, MemoryError, RuntimeError) as error:
-        raise ModelFileError(
-            f"{path}: not a readable ncd_ros model file ({error}); it may be truncated: re-train or copy it again"
-        ) from None
-    try:
-        header_bytes = contents.pop("header").tobytes()
-        stored_checksum = contents.pop("checksum").tobytes().decode()
-        header = json.loads(header_bytes)
-    except (KeyError, UnicodeDecodeError, json.JSONDecodeError):
-        raise ModelFileError(f"{path}: not an ncd_ros model file (no readable header)") from None
-    if not isinstance(header, dict):
-        raise ModelFileError(f"{path}: not an ncd_ros model file (its header is not a JSON object)")
-    if header.get("format") != FORMAT:
-        raise ModelFileError(f"{path}: not an ncd_ros gait model (format {header.get('format')!r})")
-    if header.get("format_version") != FORMAT_VERSION:
-        raise ModelFileError(
-            f"{path}: model format version {header.get('format_version')} but this ncd_ros reads version "
-            f"{FORMAT_VERSION}; re-train the model with this version (`ncd train`)"
-        )
-    if _checksum(header_bytes, contents) != stored_checksum:
-        raise ModelFileError(f"{path}: checksum mismatch, the file is corrupted; re-train or copy it again")
-    return header, contents
-
-
-def _is_int(value: Any, low: int, high: float = math.inf) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and low <= value < high
-
-
-def _is_finite(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _check_header(header: dict[str, Any]) -> None:
-    """Types and ranges of every header field. The checksum proves a file intact, not sensible: a file written
-    or edited by another tool must fail here, with its reason, and not later in the estimator or the node."""
-    names, channels, transitions = header["joint_names"], header["channels"], header["transitions"]
+def _header_problems(header: dict[str, Any]) -> list[str]:
+    """Types and ranges of every header field (the checksum proves a file intact, not sensible)."""
+    names, channels, transitions = (header.get(key) for key in ("joint_names", "channels", "transitions"))
     problems = []
-    if not (isinstance(names, list) and names and all(isinstance(name, str) for name in names)
+    if not (isinstance(names, list) and 0 < len(names) <= MAX_JOINTS and all(is_text(n, MAX_NAME) for n in names)
             and len(set(names)) == len(names)):
-        problems.append("joint_names must be distinct strings")
-    if not (_is_finite(header["sample_rate_hz"]) and header["sample_rate_hz"] > 0):
-        problems.append("sample_rate_hz must be a positive number")
-    if not _is_int(header["velocity_taps"], 2):
-        problems.append("velocity_taps must be an integer >= 2")
-    if not (_is_finite(header["min_dwell_s"]) and header["min_dwell_s"] >= 0):
-        problems.append("min_dwell_s must be a number >= 0")
-    if header["velocity_source"] not in VELOCITY_SOURCES:
+        problems.append(f"joint_names must be 1 to {MAX_JOINTS} distinct names")
+    if not is_number(header.get("sample_rate_hz"), *SAMPLE_RATE_RANGE_HZ):
+        problems.append(f"sample_rate_hz must be a number in {list(SAMPLE_RATE_RANGE_HZ)}")
+    if not is_int(header.get("velocity_taps"), 2, MAX_VELOCITY_TAPS):
+        problems.append(f"velocity_taps must be an integer in [2, {MAX_VELOCITY_TAPS}]")
+    if not is_number(header.get("min_dwell_s"), 0.0, MAX_DURATION_S):
+        problems.append(f"min_dwell_s must be a number in [0, {MAX_DURATION_S:g}]")
+    if header.get("velocity_source") not in VELOCITY_SOURCES:
         problems.append(f"velocity_source must be one of {', '.join(VELOCITY_SOURCES)}")
-    if not (isinstance(channels, list) and channels and all(isinstance(spec, dict) for spec in channels)):
-        raise ValueError(", ".join([*problems, "channels must be a non-empty list"]))
+    if not isinstance(header.get("training"), dict):
+        problems.append("training must be an object")
+    if not (isinstance(channels, list) and 0 < len(channels) <= MAX_CHANNELS
+            and all(isinstance(spec, dict) for spec in channels)):
+        return [*problems, f"channels must be a list of 1 to {MAX_CHANNELS} objects"]
     for index, spec in enumerate(channels):
-        joints = spec["joint_indices"]
-        if not (isinstance(spec["name"], str) and isinstance(spec["basis"], str) and _is_int(spec["n_modes"], 1)
-                and isinstance(joints, list) and joints and len(set(joints)) == len(joints)
-                and all(_is_int(joint, 0, len(names)) for joint in joints)):
+        joints = spec.get("joint_indices")
+        if not (is_text(spec.get("name"), MAX_NAME) and is_text(spec.get("basis"), MAX_NAME)
+                and is_int(spec.get("n_modes"), 1, MAX_MODES) and isinstance(joints, list) and joints
+                and isinstance(names, list) and all(is_int(joint, 0, len(names) - 1) for joint in joints)
+                and len(set(joints)) == len(joints)):
             problems.append(f"channel {index}: name, basis, n_modes or joint_indices")
     if problems:
-        raise ValueError(", ".join(problems))
+        return problems
     if math.prod(spec["n_modes"] for spec in channels) > MAX_MODES:
         problems.append(f"more than {MAX_MODES} combined modes")
-    if not isinstance(transitions, list) or not all(
-            isinstance(t, dict) and _is_int(t.get("channel"), 0, len(channels))
-            and _is_int(t.get("source"), 0, channels[t["channel"]]["n_modes"])
-            and _is_int(t.get("target"), 0, channels[t["channel"]]["n_modes"])
-            and isinstance(t.get("event", ""), str) and _is_finite(t.get("offset_s", 0.0))
-            for t in transitions):
-        problems.append("transitions must name a channel and two of its modes, an event name and a finite offset")
-    if problems:
-        raise ValueError(", ".join(problems))
+    if not (isinstance(transitions, list) and all(_is_transition(t, channels) for t in transitions)):
+        problems.append("transitions must name a channel and two of its modes, an event name, an offset within "
+                        f"{MAX_DURATION_S:g} s and a count")
+    return problems
 
 
-def _check_channel_shapes(index: int, channel: Channel, spec: dict[str, Any], n_joints: int) -> None:
-    n_state = len(channel.state_mean)
-    problems = []
-    if not all(getattr(channel, name).dtype.kind == "f" and np.isfinite(getattr(channel, name)).all()
-               for name in CHANNEL_ARRAYS):
-        problems.append("arrays must hold finite floats")
-    if any(not 0 <= j < n_joints for j in channel.joint_indices):
-        problems.append("joint index out of range")
-    if channel.state_scale.shape != (n_state,) or not np.all(channel.state_scale > 0):
-        problems.append("state scale")
-    if channel.weights.shape != (spec["n_modes"], channel.lift.n_features) or channel.bias.shape != (spec["n_modes"],):
-        problems.append(f"indicator shape {channel.weights.shape}")
-    if n_state != 2 * len(channel.joint_indices):  # [positions, velocities] of the channel's joints
-        problems.append("state size")
+def _is_transition(transition: Any, channels: list[dict[str, Any]]) -> bool:
+    if not (isinstance(transition, dict) and set(transition) <= TRANSITION_FIELDS
+            and is_int(transition.get("channel"), 0, len(channels) - 1)):
+        return False
+    n_modes = channels[transition["channel"]]["n_modes"]
+    return (is_int(transition.get("source"), 0, n_modes - 1) and is_int(transition.get("target"), 0, n_modes - 1)
+            and is_text(transition.get("event", ""), MAX_NAME, allow_empty=True)
+            and is_number(transition.get("offset_s", 0.0), -MAX_DURATION_S, MAX_DURATION_S)
+            and is_int(transition.get("count", 0), 0, 2**62))
+
+
+def _channel_problems(index: int, spec: dict[str, Any], arrays: dict[str, np.ndarray]) -> list[str]:
+    """Shapes from the header alone (the lift's size in closed form), then the arrays against them."""
+    n_state = 2 * len(spec["joint_indices"])  # [positions, velocities] of the channel's joints
+    try:
+        n_features = feature_count(spec["basis"], n_state)
+    except ValueError as error:
+        return [f"basis {spec['basis']!r}: {error}"]
+    if n_features > MAX_FEATURES:
+        return [f"basis {spec['basis']!r} on {n_state} state coordinates lifts to {n_features} features "
+                f"(at most {MAX_FEATURES})"]
+    if spec.get("n_features", n_features) != n_features:
+        return [f"n_features {spec.get('n_features')}, but basis {spec['basis']!r} on a state size of {n_state} "
+                f"(positions and velocities of {n_state // 2} joints) gives {n_features}"]
+    n_modes = spec["n_modes"]
+    shapes = {"state_mean": (n_state,), "state_scale": (n_state,), "weights": (n_modes, n_features),
+              "bias": (n_modes,)}
+    problems = array_problems(arrays, {f"channel{index}_{name}": shape for name, shape in shapes.items()})
     if problems:
-        raise ValueError(f"channel {index}: {', '.join(problems)}")
+        return problems
+    if not np.all(arrays[f"channel{index}_state_scale"] > 0):
+        problems.append("state scale must be > 0")
+    return problems

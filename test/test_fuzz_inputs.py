@@ -35,7 +35,8 @@ from ncd_ros.bag_io import (
 from ncd_ros.cli import main
 from ncd_ros.errors import InputDataError, ModelFileError
 from ncd_ros.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
-from ncd_ros.model import GaitModel, _checksum
+from ncd_ros.model import GaitModel
+from ncd_ros.model_file import checksum as _checksum
 from ncd_ros.recording import JOINT_NAMES, JointSeries
 from ncd_ros.walking_csv import read_walking_csv
 

@@ -18,7 +18,9 @@ import numpy as np
 import pytest
 
 from ncd_ros.errors import ModelFileError
-from ncd_ros.model import MAX_FILE_BYTES, MAX_MODES, GaitModel, _checksum
+from ncd_ros.model import MAX_MODES, GaitModel
+from ncd_ros.model_file import MAX_FILE_BYTES
+from ncd_ros.model_file import checksum as _checksum
 
 
 class TouchOnUnpickle:
@@ -84,7 +86,7 @@ def test_a_huge_declared_array_is_refused_without_allocating_it(tmp_path):
     path = tmp_path / "huge.npz"
     with zipfile.ZipFile(path, "w") as archive:
         archive.writestr("header.npy", buffer.getvalue() + bytes(64))  # 80 TB declared, 64 bytes given
-    with pytest.raises(ModelFileError, match=r"huge\.npz: not a readable ncd_ros model file"):
+    with pytest.raises(ModelFileError, match=r"huge\.npz: member .header\.npy. declares 80000000000000 bytes"):
         GaitModel.load(path)
 
 
@@ -191,5 +193,94 @@ def test_crafted_arrays_with_a_valid_checksum_are_refused(bad, dev_model_path, t
         arrays["channel0_weights"] = {"nan": np.full_like(weights, np.nan), "inf": np.full_like(weights, np.inf),
                                       "text": weights.astype("<U8"), "complex": weights.astype(np.complex128)}[bad]
     path = crafted(dev_model_path, tmp_path / "arrays.npz", array_change=change)
-    with pytest.raises(ModelFileError, match="finite floats"):
+    with pytest.raises(ModelFileError, match=r"finite floats|holds <U8 data|holds <c16 data"):
         GaitModel.load(path)
+
+
+# Each of these was accepted with a valid checksum: the node then answered only 255 and its sample buffer grew
+# without bound (velocity_taps), or the dwell and rate arithmetic overflowed.
+RANGE_HEADERS = {
+    "velocity taps 10**9": (_set("velocity_taps", 10**9), "velocity_taps"),
+    "dwell 1e300": (_set("min_dwell_s", 1e300), "min_dwell_s"),
+    "sample rate 1e300": (_set("sample_rate_hz", 1e300), "sample_rate_hz"),
+    "sample rate 1e-300": (_set("sample_rate_hz", 1e-300), "sample_rate_hz"),
+    "event offset 1e300": (_set("transitions", 0, "offset_s", 1e300), "transitions"),
+    "transition with a field no transition has": (_set("transitions", 0, "script", "x"), "transitions"),
+    "training not an object": (_set("training", [1, 2]), "training"),
+    "joint name 10 kB long": (_set("joint_names", 0, "x" * 10_000), "joint_names"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(RANGE_HEADERS))
+def test_every_header_field_has_a_range(case, dev_model_path, tmp_path):
+    change, field = RANGE_HEADERS[case]
+    path = crafted(dev_model_path, tmp_path / "range.npz", header_change=change)
+    with pytest.raises(ModelFileError, match=field):
+        GaitModel.load(path)
+
+
+def test_a_lift_too_large_to_build_is_refused_from_the_header_before_anything_is_built(
+        dev_model_path, tmp_path, monkeypatch):
+    """A few-kB file with a valid checksum: 64 joints in one channel with a cubic lift would need 357,760
+    features per mode (and 1,000 state coordinates 17 GB of lift tables) if the loader built the lift first."""
+    joints = [f"joint{i}" for i in range(64)]
+
+    def change(header):
+        header["joint_names"] = joints
+        header["channels"] = [{"name": "all", "joint_indices": list(range(64)), "basis": "constant+linear+cubic",
+                               "n_modes": 2, "n_features": 357_889}]
+        header["transitions"] = []
+    built = []
+    monkeypatch.setattr("ncd_ros.basis._monomials", lambda *args: built.append(args) or [])
+    path = crafted(dev_model_path, tmp_path / "cubic.npz", header_change=change, array_change=lambda a: a.clear())
+    assert path.stat().st_size < 10_000
+    with pytest.raises(ModelFileError, match="lifts to 357889 features"):
+        GaitModel.load(path)
+    assert built == []
+
+
+def zip_model(path: Path, members: dict[str, bytes]) -> Path:
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+    return path
+
+
+def test_a_deeply_nested_header_is_one_clear_error(tmp_path):
+    """It raised RecursionError (before the checksum is looked at), which the node's parameter callback let through."""
+    header = b"[" * 100_000 + b"]" * 100_000
+    path = zip_model(tmp_path / "nested.npz", {"header.npy": npy_bytes(np.frombuffer(header, np.uint8)),
+                                               "checksum.npy": npy_bytes(np.zeros(64, np.uint8))})
+    with pytest.raises(ModelFileError, match="nested too deeply"):
+        GaitModel.load(path)
+
+
+@pytest.mark.parametrize("member", ["text", "structured", "header_not_npy", "object_free_bytes"])
+def test_members_of_odd_types_are_one_clear_error(member, dev_model_path, tmp_path):
+    """A string or structured array member made the checksum raise ValueError/TypeError (outside any try); a
+    header stored as a plain zip member (not .npy) came back from numpy as bytes: AttributeError."""
+    with zipfile.ZipFile(dev_model_path) as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    if member == "text":
+        members["extra.npy"] = npy_bytes(np.array(["a", "b"]))
+    elif member == "structured":
+        members["extra.npy"] = npy_bytes(np.zeros(2, dtype=[("a", "<f8"), ("b", "<i4")]))
+    elif member == "header_not_npy":
+        members["header"] = members.pop("header.npy")
+    else:
+        members["notes.txt"] = b"hello"
+    path = zip_model(tmp_path / "odd.npz", members)
+    with pytest.raises(ModelFileError, match=r"odd\.npz: .*(not plain numbers|not an \.npy array)"):
+        GaitModel.load(path)
+
+
+def test_a_fifo_or_a_folder_is_refused_without_blocking(tmp_path):
+    """open() on a FIFO blocks until a writer comes: the node hung on its executor thread."""
+    import os
+
+    fifo = tmp_path / "model.fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(ModelFileError, match="a FIFO, not a model file"):
+        GaitModel.load(fifo)
+    with pytest.raises(ModelFileError, match="a directory, not a model file"):
+        GaitModel.load(tmp_path)
