@@ -51,6 +51,9 @@ NODE_NAME = "gait_phase_node"
 DEFAULT_NAMESPACE = "/gait"
 MODEL_DEFAULT = -1.0  # min_dwell_ms / max_gap_ms: "use the model's (estimator's) own value"
 LATENCY_BUFFER = 8192  # per-sample durations kept for the diagnostics percentiles (> 1 s at 4 kHz)
+# Input layouts (JointState name tuple -> model columns) remembered: a publisher sends one or two layouts, so
+# a few suffice; beyond that the cache starts over, so a stream of ever new name tuples costs no memory.
+MAX_LAYOUTS = 16
 
 # Sensor-data QoS (best effort: it matches reliable and best-effort publishers), but 100 samples deep
 # instead of 5: 5 is 10 ms at 500 Hz, shorter than the executor stalls of a loaded 2-core machine, and a
@@ -149,6 +152,8 @@ class _Pipeline:
             index = {name: column for column, name in reversed(list(enumerate(names)))}
             columns = (tuple(index[name] for name in self.input_names)
                        if all(name in index for name in self.input_names) else None)
+            if len(self.layouts) >= MAX_LAYOUTS:
+                self.layouts.clear()
             self.layouts[names] = columns
         if columns is None:
             missing = [name for name in self.input_names if name not in names]
@@ -238,7 +243,8 @@ class GaitPhaseNode(Node):
         """Build the pipeline the new values describe before accepting them: a bad model is refused here.
 
         A new model with other joints than the running one needs ``joint_names`` in the same (atomic)
-        request, so a swap never silently feeds a joint into the wrong model column. Any accepted change
+        request (unless ``joint_names`` already names the new model's joints), so a swap never silently feeds
+        a joint into the wrong model column. Any accepted change
         restarts the estimator (warm-up) and the forecaster.
         """
         changes = {parameter.name: parameter.value for parameter in parameters}
@@ -250,13 +256,19 @@ class GaitPhaseNode(Node):
         try:
             # model_path set, even to the same path (a model re-trained in place): read the file again
             model = load_model(values["model_path"]) if "model_path" in changes else running.model
-            if "joint_names" not in changes and model.joint_names != running.model.joint_names:
+            if ("joint_names" not in changes and model.joint_names != running.model.joint_names
+                    and tuple(values["joint_names"]) != model.joint_names):
                 raise ModelFileError(
                     f"{values['model_path']}: the model's joints {list(model.joint_names)} differ from the "
                     f"running model's {list(running.model.joint_names)}; set joint_names together with model_path")
             self._pending = build_pipeline(values, model)
-        except (NcdError, OSError) as error:
-            reason = f"{error.filename}: {error.strerror}" if isinstance(error, OSError) else str(error)
+        except Exception as error:  # a parameter call must never stop the node: refuse it with the reason
+            if isinstance(error, OSError):
+                reason = f"{error.filename}: {error.strerror}"
+            elif isinstance(error, NcdError):
+                reason = str(error)
+            else:
+                reason = f"internal error while building the pipeline ({type(error).__name__}: {error})"
             self.get_logger().error(f"parameter change refused: {reason}")
             return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)

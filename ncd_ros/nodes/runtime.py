@@ -47,7 +47,13 @@ def spin(node: Node, executor_kind: str = "events") -> None:
         # Not executor.spin(): rclpy 7.1.6's EventsExecutor.spin() does not return when a signal shuts the
         # context down, spin_once() raises ExternalShutdownException then.
         while rclpy.ok():
-            executor.spin_once(timeout_sec=0.5)
+            try:
+                executor.spin_once(timeout_sec=0.5)
+            except Exception:
+                # A signal shuts the context down between any two calls of a running callback, whose next
+                # publish then fails ("publisher's context is invalid"): that is the shutdown, not a fault.
+                if rclpy.ok():
+                    raise
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

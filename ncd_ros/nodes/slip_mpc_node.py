@@ -32,6 +32,8 @@ class SlipMpcNode(Node):
         kind = str(self.declare_parameter("controller", "sampling").value)
         if not model_path:
             raise NcdError("parameter model_path is empty: give the model file written by `ncd slip train`")
+        if not np.isfinite(target_speed):
+            raise NcdError(f"parameter target_speed is {target_speed}: give a finite speed in m/s")
         if kind not in CONTROLLERS:
             raise NcdError(f"parameter controller is {kind!r}: choose one of {', '.join(CONTROLLERS)}")
         weights = CostWeights(target=(0.0, target_speed, 1.6, 0.0, 0.0))
@@ -41,11 +43,26 @@ class SlipMpcNode(Node):
         self.create_subscription(JointState, STATE_TOPIC, self.on_state, 10)
 
     def on_state(self, message: JointState) -> None:
+        """Answer a new, well-formed state; a bad one is logged and skipped (the hopper keeps its last control)."""
         key = (message.header.stamp.sec, message.header.stamp.nanosec)
-        if key == self.last_stamp or len(message.position) != len(STATE_NAMES):
+        if key == self.last_stamp:
+            return
+        state = np.asarray(message.position, dtype=float)
+        if state.shape != (len(STATE_NAMES),) or not np.isfinite(state).all():
+            self.get_logger().warning(f"ignoring state with position {list(message.position)}: expected "
+                                      f"{len(STATE_NAMES)} finite values", throttle_duration_sec=1.0)
             return
         self.last_stamp = key
-        u = self.controller(observation(np.asarray(message.position, dtype=float)))
+        try:
+            u = self.controller(observation(state))
+        except Exception as error:  # a controller fault costs one control, never the node
+            self.get_logger().error(f"controller failed on the state at {key}: {type(error).__name__}: {error}",
+                                    throttle_duration_sec=1.0)
+            return
+        if not np.isfinite(u).all():
+            self.get_logger().error(f"controller gave a non-finite control {u.tolist()}: not sent",
+                                    throttle_duration_sec=1.0)
+            return
         reply = JointState(name=list(CONTROL_NAMES), effort=u.tolist())
         reply.header.stamp = message.header.stamp
         self.control_publisher.publish(reply)

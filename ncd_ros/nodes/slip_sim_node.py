@@ -20,12 +20,15 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8
 
-from ncd_ros.nodes.runtime import spin
+from ncd_ros.errors import NcdError
+from ncd_ros.nodes.runtime import create_node_or_exit, spin
 from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, SlipSimulator, initial_state
 
 STATE_TOPIC = "/slip/state"
 MODE_TOPIC = "/slip/mode"
 CONTROL_TOPIC = "/slip/control"
+MAX_RATE_HZ = 10_000.0
+MAX_HEIGHT_M = 100.0
 
 
 def stamp(seconds: float) -> Time:
@@ -42,6 +45,10 @@ class SlipSimNode(Node):
         super().__init__("slip_sim_node", **kwargs)
         rate_hz = float(self.declare_parameter("rate_hz", 100.0).value)
         height = float(self.declare_parameter("initial_height", 2.0).value)
+        if not 0.0 < rate_hz <= MAX_RATE_HZ:
+            raise NcdError(f"parameter rate_hz is {rate_hz:g}: give a rate in (0, {MAX_RATE_HZ:g}] Hz")
+        if not 0.0 < height <= MAX_HEIGHT_M:
+            raise NcdError(f"parameter initial_height is {height:g}: give a height in (0, {MAX_HEIGHT_M:g}] m")
         self.lockstep = bool(self.declare_parameter("lockstep", False).value)
         self.simulator = SlipSimulator(dt=1.0 / rate_hz, state=initial_state(height))
         self.control: np.ndarray | None = None
@@ -75,7 +82,7 @@ class SlipSimNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=sys.argv if args is None else args)
-    spin(SlipSimNode(), "single")
+    spin(create_node_or_exit("slip_sim_node", SlipSimNode), "single")
 
 
 if __name__ == "__main__":

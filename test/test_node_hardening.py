@@ -1,0 +1,252 @@
+"""No parameter call or input stream can stop, hang or grow the gait-phase node; every node stops cleanly.
+
+In-process (ros_harness): each crafted or unreadable model file set through the parameter service is refused
+and the node answers the next 100 good samples exactly as before; the input layout cache stays bounded. As
+real processes (the installed executables): SIGINT and SIGTERM while input flows end every node with exit 0
+and no traceback, and a SLIP simulator given an impossible rate refuses to start in one line.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import zipfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_context)
+    DOMAIN_ID,
+    TIMEOUT_S,
+    joint_state,
+    ros_context,
+    ros_test_context_fixture,
+    start_node_fixture,
+)
+from sensor_msgs.msg import JointState
+from test_model_safety import crafted, npy_bytes, zip_model
+
+from ncd_ros.estimator import StreamingEstimator
+from ncd_ros.nodes.gait_phase_node import INPUT_QOS, MAX_LAYOUTS, _Pipeline, build_pipeline
+
+NO_STALE_MS = 60000
+GOOD_SAMPLES = 100
+BIN = Path(sys.executable).parent
+
+
+@pytest.fixture(scope="module")
+def good(dev_recordings):
+    """100 good samples of the post recording (not trained on)."""
+    joints = dev_recordings[1].window(20, 2).joints
+    return joints.stamps[:GOOD_SAMPLES], list(joints.joint_names), joints.positions[:GOOD_SAMPLES]
+
+
+def refused_files(dev_model_path: Path, folder: Path) -> dict[str, Path]:
+    """Every kind of file that once crashed or hung the node when set as model_path (and a few more)."""
+    files = {}
+    nested = b"[" * 100_000 + b"]" * 100_000
+    files["nested header"] = zip_model(folder / "nested.npz", {
+        "header.npy": npy_bytes(np.frombuffer(nested, np.uint8)), "checksum.npy": npy_bytes(np.zeros(64, np.uint8))})
+
+    with zipfile.ZipFile(dev_model_path) as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    files["string member"] = zip_model(folder / "text.npz", {**members, "extra.npy": npy_bytes(np.array(["a"]))})
+    files["structured member"] = zip_model(folder / "structured.npz", {
+        **members, "extra.npy": npy_bytes(np.zeros(2, dtype=[("a", "<f8"), ("b", "<i4")]))})
+    files["header not .npy"] = zip_model(folder / "raw_header.npz", {
+        "header": members["header.npy"], **{k: v for k, v in members.items() if k != "header.npy"}})
+
+    def taps(header):
+        header["velocity_taps"] = 10**9
+    files["velocity taps 10**9"] = crafted(dev_model_path, folder / "taps.npz", header_change=taps)
+
+    def cubic(header):
+        header["joint_names"] = [f"j{i}" for i in range(64)]
+        header["channels"] = [{"name": "all", "joint_indices": list(range(64)), "basis": "constant+cubic",
+                               "n_modes": 2, "n_features": 357_761}]
+        header["transitions"] = []
+    files["cubic lift on 128 coordinates"] = crafted(dev_model_path, folder / "cubic.npz", header_change=cubic)
+    files["directory"] = folder
+    files["missing"] = folder / "missing.npz"
+    return files
+
+
+def test_every_refused_model_file_leaves_the_node_answering_every_good_sample(
+        start_node, dev_model_path, dev_model, good, tmp_path):
+    stamps, names, positions = good
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE_MS)
+    files = refused_files(dev_model_path, tmp_path)
+    offset = 0.0
+    for case, path in files.items():
+        [result] = harness.set_parameters(model_path=str(path))
+        assert not result.successful, case
+        assert str(path) in result.reason, (case, result.reason)
+        assert harness.node.get_parameter("model_path").value == str(dev_model_path)
+        offset += 10.0  # each round after a gap: a fresh warm-up, as the estimator below
+        modes = [harness.send(joint_state(s + offset, names, row)) for s, row in zip(stamps, positions, strict=True)]
+        estimator = StreamingEstimator(dev_model)
+        expected = [estimator.update(s + offset, row).mode for s, row in zip(stamps, positions, strict=True)]
+        assert len(modes) == GOOD_SAMPLES and modes == expected, case
+
+
+def test_a_fifo_as_model_path_is_refused_without_blocking_the_node(start_node, dev_model_path, good, tmp_path):
+    """The load blocked in open() on the executor thread: afterwards 0 of 100 good samples were answered."""
+    stamps, names, positions = good
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE_MS)
+    fifo = tmp_path / "model.fifo"
+    os.mkfifo(fifo)
+    done, writer_needed = threading.Event(), threading.Event()
+
+    def free_a_blocked_reader() -> None:  # without the fix this writer frees the node (and the test fails)
+        if done.wait(TIMEOUT_S):
+            return
+        writer_needed.set()
+        while not done.is_set():
+            try:
+                os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+            except OSError:  # ENXIO: nobody reading yet
+                time.sleep(0.01)
+    threading.Thread(target=free_a_blocked_reader, daemon=True).start()
+    [result] = harness.set_parameters(model_path=str(fifo))
+    done.set()
+    assert not writer_needed.is_set(), "the node blocked in open() on a FIFO"
+    assert not result.successful and "FIFO" in result.reason
+    modes = [harness.send(joint_state(s, names, row)) for s, row in zip(stamps, positions, strict=True)]
+    assert len(modes) == GOOD_SAMPLES
+
+
+def test_model_path_alone_is_accepted_when_joint_names_already_names_the_new_models_joints(
+        start_node, dev_model_path, dev_model, good, tmp_path):
+    stamps, _, positions = good
+    renamed = [f"{name}_2" for name in dev_model.joint_names]
+    other_path = tmp_path / "renamed.npz"
+    replace(dev_model, joint_names=tuple(renamed)).save(other_path)
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE_MS)
+    [remap] = harness.set_parameters(joint_names=renamed)  # the publisher renames its joints first
+    assert remap.successful, remap.reason
+
+    [result] = harness.set_parameters(model_path=str(other_path))
+
+    assert result.successful, result.reason
+    modes = [harness.send(joint_state(s, renamed, row)) for s, row in zip(stamps, positions, strict=True)]
+    assert modes == [StreamingEstimator(dev_model).run(stamps, positions).modes[i] for i in range(len(stamps))]
+
+
+def test_a_model_with_other_joints_still_needs_joint_names(start_node, dev_model_path, dev_model, tmp_path):
+    other_path = tmp_path / "renamed.npz"
+    replace(dev_model, joint_names=tuple(f"{n}_2" for n in dev_model.joint_names)).save(other_path)
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE_MS)
+    [result] = harness.set_parameters(model_path=str(other_path))
+    assert not result.successful and "set joint_names together with model_path" in result.reason
+
+
+def test_the_input_layout_cache_stays_bounded_under_ever_new_name_tuples(dev_model_path, dev_model):
+    """20,000 distinct name tuples grew the cache (and RSS) by 120 MB, never returned."""
+    pipeline: _Pipeline = build_pipeline(
+        {"model_path": str(dev_model_path), "joint_names": list(dev_model.joint_names), "min_dwell_ms": -1.0,
+         "max_gap_ms": -1.0, "forecast_history": 8}, dev_model)
+    names = list(dev_model.joint_names)
+    for i in range(5000):
+        message = JointState(name=[*names, f"extra{i}"], position=[0.0] * (len(names) + 1))
+        positions, _ = pipeline.select(message)
+        assert positions == [0.0] * len(names)
+        assert len(pipeline.layouts) <= MAX_LAYOUTS
+
+
+# --- real processes -----------------------------------------------------------------------------------------
+def node_environment() -> dict[str, str]:
+    return {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID), "PYTHONUNBUFFERED": "1",
+            "AMENT_PREFIX_PATH": str(BIN.parent)}
+
+
+def start(executable: str, *ros_args: str) -> subprocess.Popen:
+    return subprocess.Popen([str(BIN / executable), "--ros-args", *ros_args], env=node_environment(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def stop(process: subprocess.Popen, signum: int) -> tuple[int, str]:
+    process.send_signal(signum)
+    try:
+        _, stderr = process.communicate(timeout=TIMEOUT_S * 2)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        _, stderr = process.communicate()
+        return -999, stderr
+    return process.returncode, stderr
+
+
+@pytest.fixture(scope="module")
+def slip_model_path(tmp_path_factory) -> Path:
+    from ncd_ros.slip.learn import simulate_raibert, train
+
+    return train(simulate_raibert(30.0, seed=0)).save(tmp_path_factory.mktemp("slip") / "slip.npz")
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_the_gait_node_stops_with_exit_0_on_a_signal_while_input_floods_in(signum, dev_model_path, good):
+    stamps, names, positions = good
+    node = start("gait_phase_node", "-p", f"model_path:={dev_model_path}", "-p", f"stale_timeout_ms:={NO_STALE_MS}")
+    with ros_context() as context:
+        probe = rclpy.create_node("flood", context=context)
+        publisher = probe.create_publisher(JointState, "/joint_states", INPUT_QOS)
+        deadline = time.monotonic() + TIMEOUT_S * 3
+        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert publisher.get_subscription_count() > 0, "the node never subscribed"
+        sent, stop_at = 0, None
+        while stop_at is None or time.monotonic() < stop_at:
+            index = sent % len(stamps)
+            publisher.publish(joint_state(float(stamps[index]) + 10.0 * (sent // len(stamps)), names,
+                                          positions[index]))
+            sent += 1
+            if sent == 3000:  # the node is busy answering: signal it mid-stream, and keep sending for 1 s
+                node.send_signal(signum)
+                stop_at = time.monotonic() + 1.0
+        code, stderr = stop(node, signum)
+        probe.destroy_node()
+    assert code == 0, stderr
+    assert "Traceback" not in stderr, stderr
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_the_slip_nodes_stop_with_exit_0_on_a_signal_while_they_hop(signum, slip_model_path):
+    simulator = start("slip_sim_node", "-p", "rate_hz:=200.0")
+    controller = start("slip_mpc_node", "-p", f"model_path:={slip_model_path}")
+    time.sleep(4.0)  # discovery, then controls answering states at 200 Hz
+    assert simulator.poll() is None and controller.poll() is None
+    mpc_code, mpc_stderr = stop(controller, signum)
+    sim_code, sim_stderr = stop(simulator, signum)
+    assert (mpc_code, sim_code) == (0, 0), mpc_stderr + sim_stderr
+    assert "Traceback" not in mpc_stderr + sim_stderr
+
+
+@pytest.mark.parametrize("rate", ["0.0", "-5.0", "1e9"])
+def test_the_slip_simulator_refuses_an_impossible_rate_in_one_line(rate):
+    result = subprocess.run([str(BIN / "slip_sim_node"), "--ros-args", "-p", f"rate_hz:={rate}"],
+                            env=node_environment(), capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "rate_hz" in result.stderr and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
+def test_the_slip_controller_skips_non_finite_states_and_keeps_answering(slip_model_path):
+    from std_msgs.msg import Header
+
+    from ncd_ros.nodes.slip_mpc_node import SlipMpcNode
+    from ncd_ros.nodes.slip_sim_node import stamp
+
+    with ros_context() as context:
+        node = SlipMpcNode(context=context, parameter_overrides=[rclpy.parameter.Parameter(
+            "model_path", value=str(slip_model_path))])
+        replies = []
+        node.control_publisher.publish = replies.append
+        for k, position in enumerate([[0.0, 0.4, np.nan, 0.0, 0.0], [0.0, 0.4, 1.6, 0.0], [0.0, 0.4, 1.6, 0.0, 0.0]]):
+            node.on_state(JointState(header=Header(stamp=stamp(0.01 * k)), position=position))
+        node.destroy_node()
+    assert len(replies) == 1 and np.isfinite(replies[0].effort).all()
