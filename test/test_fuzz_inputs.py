@@ -15,6 +15,7 @@ import math
 import os
 import re
 import shutil
+import zipfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -304,6 +305,91 @@ def test_a_crafted_model_with_a_valid_checksum_is_usable_or_refused(data, model_
         model = GaitModel.load(path)
     except ModelFileError as error:
         assert str(path) in str(error)
+        return
+    assert_usable(model, stream)
+
+
+# Sizes a header can claim: each far beyond a gait model, some enough to exhaust memory if built before checked.
+HUGE_VALUES = st.sampled_from([10**9, 10**18, 2**63, 1e300, 1e-300, -1e300, 65_536, 4096, 1000, 256])
+ODD_DTYPES = st.sampled_from(["<U4", "|S4", "<c16", "|V8", "<M8[s]", "<m8[s]", ">f8", "<f2", "<i8", "|b1",
+                              [("a", "<f8"), ("b", "<i4")]])
+
+
+def sized_header_edit(draw, header: dict) -> None:
+    """A field that sets a size (taps, modes, joints, lift degree on many joints) or a rate/duration, made huge."""
+    choice = draw(st.sampled_from(["velocity_taps", "min_dwell_s", "sample_rate_hz", "n_modes", "joints",
+                                   "lift", "nesting", "offset"]))
+    value = draw(HUGE_VALUES)
+    if choice in ("velocity_taps", "min_dwell_s", "sample_rate_hz"):
+        header[choice] = value
+    elif choice == "n_modes":
+        header["channels"][0]["n_modes"] = value
+    elif choice == "offset" and header["transitions"]:
+        header["transitions"][0]["offset_s"] = value
+    elif choice in ("joints", "lift"):
+        count = draw(st.sampled_from([32, 64, 65, 500, 1000]))
+        header["joint_names"] = [f"j{i}" for i in range(count)]
+        header["channels"] = [{"name": "all", "joint_indices": list(range(count)), "n_modes": 2,
+                               "basis": draw(st.sampled_from(["constant+linear+cubic", "quadratic", "trig:3"])),
+                               "n_features": draw(HUGE_VALUES)}]
+        header["transitions"] = []
+    else:
+        header["training"] = f"NESTED{draw(st.sampled_from([100, 10_000, 200_000]))}"
+
+
+@st.composite
+def odd_archives(draw, header: dict, arrays: dict[str, np.ndarray]) -> bytes:
+    """A model archive with valid checksums where one can be computed, and one odd thing: a member of an odd
+    type (text, bytes, complex, void, datetime, structured, big-endian), a member that is not ``.npy``, a
+    header stored as text or numbers, or a header field claiming a huge size."""
+    header, arrays = json.loads(json.dumps(header)), dict(arrays)
+    kind = draw(st.sampled_from(["odd member", "not npy", "header type", "huge field"]))
+    members: dict[str, bytes] = {}
+    if kind == "huge field":
+        sized_header_edit(draw, header)
+    header_bytes = json.dumps(header).encode()
+    nested = re.search(rb'"NESTED(\d+)"', header_bytes)
+    if nested:  # a training record nested that deep
+        depth = int(nested.group(1))
+        header_bytes = header_bytes.replace(nested.group(0), b"[" * depth + b"]" * depth)
+    header_array = np.frombuffer(header_bytes, dtype=np.uint8)
+    if kind == "header type":
+        header_array = draw(st.sampled_from([np.array(header_bytes.decode()), header_array.astype(np.int64),
+                                             header_array.reshape(1, -1), np.array(header_bytes)]))
+    if kind == "odd member":
+        name = draw(st.sampled_from([*sorted(arrays), "extra"]))
+        shape = arrays[name].shape if name in arrays else (3,)
+        arrays[name] = np.zeros(shape, dtype=np.dtype(draw(ODD_DTYPES)))
+    try:
+        digest = _checksum(header_bytes, arrays)
+    except (TypeError, ValueError):  # no float64 view of the odd member: any checksum will do
+        digest = "0" * 64
+    for name, array in {"header": header_array, "checksum": np.frombuffer(digest.encode(), np.uint8),
+                        **arrays}.items():
+        buffer = io.BytesIO()
+        np.save(buffer, array, allow_pickle=False)
+        members[f"{name}.npy"] = buffer.getvalue()
+    if kind == "not npy":
+        name = draw(st.sampled_from(sorted(members)))
+        members[draw(st.sampled_from([name.removesuffix(".npy"), name + ".txt", "dir/"]))] = members.pop(name)
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+    return buffer.getvalue()
+
+
+@fuzz(120)
+@given(data=st.data())
+def test_an_odd_archive_with_valid_checksums_is_usable_or_one_model_file_error(data, model_parts, stream, scratch):
+    """What found the loader's crashes (ValueError/TypeError from odd members, RecursionError from nesting,
+    AttributeError from a header that is not .npy) and its 17 GB allocation (a huge lift from a small file)."""
+    path = scratch / "odd.npz"
+    path.write_bytes(data.draw(odd_archives(*model_parts)))
+    try:
+        model = GaitModel.load(path)
+    except ModelFileError as error:
+        assert str(path) in str(error) and "\n" not in str(error)
         return
     assert_usable(model, stream)
 
