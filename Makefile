@@ -39,7 +39,7 @@ bags: setup
 	mkdir -p $(OUT)
 	rm -rf bags/synth_walk bags/slip_train
 	$(VENV)/bin/ncd synth-walk bags/synth_walk --seconds 45 --rate 100 --seed 0 --preset normal
-	$(VENV)/bin/ncd slip train -o $(OUT)/slip_model.npz --bag bags/slip_train --seconds 30 --seed 0
+	$(VENV)/bin/ncd slip train -o $(OUT)/slip_model.npz --force --bag bags/slip_train --seconds 30 --seed 0
 
 # The README's figures (docs/figures) are copies from a demo run.
 figures: demo

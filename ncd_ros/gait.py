@@ -312,7 +312,7 @@ class GaitNCD(BaseEstimator):
             "validation_fraction": self.validation_fraction,
             "chosen": [{"channel": f.group.name, "basis": f.candidate.basis, "window_s": f.candidate.window_s,
                         "cluster_fraction": f.candidate.cluster_fraction, "n_modes": f.n_modes,
-                        "validation_cost": f.costs[dwell_s]} for f in chosen],
+                        "events": len(f.group.events), "validation_cost": f.costs[dwell_s]} for f in chosen],
             "min_dwell_s": dwell_s,
             "candidates": len(self.search_results_),
             "seconds": round(seconds, 3),

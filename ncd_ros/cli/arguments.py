@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
+
+from ncd_ros.errors import InputDataError
 
 
 def _number(text: str) -> float:
@@ -35,3 +38,19 @@ def non_negative(text: str) -> float:
     if not (value >= 0 and math.isfinite(value)):
         raise argparse.ArgumentTypeError(f"must be a finite number >= 0, not {text}")
     return value
+
+
+def add_force(parser: argparse.ArgumentParser) -> None:
+    """``--force``: every command that writes files refuses to overwrite one unless given it."""
+    parser.add_argument("--force", action="store_true", help="overwrite output files that already exist")
+
+
+def check_output(path: str | Path | None, force: bool) -> None:
+    """Refuse an output file that exists (without ``--force``) or whose folder does not, before any work."""
+    if path is None:
+        return
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise InputDataError(f"{path}: folder {path.parent} does not exist")
+    if path.exists() and not force:
+        raise InputDataError(f"{path}: already exists; pass --force to overwrite it")

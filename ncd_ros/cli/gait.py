@@ -11,20 +11,32 @@ from pathlib import Path
 import yaml
 
 from ncd_ros.bag_io import JOINT_TOPIC
-from ncd_ros.cli.arguments import non_negative, positive
+from ncd_ros.cli.arguments import add_force, check_output, non_negative, positive
 from ncd_ros.errors import InputDataError
 from ncd_ros.presets import PRESETS
 from ncd_ros.recording import JOINT_NAMES
 
 DATA_KEYS = ("joint_names", "joint_topic")
+# A channel whose held-out events all go unmatched costs at least this per truth event (gait.event_cost):
+# the search found nothing better than emitting no event at all.
+NOTHING_FOUND_COST = 2.0
 
 
 def _recording(path: str, joint_names: list[str] | None, joint_topic: str):
+    """The recording, refused if its angles or times cannot be radians and seconds."""
     from ncd_ros.bag_io import load_recording
+    from ncd_ros.units import check_units
 
     if Path(path).suffix.lower() == ".csv":
-        return load_recording(path)
-    return load_recording(path, joint_names=tuple(joint_names or JOINT_NAMES), joint_topic=joint_topic)
+        recording = load_recording(path)
+    else:
+        recording = load_recording(path, joint_names=tuple(joint_names or JOINT_NAMES), joint_topic=joint_topic)
+    check_units(recording.joints, path)
+    return recording
+
+
+def _warn(command: str, message: str) -> None:
+    print(f"ncd {command}: warning: {message}", file=sys.stderr, flush=True)
 
 
 def _config(path: str | None) -> dict:
@@ -49,6 +61,7 @@ def _config(path: str | None) -> dict:
 def run_train(args: argparse.Namespace) -> int:
     from ncd_ros.gait import GaitNCD
 
+    check_output(args.output, args.force)
     config = _config(args.config)
     if args.preset:
         config["preset"] = args.preset
@@ -76,7 +89,15 @@ def run_train(args: argparse.Namespace) -> int:
             print(f"  {transition.event:18s} = {channel.mode_name(transition.source)}->"
                   f"{channel.mode_name(transition.target)}, offset {transition.offset_s * 1000:+.1f} ms")
     if window.truth is None:
-        print("  (no contact truth in the training window: transitions keep generic names)")
+        _warn("train", f"{args.bag}: no contact truth in the training window: no transition is named after a "
+                       "gait event (heel strike, toe-off) and none was scored; the node publishes them as "
+                       "mode_a->mode_b. Train on a recording with contact truth to name and score them")
+    for chosen in model.training["chosen"]:
+        if chosen.get("events") and chosen["validation_cost"] >= NOTHING_FOUND_COST * chosen["events"]:
+            _warn("train", f"{args.bag}: channel {chosen['channel']}: on the held-out part of the window the best "
+                           f"candidate matched no more truth events than emitting none (held-out cost "
+                           f"{chosen['validation_cost']:.2f}): the model is not usable as is; check the joint "
+                           "names and units, or train on a longer window")
     return 0
 
 
@@ -84,13 +105,18 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from ncd_ros.evaluation import evaluate, table_rows
     from ncd_ros.model import GaitModel
     from ncd_ros.plots import plot_segmentation
+    from ncd_ros.units import rate_mismatch, sample_rate_hz
 
     model = GaitModel.load(args.model)
     joint_names = args.joint_names or list(model.joint_names)
     if len(joint_names) != len(model.joint_names):
         raise InputDataError(f"--joint-names: the model needs {len(model.joint_names)} joints "
                              f"({', '.join(model.joint_names)}), got {len(joint_names)}")
+    check_output(args.plot, args.force)
     recording = _recording(args.bag, joint_names, args.joint_topic or JOINT_TOPIC)
+    mismatch = rate_mismatch(model.sample_rate_hz, sample_rate_hz(recording.joints.stamps))
+    if mismatch:
+        _warn("evaluate", f"{args.bag}: {mismatch}")
     result = evaluate(model, recording, model_path=args.model, start=args.start, end=args.end,
                       tolerance_s=args.tolerance_ms / 1000.0, cold_start=args.cold_start)
     if args.plot:
@@ -165,6 +191,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--start", type=non_negative, default=0.0, metavar="S", help="window start, s (default 0)")
     train.add_argument("--duration", type=positive, metavar="D", help="window length, s (default: to the end)")
     train.add_argument("--quiet", action="store_true", help="no per-candidate progress lines")
+    add_force(train)
     _data_options(train)
     train.set_defaults(run=run_train)
 
@@ -182,6 +209,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                "that was already running, and only [START, END) is scored)")
     evaluate.add_argument("--json", action="store_true", help="one JSON object on stdout (CONTRACTS.md §4)")
     evaluate.add_argument("--plot", metavar="PNG", help="write the segmentation figure")
+    add_force(evaluate)
     _data_options(evaluate)
     evaluate.set_defaults(run=run_evaluate)
 

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ncd_ros.cli.arguments import positive
+from ncd_ros.cli.arguments import add_force, check_output, positive
 from ncd_ros.errors import InputDataError
 
 
@@ -20,6 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--bag", type=Path, help="also save the training trajectory as this rosbag2 bag")
     train.add_argument("--seconds", type=positive, default=30.0, help="training data length (default 30)")
     train.add_argument("--seed", type=int, default=0, help="seed of commands and exploration (default 0)")
+    add_force(train)
     train.set_defaults(run=run_train)
 
     control = commands.add_parser("control", help="hop the true hopper with the MPC on the learned model")
@@ -32,6 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          help="sampling MPC (default) or discrete Sequential Action Control, both on the model")
     control.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     control.add_argument("--plot", type=Path, help="write a PNG of the trajectory and the controls")
+    add_force(control)
     control.set_defaults(run=run_control)
 
     evaluate = commands.add_parser("evaluate", help="indicator accuracy against the analytic guard, held-out runs")
@@ -51,6 +53,7 @@ def _parse_push(text: str) -> tuple[float, float]:
 def run_train(args: argparse.Namespace) -> int:
     from ncd_ros.slip.learn import simulate_raibert, train, write_trajectory_bag
 
+    check_output(args.output, args.force)
     trajectory = simulate_raibert(args.seconds, seed=args.seed)
     model = train(trajectory)
     if args.bag is not None:
@@ -64,6 +67,7 @@ def run_control(args: argparse.Namespace) -> int:
     from ncd_ros.slip.control import CONTROLLERS, CostWeights, run_closed_loop
     from ncd_ros.slip.learn import HybridKoopmanModel
 
+    check_output(args.plot, args.force)
     pushes = tuple(_parse_push(text) for text in args.push)
     model = HybridKoopmanModel.load(args.model)
     weights = CostWeights(target=(0.0, args.target_speed, 1.6, 0.0, 0.0))

@@ -13,6 +13,7 @@ Start: ``ros2 run ncd_ros gait_phase_node --ros-args --params-file config/gait_p
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 import traceback
@@ -46,6 +47,7 @@ from ncd_ros.forecast import EventForecaster
 from ncd_ros.model import GaitModel
 from ncd_ros.nodes.runtime import EXECUTORS, create_node_or_exit, recent_percentiles_us, spin
 from ncd_ros.recording import event_source
+from ncd_ros.units import rate_mismatch
 
 NODE_NAME = "gait_phase_node"
 DEFAULT_NAMESPACE = "/gait"
@@ -54,6 +56,7 @@ LATENCY_BUFFER = 8192  # per-sample durations kept for the diagnostics percentil
 # Input layouts (JointState name tuple -> model columns) remembered: a publisher sends one or two layouts, so
 # a few suffice; beyond that the cache starts over, so a stream of ever new name tuples costs no memory.
 MAX_LAYOUTS = 16
+MIN_RATE_SAMPLES = 10  # samples in a diagnostics period before their stamps' rate is compared with the model's
 
 # Sensor-data QoS (best effort: it matches reliable and best-effort publishers), but 100 samples deep
 # instead of 5: 5 is 10 ms at 500 Hz, shorter than the executor stalls of a loaded 2-core machine, and a
@@ -223,6 +226,8 @@ class GaitPhaseNode(Node):
         self._compute_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
         self._callback_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
         self._window_start = (time.monotonic(), 0, 0)  # (time, received, rejected) at the last diagnostics
+        self._window_stamps: list[float] = []  # [first, last] stamp of the samples accepted since then
+        self._window_accepted = 0
         self._last_arrival = time.monotonic()
         self._stale = False
 
@@ -323,6 +328,11 @@ class GaitPhaseNode(Node):
             self._publish_mode(UNKNOWN_MODE)
         else:
             self._publish_mode(output.mode)
+            if self._window_stamps:
+                self._window_stamps[1] = stamp
+            else:
+                self._window_stamps = [stamp, stamp]
+            self._window_accepted += 1
             if output.reset:
                 self._resets += 1
                 pipeline.forecaster.reset()
@@ -373,14 +383,23 @@ class GaitPhaseNode(Node):
         callback_p50, callback_p99 = recent_percentiles_us(self._callback_ns, window)
         model = self._pipeline.model
         mode_name = model.mode_names[self._mode] if self._mode < len(model.mode_names) else "unknown"
+        stamp_rate = (math.nan if self._window_accepted < MIN_RATE_SAMPLES or not self._window_stamps
+                      or self._window_stamps[1] <= self._window_stamps[0]
+                      else (self._window_accepted - 1) / (self._window_stamps[1] - self._window_stamps[0]))
+        self._window_stamps, self._window_accepted = [], 0
+        mismatch = rate_mismatch(model.sample_rate_hz, stamp_rate)
         if self._stale:
             level, message = DiagnosticStatus.WARN, "stale: no JointState within stale_timeout_ms, mode unknown"
         elif rejected > rejected_before:
             level, message = DiagnosticStatus.WARN, f"{rejected - rejected_before} samples rejected"
+        elif mismatch:
+            level, message = DiagnosticStatus.WARN, mismatch
         else:
             level, message = DiagnosticStatus.OK, "ok"
         values = {
             "input_rate_hz": f"{window / max(now - started, 1e-9):.1f}",
+            "stamp_rate_hz": f"{stamp_rate:.1f}",
+            "model_rate_hz": f"{model.sample_rate_hz:.1f}",
             "received": self._received,
             "dropped": self._dropped,
             "rejected": rejected,

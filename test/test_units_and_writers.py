@@ -1,0 +1,147 @@
+"""Wrong units and rates never pass silently; training says when it learned nothing usable; every writer refuses
+to overwrite a file without ``--force``.
+
+Each case is what once gave plausible output and exit 0: a CSV in degrees trained (a knee at 3800 "deg"), time in
+milliseconds gave "the joints barely move", a 100 Hz model ran on 500 Hz data without a word.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import REPO
+from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_context)
+    diagnostic_values,
+    joint_state,
+    ros_test_context_fixture,
+    start_node_fixture,
+)
+
+from ncd_ros.recording import JOINT_NAMES, JointSeries
+from ncd_ros.units import rate_mismatch, unit_problems
+
+JOINTS = set(JOINT_NAMES)
+
+
+def ncd(*args: object) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ncd_ros.cli", *map(str, args)], cwd=REPO,
+                          capture_output=True, text=True, timeout=300)
+
+
+def assert_one_line_exit_2(result: subprocess.CompletedProcess, *words: str) -> None:
+    assert result.returncode == 2, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr, result.stderr
+    for word in words:
+        assert word in result.stderr, result.stderr
+
+
+def rewrite_csv(source: Path, target: Path, seconds: float = 30.0, time_scale: float = 1.0,
+                joint_scale: float = 1.0, keep_truth: bool = True, every: int = 1) -> Path:
+    """A copy of a walking CSV (its first ``seconds``) with time and joint angles rescaled, contact truth dropped
+    or the rate divided by ``every``."""
+    with source.open() as handle, target.open("w", newline="") as out:
+        reader = csv.DictReader(handle)
+        columns = [c for c in reader.fieldnames if keep_truth or c == "time" or c in JOINTS]
+        writer = csv.DictWriter(out, columns, extrasaction="ignore")
+        writer.writeheader()
+        for index, row in enumerate(reader):
+            if float(row["time"]) >= seconds:
+                break
+            if index % every:
+                continue
+            row["time"] = repr(float(row["time"]) * time_scale)
+            for name in JOINTS:
+                row[name] = repr(float(row[name]) * joint_scale)
+            writer.writerow(row)
+    return target
+
+
+def test_unit_problems_name_degrees_and_time_units():
+    stamps = np.arange(200) * 0.01
+    angles = np.column_stack([np.sin(stamps * 6)] * 4)
+    radians = JointSeries(stamps, JOINT_NAMES, angles)
+    assert unit_problems(radians) == []
+    [degrees] = unit_problems(JointSeries(stamps, JOINT_NAMES, np.degrees(angles) * 2))
+    assert "degrees" in degrees and "pi/180" in degrees
+    [milliseconds] = unit_problems(JointSeries(stamps * 1000, JOINT_NAMES, angles))
+    assert "not in seconds" in milliseconds and "100 Hz" in milliseconds
+    assert rate_mismatch(100.0, 120.0) is None and rate_mismatch(100.0, 100.4) is None
+    assert "trained at 100 Hz" in rate_mismatch(100.0, 500.0) and "resample" in rate_mismatch(100.0, 50.0)
+    assert rate_mismatch(100.0, math.nan) is None
+
+
+@pytest.mark.parametrize("change", ["degrees", "milliseconds"])
+def test_train_and_evaluate_refuse_data_that_cannot_be_radians_and_seconds(change, walking_dir, dev_model_path,
+                                                                            tmp_path):
+    scale = {"degrees": {"joint_scale": 180 / math.pi}, "milliseconds": {"time_scale": 1000.0}}[change]
+    data = rewrite_csv(walking_dir / "moore2015_s15_pre.csv", tmp_path / f"{change}.csv", **scale)
+    word = "degrees" if change == "degrees" else "not in seconds"
+    assert_one_line_exit_2(ncd("train", data, "-o", tmp_path / "m.npz", "--quiet"), str(data), word)
+    assert not (tmp_path / "m.npz").exists()
+    assert_one_line_exit_2(ncd("evaluate", data, "--model", dev_model_path), word)
+
+
+def test_evaluate_warns_when_the_data_rate_is_far_from_the_models(walking_dir, dev_model_path, tmp_path):
+    slower = rewrite_csv(walking_dir / "moore2015_s15_post.csv", tmp_path / "50hz.csv", every=2)
+    result = ncd("evaluate", slower, "--model", dev_model_path, "--json")
+    assert result.returncode == 0, result.stderr
+    assert "warning" in result.stderr and "at 50 Hz but the model was trained at 100 Hz" in result.stderr
+    same = ncd("evaluate", walking_dir / "moore2015_s15_post.csv", "--model", dev_model_path, "--json")
+    assert same.returncode == 0 and "warning" not in same.stderr
+
+
+def test_the_node_reports_a_rate_far_from_the_models_in_its_diagnostics(start_node, dev_model_path, dev_recordings):
+    joints = dev_recordings[1].window(20, 2).joints
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=60000, diagnostics_period_s=0.1)
+    for stamp, row in zip(joints.stamps / 5.0, joints.positions, strict=True):  # 500 Hz stamps, 100 Hz model
+        harness.send(joint_state(stamp, joints.joint_names, row))
+    assert harness.spin_until(lambda: any("trained at 100 Hz" in s.message for s in harness.probe.diagnostics))
+    status = next(s for s in harness.probe.diagnostics if "trained at 100 Hz" in s.message)
+    assert status.level == b"\x01"  # WARN
+    assert float(diagnostic_values(status)["stamp_rate_hz"]) == pytest.approx(500, rel=0.05)
+
+
+def test_train_without_contact_truth_says_so(walking_dir, tmp_path):
+    data = rewrite_csv(walking_dir / "moore2015_s15_pre.csv", tmp_path / "no_truth.csv", keep_truth=False)
+    result = ncd("train", data, "-o", tmp_path / "m.npz", "--quiet", "--start", 5, "--duration", 20)
+    assert result.returncode == 0, result.stderr
+    assert "warning" in result.stderr and "no contact truth" in result.stderr
+
+
+def test_train_says_when_the_search_found_nothing_usable(walking_dir, tmp_path):
+    """Joint angles shuffled in time: the contact truth is real, the kinematics carry nothing of it."""
+    source = rewrite_csv(walking_dir / "moore2015_s15_pre.csv", tmp_path / "source.csv")
+    with source.open() as handle:
+        rows = list(csv.DictReader(handle))
+    shuffled = np.random.default_rng(0).permutation(len(rows))
+    noise = tmp_path / "shuffled.csv"
+    with noise.open("w", newline="") as out:
+        writer = csv.DictWriter(out, list(rows[0]))
+        writer.writeheader()
+        for row, other in zip(rows, shuffled, strict=True):
+            writer.writerow({**row, **{name: rows[other][name] for name in JOINTS}})
+    result = ncd("train", noise, "-o", tmp_path / "m.npz", "--quiet")
+    assert result.returncode in (0, 2), result.stderr
+    if result.returncode == 0:
+        assert "not usable" in result.stderr, result.stderr
+
+
+def test_every_file_writer_refuses_an_existing_file_without_force(walking_dir, dev_model_path, tmp_path):
+    existing = tmp_path / "existing"
+    existing.write_bytes(b"keep me")
+    data = walking_dir / "moore2015_s15_pre.csv"
+    for command in (["train", data, "-o", existing, "--duration", 10, "--quiet"],
+                    ["evaluate", data, "--model", dev_model_path, "--plot", existing],
+                    ["slip", "train", "-o", existing, "--seconds", 5],
+                    ["slip", "control", "--model", dev_model_path, "--plot", existing]):
+        assert_one_line_exit_2(ncd(*command), str(existing), "--force")
+        assert existing.read_bytes() == b"keep me"
+    forced = ncd("train", data, "-o", existing, "--duration", 10, "--quiet", "--force")
+    assert forced.returncode == 0, forced.stderr
+    assert existing.read_bytes() != b"keep me"
