@@ -28,14 +28,14 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from ncd_ros.model_file import checksum  # noqa: E402
+from ncd_ros.data.model_file import checksum  # noqa: E402
 
 LIMIT_BYTES = 10 * 2**20
 PROBE = r"""
 import json, resource, sys, time
 from ncd_ros.errors import ModelFileError
-from ncd_ros.model import GaitModel
-from ncd_ros.slip.learn import HybridKoopmanModel
+from ncd_ros.gait.model import GaitModel
+from ncd_ros.slip.model import HybridKoopmanModel
 kind, path = sys.argv[1], sys.argv[2]
 before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 started = time.perf_counter()
@@ -81,10 +81,11 @@ def parts(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
 
 
 def train_models(folder: Path) -> tuple[Path, Path]:
-    from ncd_ros.gait import GaitNCD
-    from ncd_ros.recording import Recording
-    from ncd_ros.slip.learn import simulate_raibert, train
-    from ncd_ros.synth import synthesize_walk
+    from ncd_ros.data.recording import Recording
+    from ncd_ros.data.synth import synthesize_walk
+    from ncd_ros.gait.training import GaitNCD
+    from ncd_ros.slip.expert import simulate_raibert
+    from ncd_ros.slip.learn import train
 
     gait = folder / "gait.npz"
     GaitNCD().fit(Recording(synthesize_walk(30.0, seed=0).joints, None, "synthetic")).model_.save(gait)

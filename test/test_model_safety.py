@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ncd_ros.data.model_file import MAX_FILE_BYTES
+from ncd_ros.data.model_file import checksum as _checksum
 from ncd_ros.errors import ModelFileError
-from ncd_ros.model import MAX_MODES, GaitModel
-from ncd_ros.model_file import MAX_FILE_BYTES
-from ncd_ros.model_file import checksum as _checksum
+from ncd_ros.gait.model import MAX_MODES, GaitModel
 
 
 class TouchOnUnpickle:
@@ -231,7 +231,7 @@ def test_a_lift_too_large_to_build_is_refused_from_the_header_before_anything_is
                                "n_modes": 2, "n_features": 357_889}]
         header["transitions"] = []
     built = []
-    monkeypatch.setattr("ncd_ros.basis._monomials", lambda *args: built.append(args) or [])
+    monkeypatch.setattr("ncd_ros.method.basis._monomials", lambda *args: built.append(args) or [])
     path = crafted(dev_model_path, tmp_path / "cubic.npz", header_change=change, array_change=lambda a: a.clear())
     assert path.stat().st_size < 10_000
     with pytest.raises(ModelFileError, match="lifts to 357889 features"):

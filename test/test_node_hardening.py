@@ -32,8 +32,9 @@ from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_conte
 from sensor_msgs.msg import JointState
 from test_model_safety import crafted, npy_bytes, zip_model
 
-from ncd_ros.estimator import StreamingEstimator
-from ncd_ros.nodes.gait_phase_node import INPUT_QOS, MAX_LAYOUTS, _Pipeline, build_pipeline
+from ncd_ros.gait.estimator import StreamingEstimator
+from ncd_ros.ros.gait_phase_node import MAX_LAYOUTS, _Pipeline, build_pipeline
+from ncd_ros.ros.messages import INPUT_QOS
 
 NO_STALE_MS = 60000
 GOOD_SAMPLES = 100
@@ -183,7 +184,8 @@ def stop(process: subprocess.Popen, signum: int) -> tuple[int, str]:
 
 @pytest.fixture(scope="module")
 def slip_model_path(tmp_path_factory) -> Path:
-    from ncd_ros.slip.learn import simulate_raibert, train
+    from ncd_ros.slip.expert import simulate_raibert
+    from ncd_ros.slip.learn import train
 
     return train(simulate_raibert(30.0, seed=0)).save(tmp_path_factory.mktemp("slip") / "slip.npz")
 
@@ -238,8 +240,8 @@ def test_the_slip_simulator_refuses_an_impossible_rate_in_one_line(rate):
 def test_the_slip_controller_skips_non_finite_states_and_keeps_answering(slip_model_path):
     from std_msgs.msg import Header
 
-    from ncd_ros.nodes.slip_mpc_node import SlipMpcNode
-    from ncd_ros.nodes.slip_sim_node import stamp
+    from ncd_ros.ros.messages import time_message as stamp
+    from ncd_ros.ros.slip_mpc_node import SlipMpcNode
 
     with ros_context() as context:
         node = SlipMpcNode(context=context, parameter_overrides=[rclpy.parameter.Parameter(

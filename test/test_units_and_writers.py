@@ -23,8 +23,9 @@ from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_conte
     start_node_fixture,
 )
 
-from ncd_ros.recording import JOINT_NAMES, JointSeries
-from ncd_ros.units import rate_mismatch, unit_problems
+from ncd_ros.data.recording import JointSeries
+from ncd_ros.data.units import rate_mismatch, unit_problems
+from ncd_ros.vocabulary import JOINT_NAMES
 
 JOINTS = set(JOINT_NAMES)
 

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import yaml
 
-from ncd_ros.bag_io import JOINT_TOPIC
 from ncd_ros.cli.arguments import add_force, check_output, non_negative, positive
+from ncd_ros.data.bag_io import JOINT_TOPIC
 from ncd_ros.errors import InputDataError
-from ncd_ros.presets import PRESETS
-from ncd_ros.recording import JOINT_NAMES
+from ncd_ros.gait.presets import PRESETS
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, JOINT_NAMES
 
 DATA_KEYS = ("joint_names", "joint_topic")
 # A channel whose held-out events all go unmatched costs at least this per truth event (gait.event_cost):
@@ -24,8 +24,8 @@ NOTHING_FOUND_COST = 2.0
 
 def _recording(path: str, joint_names: list[str] | None, joint_topic: str):
     """The recording, refused if its angles or times cannot be radians and seconds."""
-    from ncd_ros.bag_io import load_recording
-    from ncd_ros.units import check_units
+    from ncd_ros.data.bag_io import load_recording
+    from ncd_ros.data.units import check_units
 
     if Path(path).suffix.lower() == ".csv":
         recording = load_recording(path)
@@ -41,7 +41,7 @@ def _warn(command: str, message: str) -> None:
 
 def _config(path: str | None) -> dict:
     """The YAML training config: GaitNCD parameters plus ``joint_names`` / ``joint_topic``; unknown keys are errors."""
-    from ncd_ros.gait import GaitNCD
+    from ncd_ros.gait.training import GaitNCD
 
     if path is None:
         return {}
@@ -59,7 +59,7 @@ def _config(path: str | None) -> dict:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from ncd_ros.gait import GaitNCD
+    from ncd_ros.gait.training import GaitNCD
 
     check_output(args.output, args.force)
     config = _config(args.config)
@@ -102,10 +102,10 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from ncd_ros.evaluation import evaluate, table_rows
-    from ncd_ros.model import GaitModel
-    from ncd_ros.plots import plot_segmentation
-    from ncd_ros.units import rate_mismatch, sample_rate_hz
+    from ncd_ros.data.units import rate_mismatch, sample_rate_hz
+    from ncd_ros.evaluation.evaluation import evaluate, table_rows
+    from ncd_ros.evaluation.plots import plot_segmentation
+    from ncd_ros.gait.model import GaitModel
 
     model = GaitModel.load(args.model)
     joint_names = args.joint_names or list(model.joint_names)
@@ -135,7 +135,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
 
 def run_info(args: argparse.Namespace) -> int:
-    from ncd_ros.model import GaitModel
+    from ncd_ros.gait.model import GaitModel
 
     model = GaitModel.load(args.model)
     summary = {
@@ -203,11 +203,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--model", required=True, metavar="MODEL", help="model file from `ncd train`")
     evaluate.add_argument("--start", type=non_negative, default=0.0, metavar="S", help="window start, s (default 0)")
     evaluate.add_argument("--end", type=positive, metavar="E", help="window end, s (default: the end)")
-    evaluate.add_argument("--tolerance-ms", type=positive, default=150.0, help="matching tolerance (default 150)")
+    evaluate.add_argument("--tolerance-ms", type=positive, default=DEFAULT_TOLERANCE_S * 1000.0,
+                          help=f"matching tolerance (default {DEFAULT_TOLERANCE_S * 1000.0:g})")
     evaluate.add_argument("--cold-start", action="store_true",
                           help="start the estimator at START (default: it runs from the first sample, as a node "
                                "that was already running, and only [START, END) is scored)")
-    evaluate.add_argument("--json", action="store_true", help="one JSON object on stdout (CONTRACTS.md §4)")
+    evaluate.add_argument("--json", action="store_true", help="one JSON object on stdout (see docs/interfaces.md)")
     evaluate.add_argument("--plot", metavar="PNG", help="write the segmentation figure")
     add_force(evaluate)
     _data_options(evaluate)
