@@ -69,13 +69,13 @@ def test_model_file_round_trip_and_errors(training, tmp_path: Path) -> None:
 
     with np.load(path) as data:
         arrays = {name: data[name] for name in data.files}
-    header = json.loads(str(arrays["header"]))
+    header = json.loads(arrays["header"].tobytes())
     header["format_version"] = 99
-    np.savez(tmp_path / "future.npz", **{**arrays, "header": np.array(json.dumps(header))})
+    np.savez(tmp_path / "future.npz", **{**arrays, "header": np.frombuffer(json.dumps(header).encode(), np.uint8)})
     with pytest.raises(ModelFileError, match="version 99"):
         HybridKoopmanModel.load(tmp_path / "future.npz")
     np.savez(tmp_path / "short.npz", **{**arrays, "operators": arrays["operators"][:, :3]})
-    with pytest.raises(ModelFileError, match="operators"):
+    with pytest.raises(ModelFileError, match="checksum"):
         HybridKoopmanModel.load(tmp_path / "short.npz")
     (tmp_path / "junk.npz").write_text("not a model")
     with pytest.raises(ModelFileError, match=r"junk\.npz"):

@@ -22,7 +22,7 @@ import zipfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
@@ -211,7 +211,7 @@ def is_number(value: Any, low: float, high: float) -> bool:
             and low <= value <= high)
 
 
-def is_text(value: Any, max_length: int, allow_empty: bool = False) -> bool:
+def is_text(value: Any, max_length: int, allow_empty: bool = False) -> TypeGuard[str]:
     return isinstance(value, str) and (allow_empty or value != "") and len(value) <= max_length
 
 

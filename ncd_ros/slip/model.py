@@ -7,27 +7,32 @@ coordinates, the SVM indicator on ``Psi`` and, per mode, ``s_{k+1} ~= A_m Psi(s_
 state rows of a Koopman operator with control; ``v`` = the control and its products with the state) are all
 the controller knows.
 
-Model files are ``.npz`` without pickles: a JSON header (format version, basis spec, names, shapes) and plain
-float arrays, so a file from an untrusted source cannot run code and a mismatch is a clear ModelFileError.
+Model files are the package's model file (:mod:`ncd_ros.data.model_file`: no pickle, bounded reading, checksum)
+with a header of basis spec, names, shapes and time step, and plain float arrays; format 1 (no checksum) is
+refused with the command that re-trains it.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from ncd_ros.data.model_file import (
+    SLIP_MODEL,
+    array_problems,
+    is_int,
+    is_number,
+    is_text,
+    read_model_file,
+    write_model_file,
+)
 from ncd_ros.errors import ModelFileError
-from ncd_ros.method.basis import Basis
+from ncd_ros.method.basis import Basis, feature_count
 from ncd_ros.method.indicator import LinearIndicator
 from ncd_ros.slip.dynamics import CONTROL_NAMES, OBSERVATION_NAMES
-
-FORMAT = "ncd_ros.slip_model"
-FORMAT_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -83,13 +88,11 @@ class HybridKoopmanModel:
 
     # --- files ---------------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
-        """Write atomically (temp file beside the target, then rename)."""
+        """Write atomically (temp file beside the target, then rename), checksummed like every model file."""
         path = Path(path)
         if not path.parent.is_dir():
             raise ModelFileError(f"{path}: directory {path.parent} does not exist")
         header = {
-            "format": FORMAT,
-            "format_version": FORMAT_VERSION,
             "basis": self.basis_spec,
             "observation_names": list(OBSERVATION_NAMES),
             "n_modes": self.n_modes,
@@ -97,58 +100,67 @@ class HybridKoopmanModel:
             "control_features": CONTROL_FEATURES,
             "dt": self.dt,
         }
-        arrays = {name: getattr(self, name) for name in _ARRAY_FIELDS}
-        descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial.npz", dir=path.parent or ".")
-        os.close(descriptor)
-        try:
-            np.savez(temporary, header=np.array(json.dumps(header)), **arrays)
-            os.replace(temporary, path)
-        finally:
-            if os.path.exists(temporary):
-                os.unlink(temporary)
+        write_model_file(path, SLIP_MODEL, header, {name: getattr(self, name) for name in _ARRAY_FIELDS})
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> HybridKoopmanModel:
-        path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                header = json.loads(str(data["header"]))
-                arrays = {name: np.asarray(data[name]) for name in _ARRAY_FIELDS}
-        except (OSError, ValueError, KeyError) as error:
-            if isinstance(error, FileNotFoundError):
-                raise
-            raise ModelFileError(f"{path}: not a SLIP model file ({error})") from None
-        if header.get("format") != FORMAT or header.get("format_version") != FORMAT_VERSION:
-            raise ModelFileError(
-                f"{path}: format {header.get('format')!r} version {header.get('format_version')!r}, "
-                f"expected {FORMAT!r} version {FORMAT_VERSION}"
-            )
-        if header.get("observation_names") != list(OBSERVATION_NAMES):
-            names = header.get("observation_names")
-            raise ModelFileError(f"{path}: observations {names}, expected {list(OBSERVATION_NAMES)}")
-        try:
-            n_features = Basis.from_spec(header["basis"], len(OBSERVATION_NAMES)).n_features
-        except ValueError as error:
-            raise ModelFileError(f"{path}: basis {header['basis']!r}: {error}") from None
-        if header.get("control_features") != CONTROL_FEATURES:
-            raise ModelFileError(f"{path}: control features {header.get('control_features')!r}, "
-                                 f"expected {CONTROL_FEATURES!r}")
-        n_modes, n_obs = header["n_modes"], len(OBSERVATION_NAMES)
-        expected = {
-            "mean": (len(OBSERVATION_NAMES),),
-            "scale": (len(OBSERVATION_NAMES),),
-            "indicator_weights": (n_modes, n_features),
-            "indicator_bias": (n_modes,),
-            "operators": (n_modes, n_obs, n_features + N_CONTROL_FEATURES),
-            "stance_modes": (n_modes,),
-            "observation_low": (len(OBSERVATION_NAMES),),
-            "observation_high": (len(OBSERVATION_NAMES),),
-        }
-        for name, shape in expected.items():
-            if arrays[name].shape != shape:
-                raise ModelFileError(f"{path}: array {name!r} has shape {arrays[name].shape}, expected {shape}")
-        return cls(basis_spec=header["basis"], dt=float(header["dt"]), **arrays)
+        """Read and validate a SLIP model file: the shared model-file checks (kind, version, checksum), then
+        every field's range and every array's shape in closed form before anything is built."""
+        header, arrays = read_model_file(path, SLIP_MODEL)
+        problems = _header_problems(header) or _array_problems(header, arrays)
+        if problems:
+            raise ModelFileError(f"{path}: inconsistent SLIP model file ({', '.join(problems)}); re-train it "
+                                 "with `ncd slip train`")
+        return cls(basis_spec=header["basis"], dt=float(header["dt"]), **{name: arrays[name] for name in _ARRAY_FIELDS})
+
+
+MAX_MODES = 64
+MAX_FEATURES = 4096
+DT_RANGE_S = (1e-5, 1.0)
+
+
+def _header_problems(header: dict[str, Any]) -> list[str]:
+    problems = []
+    if header.get("observation_names") != list(OBSERVATION_NAMES):
+        problems.append(f"observation_names must be {list(OBSERVATION_NAMES)}")
+    if header.get("control_features") != CONTROL_FEATURES:
+        problems.append(f"control_features must be {CONTROL_FEATURES!r}")
+    if not is_int(header.get("n_modes"), 1, MAX_MODES):
+        problems.append(f"n_modes must be an integer in [1, {MAX_MODES}]")
+    if not is_number(header.get("dt"), *DT_RANGE_S):
+        problems.append(f"dt must be a number in {list(DT_RANGE_S)} s")
+    basis = header.get("basis")
+    if not is_text(basis, 256):
+        return [*problems, "basis must be a lift spec"]
+    try:
+        n_features = feature_count(basis, len(OBSERVATION_NAMES))
+    except ValueError as error:
+        return [*problems, f"basis {basis!r}: {error}"]
+    if n_features > MAX_FEATURES or header.get("n_features") != n_features:
+        problems.append(f"n_features {header.get('n_features')!r}, but basis {basis!r} gives {n_features} "
+                        f"(at most {MAX_FEATURES})")
+    return problems
+
+
+def _array_problems(header: dict[str, Any], arrays: dict[str, np.ndarray]) -> list[str]:
+    n_modes, n_obs, n_features = header["n_modes"], len(OBSERVATION_NAMES), header["n_features"]
+    shapes = {
+        "mean": (n_obs,), "scale": (n_obs,), "indicator_weights": (n_modes, n_features),
+        "indicator_bias": (n_modes,), "operators": (n_modes, n_obs, n_features + N_CONTROL_FEATURES),
+        "observation_low": (n_obs,), "observation_high": (n_obs,),
+    }
+    problems = array_problems(arrays, shapes)
+    stance = arrays.get("stance_modes")
+    if stance is None or stance.dtype != np.bool_ or stance.shape != (n_modes,):
+        problems.append(f"array stance_modes must be {n_modes} booleans")
+    if problems:
+        return problems
+    if not np.all(arrays["scale"] > 0):
+        problems.append("scale must be > 0")
+    if not np.all(arrays["observation_low"] <= arrays["observation_high"]):
+        problems.append("observation_low must not exceed observation_high")
+    return problems
 
 
 _ARRAY_FIELDS = (

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -12,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from ncd_ros.data.atomic import atomic_output
 from ncd_ros.slip.control import ClosedLoopRun
 
 
@@ -32,13 +31,9 @@ def plot_run(run: ClosedLoopRun, path: str | Path) -> Path:
     control.plot(run.times, run.controls[:, 1], lw=0.8, label="u_t toe speed (m/s)")
     control.set(xlabel="t (s)", ylabel="control")
     control.legend(loc="upper right")
-    descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial.png", dir=path.parent)
-    os.close(descriptor)
     try:
-        figure.savefig(temporary, dpi=110)
-        os.replace(temporary, path)
+        with atomic_output(path) as temporary:
+            figure.savefig(temporary, dpi=110, format="png")
     finally:
         plt.close(figure)
-        if os.path.exists(temporary):
-            os.unlink(temporary)
     return path
