@@ -101,6 +101,10 @@ def gait_cases(good: Path, folder: Path) -> dict[str, Path]:
         {"name": "all", "joint_indices": list(range(500)), "basis": "constant+linear+cubic", "n_modes": 8,
          "n_features": 167_668_501}])
     cases["gait: cubic lift of 1,000 state coordinates (valid checksum)"] = signed(folder / "g_cubic.npz", huge, {})
+    wide = dict(header, joint_names=[f"j{i}" for i in range(64)], transitions=[], channels=[
+        {"name": "all", "joint_indices": list(range(64)), "basis": "constant+linear+cubic", "n_modes": 8,
+         "n_features": 357_889}])
+    cases["gait: cubic lift of 128 state coordinates (valid checksum)"] = signed(folder / "g_wide.npz", wide, {})
     cases["gait: velocity_taps 10**9 (valid checksum)"] = signed(
         folder / "g_taps.npz", dict(header, velocity_taps=10**9), arrays)
     cases["gait: 8 MB string member"] = archive(folder / "g_text.npz", {
