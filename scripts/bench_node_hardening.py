@@ -13,7 +13,7 @@ client and listener. It measures, in order:
 
 The model is trained on 30 s of the simulated walker; the good samples come from another seed of it.
 
-    .venv/bin/python scripts/bench_node_hardening.py
+    .venv/bin/python scripts/bench_node_hardening.py [--executor single]
 """
 
 from __future__ import annotations
@@ -149,6 +149,12 @@ class Driver:
 
 
 def main() -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--executor", choices=("events", "single"), default="events",
+                        help="the node's executor (default: events, the node's own default)")
+    args = parser.parse_args()
     from ncd_ros.data.recording import Recording
     from ncd_ros.data.synth import synthesize_walk
     from ncd_ros.gait.training import GaitNCD
@@ -161,9 +167,10 @@ def main() -> int:
         names, positions = list(walk.joint_names), walk.positions
         (folder / "crafted").mkdir()
         files = crafted_files(model, folder / "crafted")
-        process = subprocess.Popen([str(BIN / "gait_phase_node"), "--ros-args", "-p", f"model_path:={model}",
-                                    "-p", "stale_timeout_ms:=60000"], stdout=subprocess.DEVNULL,
-                                   stderr=subprocess.PIPE, text=True)
+        print(f"executor: {args.executor}")
+        command = [str(BIN / "gait_phase_node"), "--executor", args.executor, "--ros-args",
+                   "-p", f"model_path:={model}", "-p", "stale_timeout_ms:=60000"]
+        process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         driver = Driver()
         try:
             if not driver.spin_until(lambda: driver.publisher.get_subscription_count() > 0

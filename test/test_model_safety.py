@@ -284,3 +284,10 @@ def test_a_fifo_or_a_folder_is_refused_without_blocking(tmp_path):
         GaitModel.load(fifo)
     with pytest.raises(ModelFileError, match="a directory, not a model file"):
         GaitModel.load(tmp_path)
+
+
+def test_an_archive_of_too_many_members_is_refused_from_its_end_record(tmp_path):
+    """Parsing the directory of a 10 MB archive of empty members took seconds: its declared count decides."""
+    path = zip_model(tmp_path / "members.npz", {f"{i}.npy": b"" for i in range(300)})
+    with pytest.raises(ModelFileError, match="300 archive members"):
+        GaitModel.load(path)

@@ -131,6 +131,9 @@ def _read_members(path: Path, data: bytes) -> dict[str, np.ndarray]:
     """Every ``.npy`` member, each checked (name, declared type and size) before its data is read."""
     if data.startswith(b"\x93NUMPY"):
         raise ModelFileError(f"{path}: not an ncd_ros model file (a bare array, not an .npz archive)")
+    declared = _declared_members(data)
+    if declared is not None and declared > MAX_MEMBERS:
+        raise ModelFileError(f"{path}: {declared} archive members, not an ncd_ros model file")
     try:
         with zipfile.ZipFile(io.BytesIO(data)) as archive:
             infos = archive.infolist()
@@ -154,6 +157,16 @@ def _read_members(path: Path, data: bytes) -> dict[str, np.ndarray]:
         raise ModelFileError(f"{path}: not a readable ncd_ros model file ({error}); it may be truncated: "
                              "re-train or copy it again") from None
     return members
+
+
+def _declared_members(data: bytes) -> int | None:
+    """The member count the zip's end record declares (read before zipfile parses the whole directory, which
+    for a 10 MB file of empty members takes seconds); 0xFFFF (zip64, which no model needs) counts as too many,
+    None when there is no end record (zipfile then says the file is not a zip)."""
+    end = data.rfind(b"PK\x05\x06", max(0, len(data) - 65_557))
+    if end < 0 or end + 12 > len(data):
+        return None
+    return int.from_bytes(data[end + 10:end + 12], "little") or None
 
 
 def _read_array(path: Path, name: str, stream: Any) -> np.ndarray:
