@@ -116,21 +116,22 @@ def test_train_without_contact_truth_says_so(walking_dir, tmp_path):
 
 
 def test_train_says_when_the_search_found_nothing_usable(walking_dir, tmp_path):
-    """Joint angles shuffled in time: the contact truth is real, the kinematics carry nothing of it."""
+    """The contact truth played backwards: real gait events, unrelated to the kinematics beside them."""
     source = rewrite_csv(walking_dir / "moore2015_s15_pre.csv", tmp_path / "source.csv")
     with source.open() as handle:
         rows = list(csv.DictReader(handle))
-    shuffled = np.random.default_rng(0).permutation(len(rows))
-    noise = tmp_path / "shuffled.csv"
-    with noise.open("w", newline="") as out:
+    truth_columns = [name for name in rows[0] if name != "time" and name not in JOINTS]
+    unrelated = tmp_path / "reversed_truth.csv"
+    with unrelated.open("w", newline="") as out:
         writer = csv.DictWriter(out, list(rows[0]))
         writer.writeheader()
-        for row, other in zip(rows, shuffled, strict=True):
-            writer.writerow({**row, **{name: rows[other][name] for name in JOINTS}})
-    result = ncd("train", noise, "-o", tmp_path / "m.npz", "--quiet")
-    assert result.returncode in (0, 2), result.stderr
-    if result.returncode == 0:
-        assert "not usable" in result.stderr, result.stderr
+        for row, other in zip(rows, reversed(rows), strict=True):
+            writer.writerow({**row, **{name: other[name] for name in truth_columns}})
+    result = ncd("train", unrelated, "-o", tmp_path / "m.npz", "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert "not usable" in result.stderr, result.stderr
+    normal = ncd("train", source, "-o", tmp_path / "n.npz", "--quiet")
+    assert normal.returncode == 0 and "not usable" not in normal.stderr, normal.stderr
 
 
 def test_every_file_writer_refuses_an_existing_file_without_force(walking_dir, dev_model_path, tmp_path):

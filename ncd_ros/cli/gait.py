@@ -17,9 +17,9 @@ from ncd_ros.gait.presets import PRESETS
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, JOINT_NAMES
 
 DATA_KEYS = ("joint_names", "joint_topic")
-# A channel whose held-out events all go unmatched costs at least this per truth event (gait.event_cost):
-# the search found nothing better than emitting no event at all.
-NOTHING_FOUND_COST = 2.0
+# Held-out cost per truth event (gait.training.event_cost: miss rate + false-alarm rate + small timing terms) at
+# which a channel's events are at least as many errors as truth events: the search found nothing usable.
+USELESS_COST_PER_EVENT = 1.0
 
 
 def _recording(path: str, joint_names: list[str] | None, joint_topic: str):
@@ -93,11 +93,12 @@ def run_train(args: argparse.Namespace) -> int:
                        "gait event (heel strike, toe-off) and none was scored; the node publishes them as "
                        "mode_a->mode_b. Train on a recording with contact truth to name and score them")
     for chosen in model.training["chosen"]:
-        if chosen.get("events") and chosen["validation_cost"] >= NOTHING_FOUND_COST * chosen["events"]:
+        if chosen.get("events") and chosen["validation_cost"] >= USELESS_COST_PER_EVENT * chosen["events"]:
             _warn("train", f"{args.bag}: channel {chosen['channel']}: on the held-out part of the window the best "
-                           f"candidate matched no more truth events than emitting none (held-out cost "
-                           f"{chosen['validation_cost']:.2f}): the model is not usable as is; check the joint "
-                           "names and units, or train on a longer window")
+                           "candidate's missed and false events are at least as many as the truth events (held-out "
+                           f"cost {chosen['validation_cost']:.2f} for {chosen['events']} events): the model is not "
+                           "usable as is; check the joint names, units and contact truth, or train on a longer "
+                           "window")
     return 0
 
 
