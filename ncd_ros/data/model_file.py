@@ -133,7 +133,8 @@ def _read_members(path: Path, data: bytes) -> dict[str, np.ndarray]:
         raise ModelFileError(f"{path}: not an ncd_ros model file (a bare array, not an .npz archive)")
     declared = _declared_members(data)
     if declared is not None and declared > MAX_MEMBERS:
-        raise ModelFileError(f"{path}: {declared} archive members, not an ncd_ros model file")
+        count = "a zip64 archive (65,535 members or more)" if declared == 0xFFFF else f"{declared} archive members"
+        raise ModelFileError(f"{path}: {count}, not an ncd_ros model file")
     try:
         with zipfile.ZipFile(io.BytesIO(data)) as archive:
             infos = archive.infolist()
