@@ -403,7 +403,7 @@ class GaitNCD(BaseEstimator):
             "search_folds": len(data.folds()),
             "chosen": [{"channel": f.group.name, "basis": f.candidate.basis, "window_s": f.candidate.window_s,
                         "cluster_fraction": f.candidate.cluster_fraction, "n_modes": f.n_modes,
-                        "validation_cost": f.costs[dwell_s]} for f in chosen],
+                        "events": len(f.group.events), "validation_cost": f.costs[dwell_s]} for f in chosen],
             "min_dwell_s": dwell_s,
             "criterion": "contact truth" if data.truth else "cycle regularity (no contact truth)",
             "candidates": n_candidates,

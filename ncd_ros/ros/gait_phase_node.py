@@ -15,6 +15,7 @@ Start: ``ros2 run ncd_ros gait_phase_node --ros-args --params-file config/gait_p
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 import traceback
@@ -41,6 +42,7 @@ from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState, TimeReference
 from std_msgs.msg import Float32, Header, UInt8
 
+from ncd_ros.data.units import rate_mismatch
 from ncd_ros.errors import ModelFileError, NcdError
 from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
 from ncd_ros.gait.forecast import EventForecaster
@@ -62,6 +64,11 @@ from ncd_ros.vocabulary import SIDES, event_source
 
 DEFAULT_NAMESPACE = "/gait"
 MODEL_DEFAULT = -1.0  # min_dwell_ms / max_gap_ms: "use the model's (estimator's) own value"
+# Input layouts (JointState name tuple -> model columns) remembered: a publisher sends one or two layouts, so
+# a few suffice; beyond that the cache starts over, so a stream of ever new name tuples costs no memory.
+MAX_LAYOUTS = 16
+MIN_RATE_SAMPLES = 10  # samples in a diagnostics period before their stamps' rate is compared with the model's
+
 # Parameters that define the model pipeline: setting any of them builds (and validates) a new one first.
 PIPELINE_PARAMETERS = ("model_path", "joint_names", "min_dwell_ms", "max_gap_ms", "forecast_history")
 
@@ -151,6 +158,8 @@ class _Pipeline:
             index = {name: column for column, name in reversed(list(enumerate(names)))}
             columns = (tuple(index[name] for name in self.input_names)
                        if all(name in index for name in self.input_names) else None)
+            if len(self.layouts) >= MAX_LAYOUTS:
+                self.layouts.clear()
             self.layouts[names] = columns
         if columns is None:
             missing = [name for name in self.input_names if name not in names]
@@ -225,6 +234,8 @@ class GaitPhaseNode(Node):
         self._callback_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
         self._window_start = (time.monotonic(), 0, 0)  # (time, received, rejected) at the last diagnostics
         self._last_arrival: float | None = None  # None until the first sample: waiting is not stale
+        self._window_stamps: list[float] = []  # [first, last] stamp of the samples accepted since then
+        self._window_accepted = 0
         self._stale = False
         self._input_topic = values["input_topic"]
 
@@ -245,7 +256,8 @@ class GaitPhaseNode(Node):
         """Build the pipeline the new values describe before accepting them: a bad model is refused here.
 
         A new model with other joints than the running one needs ``joint_names`` in the same (atomic)
-        request, so a swap never silently feeds a joint into the wrong model column. Any accepted change
+        request (unless ``joint_names`` already names the new model's joints), so a swap never silently feeds
+        a joint into the wrong model column. Any accepted change
         restarts the estimator (warm-up) and the forecaster.
         """
         changes = {parameter.name: parameter.value for parameter in parameters}
@@ -257,13 +269,19 @@ class GaitPhaseNode(Node):
         try:
             # model_path set, even to the same path (a model re-trained in place): read the file again
             model = load_model(values["model_path"]) if "model_path" in changes else running.model
-            if "joint_names" not in changes and model.joint_names != running.model.joint_names:
+            if ("joint_names" not in changes and model.joint_names != running.model.joint_names
+                    and tuple(values["joint_names"]) != model.joint_names):
                 raise ModelFileError(
                     f"{values['model_path']}: the model's joints {list(model.joint_names)} differ from the "
                     f"running model's {list(running.model.joint_names)}; set joint_names together with model_path")
             self._pending = build_pipeline(values, model)
-        except (NcdError, OSError) as error:
-            reason = f"{error.filename}: {error.strerror}" if isinstance(error, OSError) else str(error)
+        except Exception as error:  # a parameter call must never stop the node: refuse it with the reason
+            if isinstance(error, OSError):
+                reason = f"{error.filename}: {error.strerror}"
+            elif isinstance(error, NcdError):
+                reason = str(error)
+            else:
+                reason = f"internal error while building the pipeline ({type(error).__name__}: {error})"
             self.get_logger().error(f"parameter change refused: {reason}")
             return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
@@ -321,6 +339,11 @@ class GaitPhaseNode(Node):
             self._publish_phase(self._unknown_phase)
         else:
             self._publish_mode(output.mode)
+            if self._window_stamps:
+                self._window_stamps[1] = stamp
+            else:
+                self._window_stamps = [stamp, stamp]
+            self._window_accepted += 1
             if output.reset:
                 self._resets += 1
                 pipeline.forecaster.reset()
@@ -380,18 +403,28 @@ class GaitPhaseNode(Node):
         compute_p50, compute_p99 = recent_percentiles_us(self._compute_ns, window - (rejected - rejected_before))
         callback_p50, callback_p99 = recent_percentiles_us(self._callback_ns, window)
         pipeline = self._pipeline
+        model = pipeline.model
         mode_names = pipeline.mode_names
         mode_name = mode_names[self._mode] if self._mode < len(mode_names) else "unknown"
+        stamp_rate = (math.nan if self._window_accepted < MIN_RATE_SAMPLES or not self._window_stamps
+                      or self._window_stamps[1] <= self._window_stamps[0]
+                      else (self._window_accepted - 1) / (self._window_stamps[1] - self._window_stamps[0]))
+        self._window_stamps, self._window_accepted = [], 0
+        mismatch = rate_mismatch(model.sample_rate_hz, stamp_rate)
         if self._last_arrival is None:
             level, message = DiagnosticStatus.OK, f"waiting for the first JointState on {self._input_topic}"
         elif self._stale:
             level, message = DiagnosticStatus.WARN, "stale: no JointState within stale_timeout_ms, mode unknown"
         elif rejected > rejected_before:
             level, message = DiagnosticStatus.WARN, f"{rejected - rejected_before} samples rejected"
+        elif mismatch:
+            level, message = DiagnosticStatus.WARN, mismatch
         else:
             level, message = DiagnosticStatus.OK, "ok"
         values = {
             "input_rate_hz": f"{window / max(now - started, 1e-9):.1f}",
+            "stamp_rate_hz": f"{stamp_rate:.1f}",
+            "model_rate_hz": f"{model.sample_rate_hz:.1f}",
             "received": self._received,
             "dropped": self._dropped,
             "rejected": rejected,
