@@ -33,15 +33,15 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
 from ncd_ros.errors import InputDataError, NcdError
+from ncd_ros.names import JOINT_TOPIC
 from ncd_ros.recording import JOINT_NAMES, SIDES, ContactTruth, JointSeries, Recording
 from ncd_ros.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact
 from ncd_ros.walking_csv import read_walking_csv, read_walking_table
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}  # keys: names.BAG_STORAGES
 BAG_VERSION = 9  # rosbag2 metadata version written by Jazzy
 
-JOINT_TOPIC = "/joint_states"
 WRENCH_TOPICS = tuple(f"/{side}_foot/wrench" for side in SIDES)
 CONTACT_TOPICS = tuple(f"/{side}_foot/contact" for side in SIDES)
 

@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import csv
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
+from ncd_ros.atomic import atomic_output
 from ncd_ros.errors import InputDataError
 from ncd_ros.estimator import BatchOutput, StreamingEstimator
 from ncd_ros.metrics import DEFAULT_TOLERANCE_S, Event, evaluation_report
 from ncd_ros.model import GaitModel
 from ncd_ros.recording import Recording
+
+EVENTS_CSV_HEADER = ("name", "time_s", "stamp_s")
 
 
 @dataclass(frozen=True)
@@ -18,6 +23,22 @@ class Evaluation:
     recording: Recording  # what the estimator was fed
     output: BatchOutput
     report: dict
+
+    @property
+    def scored_events(self) -> list[Event]:
+        """The emitted events whose time lies in the scored window, the ones the report counts (the estimator
+        may have run from before the window's start, see ``evaluate``)."""
+        start, end = self.report["start_s"], self.report["end_s"]
+        return [event for event in self.output.events if start <= event.time < end]
+
+
+def write_events_csv(events: list[Event], path: str | os.PathLike) -> None:
+    """One row per event: its name, its estimated time and the stamp of the sample that emitted it (s, in the
+    recording's time base, as on the node's ``events`` topic), written atomically."""
+    with atomic_output(path) as tmp, tmp.open("w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow(EVENTS_CSV_HEADER)
+        writer.writerows((event.name, repr(float(event.time)), repr(float(event.stamp))) for event in events)
 
 
 def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", start: float = 0.0,
@@ -31,8 +52,9 @@ def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", st
     """
     scored = recording.window(start, None if end is None else end - start)
     if len(scored.joints) < model.velocity_taps + 1:
-        raise InputDataError(f"{recording.source}: {len(scored.joints)} samples in [{start}, {end}) s: "
-                             "too few to evaluate")
+        window = f"[{start:g} s, {'the end' if end is None else f'{end:g} s'})"
+        raise InputDataError(f"{recording.source}: {len(scored.joints)} samples in {window} of a "
+                             f"{recording.joints.duration:.1f} s recording: too few to evaluate")
     fed = scored if cold_start else recording.window(0.0, None if end is None else end)
     joints = fed.joints
     output = StreamingEstimator(model, min_dwell_s=min_dwell_s).run(joints.stamps, joints.positions,
@@ -58,7 +80,8 @@ def score_window(emitted: list[Event], scored: Recording, *, model_path: str = "
 def table_rows(report: dict) -> list[str]:
     """The paper's Table I, one line per event: truth, false positives / negatives (count and %), timing."""
     def ms(value: float | None) -> str:
-        return "   -  " if value is None else f"{value:6.1f}"
+        # rounded first, so a small negative delay prints 0.0, not -0.0
+        return "   -  " if value is None else f"{round(value, 1) + 0.0:6.1f}"
 
     lines = [f"{'event':18s} {'truth':>5s} {'FP':>4s} {'FP%':>6s} {'FN':>4s} {'FN%':>6s} "
              f"{'offset mean':>11s} {'std':>6s} {'MAE':>6s} {'delay mean':>10s} {'p95':>6s}  (ms)"]

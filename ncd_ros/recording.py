@@ -11,10 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-JOINT_NAMES = ("left_hip", "left_knee", "right_hip", "right_knee")
-SIDES = ("left", "right")
-EVENT_KINDS = ("heel_strike", "toe_off")
-EVENT_NAMES = tuple(f"{side}_{kind}" for side in SIDES for kind in EVENT_KINDS)
+# The vocabulary is defined in ncd_ros.names (light enough for the CLI parser) and re-exported here.
+from ncd_ros.names import EVENT_KINDS as EVENT_KINDS
+from ncd_ros.names import EVENT_NAMES as EVENT_NAMES
+from ncd_ros.names import JOINT_NAMES as JOINT_NAMES
+from ncd_ros.names import SIDES as SIDES
 
 
 def event_source(name: str) -> str:

@@ -6,6 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from ncd_ros import __version__
 from ncd_ros.errors import NcdError
 
 
@@ -22,7 +23,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = OneLineArgumentParser(
         prog="ncd",
         description="NCD gait-phase estimation: import recordings, train and evaluate gait models, SLIP demo.",
+        epilog="`ncd COMMAND --help` describes each command.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
                                        parser_class=OneLineArgumentParser)
     for module in (data, gait, synth, demo, node_tools, benchmark, slip):

@@ -7,6 +7,9 @@ import json
 import time
 from pathlib import Path
 
+from ncd_ros.cli.text import fixed
+from ncd_ros.names import BENCHMARK_METHODS
+
 REPO = Path(__file__).resolve().parents[2]
 SHARED_WALKING = REPO.parent / "shared" / "data" / "walking"
 BUNDLED_BAGS = REPO / "bags"
@@ -22,10 +25,6 @@ def default_data_dir() -> Path:
     return SHARED_WALKING if SHARED_WALKING.is_dir() else BUNDLED_BAGS
 
 
-def _ms(value: float | None) -> str:
-    return "-" if value is None else f"{value:.1f}"
-
-
 def _line(cells: list[str]) -> str:
     return " ".join(cell.ljust(width) if i < TEXT_COLUMNS else cell.rjust(width)
                     for i, (cell, (_, width)) in enumerate(zip(cells, COLUMNS, strict=True)))
@@ -38,7 +37,7 @@ def table_lines(rows: list[dict]) -> list[str]:
         protocol = row["protocol"] + " " + (row["train"] if row["train"] == row["test"]
                                             else f"{row['train']}->{row['test']}")
         cells = [row["method"], protocol, row["event"], str(row["truth"]), str(row["false_positives"]),
-                 str(row["false_negatives"]), *(_ms(row[key]) for key in ("offset_ms_mean", "offset_ms_std",
+                 str(row["false_negatives"]), *(fixed(row[key]) for key in ("offset_ms_mean", "offset_ms_std",
                                                                           "offset_ms_mae", "delay_ms_mean",
                                                                           "delay_ms_p95")),
                  f"{row['train_s']:.2f}", f"{row['run_s']:.3f}"]
@@ -67,8 +66,6 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from ncd_ros.benchmark import METHODS
-
     benchmark = subparsers.add_parser(
         "benchmark", help="NCD against kinematic rules, adaptive oscillator, HMM and supervised classifier",
         description="Train every method on [5, 25) s of each recording with contact truth in DIR and score it on "
@@ -77,7 +74,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     benchmark.add_argument("--data", metavar="DIR",
                            help=f"folder of recordings: every *.csv and bag in it (default: {SHARED_WALKING} when "
                                 f"present, else {BUNDLED_BAGS})")
-    benchmark.add_argument("--methods", nargs="+", choices=tuple(METHODS), metavar="METHOD",
-                           help=f"methods to run (default all: {' '.join(METHODS)})")
+    benchmark.add_argument("--methods", nargs="+", choices=BENCHMARK_METHODS, metavar="METHOD",
+                           help=f"methods to run (default all: {' '.join(BENCHMARK_METHODS)})")
     benchmark.add_argument("--json", action="store_true", help="rows as one JSON object on stdout")
     benchmark.set_defaults(run=run_benchmark_command)

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 
-from ncd_ros.bag_io import STORAGES, import_walking_csv
+from ncd_ros.names import BAG_STORAGES
 
 
 def run_import_csv(args: argparse.Namespace) -> int:
+    from ncd_ros.bag_io import import_walking_csv
+
     import_walking_csv(args.csv, args.bag, storage=args.storage)
     return 0
 
@@ -20,5 +22,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "layout: /joint_states, /<side>_foot/wrench (force.z), /<side>_foot/contact.")
     parser.add_argument("csv", metavar="CSV", help="canonical walking CSV file")
     parser.add_argument("bag", metavar="BAG", help="bag folder to create (must not exist)")
-    parser.add_argument("--storage", choices=tuple(STORAGES), default="mcap", help="bag storage (default: mcap)")
+    parser.add_argument("--storage", choices=BAG_STORAGES, default="mcap", help="bag storage (default: mcap)")
     parser.set_defaults(run=run_import_csv)

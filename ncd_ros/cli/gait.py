@@ -8,13 +8,11 @@ import json
 import sys
 from pathlib import Path
 
-import yaml
-
-from ncd_ros.bag_io import JOINT_TOPIC
 from ncd_ros.cli.arguments import non_negative, positive
+from ncd_ros.cli.text import number
 from ncd_ros.errors import InputDataError
+from ncd_ros.names import JOINT_NAMES, JOINT_TOPIC
 from ncd_ros.presets import PRESETS
-from ncd_ros.recording import JOINT_NAMES
 
 DATA_KEYS = ("joint_names", "joint_topic")
 
@@ -29,6 +27,8 @@ def _recording(path: str, joint_names: list[str] | None, joint_topic: str):
 
 def _config(path: str | None) -> dict:
     """The YAML training config: GaitNCD parameters plus ``joint_names`` / ``joint_topic``; unknown keys are errors."""
+    import yaml
+
     from ncd_ros.gait import GaitNCD
 
     if path is None:
@@ -57,8 +57,9 @@ def run_train(args: argparse.Namespace) -> int:
     recording = _recording(args.bag, joint_names, joint_topic)
     window = recording.window(args.start, args.duration)
     if len(window.joints) < 3:
-        raise InputDataError(f"{args.bag}: no samples in the training window [{args.start}, "
-                             f"{args.start + (args.duration or float('inf'))}) s")
+        end = "the end" if args.duration is None else f"{args.start + args.duration:g} s"
+        raise InputDataError(f"{args.bag}: {len(window.joints)} samples in the training window "
+                             f"[{args.start:g} s, {end}) of a {recording.joints.duration:.1f} s recording")
     progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     estimator = GaitNCD(**config, progress=progress).fit(window)
     model = estimator.model_
@@ -81,7 +82,7 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from ncd_ros.evaluation import evaluate, table_rows
+    from ncd_ros.evaluation import evaluate, table_rows, write_events_csv
     from ncd_ros.model import GaitModel
     from ncd_ros.plots import plot_segmentation
 
@@ -95,16 +96,22 @@ def run_evaluate(args: argparse.Namespace) -> int:
                       tolerance_s=args.tolerance_ms / 1000.0, cold_start=args.cold_start)
     if args.plot:
         plot_segmentation(model, result, args.plot)
+    events = result.scored_events
+    if args.events_csv:
+        write_events_csv(events, args.events_csv)
     if args.json:
         print(json.dumps(result.report, indent=2))
+        return 0
+    report = result.report
+    print(f"{report['bag']}: {report['samples']} samples, {report['duration_s']:.1f} s, model "
+          f"{model.model_id} ({report['n_modes']} modes), tolerance {report['tolerance_ms']:.0f} ms")
+    window = f"[{number(report['start_s'])}, {number(report['end_s'])}) s"
+    if report["events"]:
+        print("\n".join(table_rows(report)))
     else:
-        report = result.report
-        print(f"{report['bag']}: {report['samples']} samples, {report['duration_s']:.1f} s, model "
-              f"{model.model_id} ({report['n_modes']} modes), tolerance {report['tolerance_ms']:.0f} ms")
-        if report["events"]:
-            print("\n".join(table_rows(report)))
-        else:
-            print(f"no contact truth to score against; {len(result.output.events)} events emitted")
+        print(f"no contact truth to score against; {len(events)} events emitted in {window}")
+    if args.events_csv:
+        print(f"{len(events)} events in {window} -> {args.events_csv}")
     return 0
 
 
@@ -132,17 +139,25 @@ def run_info(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
         return 0
     for key, value in summary.items():
-        if isinstance(value, list) and value and isinstance(value[0], dict):
-            print(f"{key}:")
-            for item in value:
-                print("  " + ", ".join(f"{k}={v}" for k, v in item.items()))
-        elif isinstance(value, dict):
-            print(f"{key}:")
-            for k, v in value.items():
-                print(f"  {k}: {json.dumps(v) if isinstance(v, list | dict) else v}")
-        else:
-            print(f"{key}: {value}")
+        print("\n".join(_info_lines(key, value)))
     return 0
+
+
+def _inline(value: object) -> str:
+    if isinstance(value, dict):
+        return ", ".join(f"{key}={_inline(item)}" for key, item in value.items())
+    if isinstance(value, list | tuple):
+        return " ".join(_inline(item) for item in value)
+    return number(value)
+
+
+def _info_lines(key: str, value: object, indent: str = "") -> list[str]:
+    """``key: value`` for people: numbers to 6 significant digits, a mapping or a list of records one per line."""
+    if isinstance(value, dict):
+        return [f"{indent}{key}:"] + [line for k, v in value.items() for line in _info_lines(k, v, indent + "  ")]
+    if isinstance(value, list) and value and all(isinstance(item, dict) for item in value):
+        return [f"{indent}{key}:"] + [f"{indent}  {_inline(item)}" for item in value]
+    return [f"{indent}{key}: {_inline(value)}"]
 
 
 def _data_options(parser: argparse.ArgumentParser) -> None:
@@ -182,6 +197,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                "that was already running, and only [START, END) is scored)")
     evaluate.add_argument("--json", action="store_true", help="one JSON object on stdout (CONTRACTS.md §4)")
     evaluate.add_argument("--plot", metavar="PNG", help="write the segmentation figure")
+    evaluate.add_argument("--events-csv", metavar="CSV",
+                          help="write the events emitted in [START, END) as CSV: name, time_s (the event's "
+                               "estimated time), stamp_s (the stamp of the sample that emitted it); with or "
+                               "without contact truth")
     _data_options(evaluate)
     evaluate.set_defaults(run=run_evaluate)
 

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-from ncd_ros.bag_io import STORAGES, write_recording_bag
 from ncd_ros.cli.arguments import positive
-from ncd_ros.synth import PRESETS, synthesize_walk, walker_params
+from ncd_ros.names import BAG_STORAGES, WALKER_PRESETS
 
 
 def run_synth_walk(args: argparse.Namespace) -> int:
+    from ncd_ros.bag_io import write_recording_bag
+    from ncd_ros.synth import synthesize_walk, walker_params
+
     walk = synthesize_walk(args.seconds, args.rate, args.seed, walker_params(args.preset))
     write_recording_bag(walk.joints, args.bag, force=walk.force, storage=args.storage)
     return 0
@@ -26,6 +28,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seconds", type=positive, default=60.0, help="duration in s (default: 60)")
     parser.add_argument("--rate", type=positive, default=100.0, help="sample rate in Hz (default: 100)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
-    parser.add_argument("--preset", choices=tuple(PRESETS), default="normal", help="walker (default: normal)")
-    parser.add_argument("--storage", choices=tuple(STORAGES), default="mcap", help="bag storage (default: mcap)")
+    parser.add_argument("--preset", choices=WALKER_PRESETS, default="normal", help="walker (default: normal)")
+    parser.add_argument("--storage", choices=BAG_STORAGES, default="mcap", help="bag storage (default: mcap)")
     parser.set_defaults(run=run_synth_walk)
