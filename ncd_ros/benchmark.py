@@ -134,15 +134,22 @@ def score(events: list[Event], recording: Recording, test_start: float, model_ev
 
 def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], PeerDetector]] | None = None,
                   train_start: float = 5.0, train_duration: float = 20.0,
-                  tolerance_s: float = DEFAULT_TOLERANCE_S) -> BenchmarkResult:
-    """Every method on every protocol of ``folder``; each method is fitted once per training window."""
+                  tolerance_s: float = DEFAULT_TOLERANCE_S,
+                  progress: Callable[[str], None] | None = None) -> BenchmarkResult:
+    """Every method on every protocol of ``folder``; each method is fitted once per training window.
+    ``progress`` gets a line per recording read and per (method, protocol) run."""
+    say = progress or (lambda _line: None)
     methods = METHODS if methods is None else methods
-    recordings = {recording_name(path): load_recording(path) for path in recording_paths(folder)}
+    recordings = {}
+    for path in recording_paths(folder):
+        say(f"reading {path}")
+        recordings[recording_name(path)] = load_recording(path)
     protocols, skipped = plan_protocols(recordings, train_start=train_start, train_duration=train_duration)
     result = BenchmarkResult(skipped=skipped, protocols=protocols)
-    for method, make in methods.items():
+    for method_index, (method, make) in enumerate(methods.items(), 1):
         fitted: dict[str, tuple[PeerDetector, float]] = {}
         for protocol in protocols:
+            say(f"[{method_index}/{len(methods)}] {method}: protocol {protocol.label}")
             if protocol.train not in fitted:
                 started = time.perf_counter()
                 detector = make().fit(recordings[protocol.train].window(protocol.train_start,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -51,7 +52,8 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
     methods = {name: METHODS[name] for name in args.methods} if args.methods else None
     folder = Path(args.data) if args.data else default_data_dir()
     started = time.perf_counter()
-    result = run_benchmark(folder, methods=methods)
+    result = run_benchmark(folder, methods=methods,
+                           progress=lambda line: print(f"ncd benchmark: {line}", file=sys.stderr, flush=True))
     seconds = time.perf_counter() - started
     if args.json:
         print(json.dumps({"data": str(folder), "seconds": seconds, "skipped": result.skipped, "rows": result.rows},

@@ -204,7 +204,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _data_options(evaluate)
     evaluate.set_defaults(run=run_evaluate)
 
-    info = subparsers.add_parser("info", help="print what a model file contains")
-    info.add_argument("model", metavar="MODEL")
-    info.add_argument("--json", action="store_true", help="as JSON")
+    info = subparsers.add_parser(
+        "info", help="print what a model file contains",
+        description="Print a gait model's joints, rate, channels, named transitions and training record "
+                    "(numbers rounded for reading; --json gives the exact values).")
+    info.add_argument("model", metavar="MODEL", help="gait model file from `ncd train`")
+    info.add_argument("--json", action="store_true", help="print the summary as one JSON object, exact values")
     info.set_defaults(run=run_info)

@@ -7,8 +7,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from ncd_ros.cli.arguments import non_negative, positive, positive_or_inf
+from ncd_ros.cli.text import number
 
 
 def run_replay(args: argparse.Namespace) -> int:
@@ -34,18 +36,44 @@ def run_bench_node(args: argparse.Namespace) -> int:
     from ncd_ros.nodes.bench import run_bench
 
     report = run_bench(args.model, args.recording, args.rate, args.seconds, ramp=not args.no_ramp,
-                       ramp_seconds=args.ramp_seconds, executor=args.executor, baseline=args.baseline)
+                       ramp_seconds=args.ramp_seconds, executor=args.executor, baseline=args.baseline,
+                       progress=lambda line: print(f"ncd bench-node: {line}", file=sys.stderr, flush=True))
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        latency = report["latency_us"] or {}
-        print(f"{report['node']}: {report['rate_hz']:g} Hz for {report['seconds']:g} s: sent {report['sent']}, "
-              f"received "
-              f"{report['received']} (lost {report['lost']}); end-to-end p50/p99/max {latency.get('p50')}/"
-              f"{latency.get('p99')}/{latency.get('max')} us; compute {report['compute_us']}, callback "
-              f"{report['callback_us']} us; node CPU "
-              f"{report['node_cpu_percent']} %; highest rate with no loss {report['max_rate_no_loss_hz']} Hz")
+        print("\n".join(bench_lines(report)))
     return 0
+
+
+def _percentiles(figures: dict | None, keys: tuple[str, ...], unit: str = "us") -> str:
+    return "not measured" if figures is None else " / ".join(number(figures[key]) for key in keys) + f" {unit}"
+
+
+def bench_lines(report: dict) -> list[str]:
+    """The ``bench-node`` report for people: one figure per line, units, no ``None``."""
+    lines = [f"{report['node']}, {number(report['rate_hz'])} Hz for {number(report['seconds'])} s "
+             f"({report['executor']} executor): sent {report['sent']}, received {report['received']}, "
+             f"lost {report['lost']}"]
+    latency = ("not measured (samples were lost, so modes cannot be paired with samples)"
+               if report["latency_us"] is None else _percentiles(report["latency_us"], ("p50", "p99", "max")))
+    lines.append(f"  end-to-end latency p50 / p99 / max: {latency}")
+    for key, label in (("compute_us", "in-callback compute"), ("callback_us", "whole callback")):
+        figures = report[key]
+        worst = "" if figures is None else f" (worst period p99 {number(figures['p99_worst_period'])} us)"
+        lines.append(f"  {label} p50 / p99: {_percentiles(figures, ('p50', 'p99'))}{worst}")
+    rss = report["node_rss_kb"]
+    lines.append(f"  node CPU {number(report['node_cpu_percent'])} %, memory {number(rss['start'] / 1024, digits=3)}"
+                 f" -> {number(rss['end'] / 1024, digits=3)} MB")
+    if report["max_rate_no_loss_hz"] is None:
+        lines.append("  highest rate with no lost sample: none (the main phase lost samples)")
+    elif not report["ramp"]:
+        lines.append(f"  highest rate with no lost sample: {number(report['max_rate_no_loss_hz'])} Hz (no ramp run)")
+    else:
+        last = report["ramp"][-1]
+        end = (f"first loss at {number(last['rate_hz'])} Hz" if last["lost"]
+               else f"no loss up to the ramp's last {number(last['rate_hz'])} Hz")
+        lines.append(f"  highest rate with no lost sample: {number(report['max_rate_no_loss_hz'])} Hz ({end})")
+    return lines
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

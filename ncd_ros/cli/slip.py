@@ -7,36 +7,56 @@ import json
 from pathlib import Path
 
 from ncd_ros.cli.arguments import positive
+from ncd_ros.cli.text import number
 from ncd_ros.errors import InputDataError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    slip = subparsers.add_parser("slip", help="SLIP hopper: learned guard, per-mode Koopman models, MPC")
+    slip = subparsers.add_parser(
+        "slip", help="SLIP hopper: learned guard, per-mode Koopman models, MPC",
+        description="The spring-loaded inverted pendulum hopper of the paper's control study: learn its hybrid "
+                    "model with NCD (train), score the learned guard (evaluate), hop it with model predictive "
+                    "control on the learned model (control).")
     commands = slip.add_subparsers(dest="slip_command", metavar="SLIP_COMMAND", required=True,
                                    parser_class=type(slip))
 
-    train = commands.add_parser("train", help="simulate training data with a true-model controller, fit NCD")
-    train.add_argument("-o", "--output", required=True, type=Path, help="model file to write (.npz)")
-    train.add_argument("--bag", type=Path, help="also save the training trajectory as this rosbag2 bag")
-    train.add_argument("--seconds", type=positive, default=30.0, help="training data length (default 30)")
+    train = commands.add_parser(
+        "train", help="simulate training data with a true-model controller, fit NCD",
+        description="Simulate SECONDS of hopping under a Raibert-style controller on the true model, with "
+                    "exploration noise, and fit the hybrid model: NCD modes, an SVM guard, one Koopman model per "
+                    "mode.")
+    train.add_argument("-o", "--output", required=True, type=Path, metavar="MODEL", help="model file to write (.npz)")
+    train.add_argument("--bag", type=Path, metavar="BAG",
+                       help="also save the training trajectory as this rosbag2 bag (default: no bag)")
+    train.add_argument("--seconds", type=positive, default=30.0, help="simulated training data, s (default 30)")
     train.add_argument("--seed", type=int, default=0, help="seed of commands and exploration (default 0)")
     train.set_defaults(run=run_train)
 
-    control = commands.add_parser("control", help="hop the true hopper with the MPC on the learned model")
-    control.add_argument("--model", required=True, type=Path)
-    control.add_argument("--seconds", type=positive, default=60.0)
-    control.add_argument("--target-speed", type=float, default=0.4)
+    control = commands.add_parser(
+        "control", help="hop the true hopper with the MPC on the learned model",
+        description="Hop the simulated true hopper from z = 2 m at rest, the controller seeing only the learned "
+                    "model; print the mean forward speed after 5 s, heights, whether it fell and the controller's "
+                    "step times.")
+    control.add_argument("--model", required=True, type=Path, metavar="MODEL",
+                         help="SLIP model file from `ncd slip train`")
+    control.add_argument("--seconds", type=positive, default=60.0, help="simulated time, s (default 60)")
+    control.add_argument("--target-speed", type=float, default=0.4, metavar="M_PER_S",
+                         help="forward speed to reach, m/s (default 0.4)")
     control.add_argument("--push", action="append", default=[], metavar="T:DV",
-                         help="at time T (s) add DV (m/s) to the forward speed; repeatable")
+                         help="at time T (s) add DV (m/s) to the forward speed; repeatable (default: no push)")
     control.add_argument("--controller", choices=("sampling", "sac"), default="sampling",
                          help="sampling MPC (default) or discrete Sequential Action Control, both on the model")
     control.add_argument("--json", action="store_true", help="print the figures as one JSON object")
-    control.add_argument("--plot", type=Path, help="write a PNG of the trajectory and the controls")
+    control.add_argument("--plot", type=Path, metavar="PNG", help="write a PNG of the trajectory and the controls")
     control.set_defaults(run=run_control)
 
-    evaluate = commands.add_parser("evaluate", help="indicator accuracy against the analytic guard, held-out runs")
-    evaluate.add_argument("--model", required=True, type=Path)
-    evaluate.add_argument("--json", action="store_true")
+    evaluate = commands.add_parser(
+        "evaluate", help="indicator accuracy against the analytic guard, held-out runs",
+        description="Score the learned guard (the SVM mode indicator) against the analytic stance/flight guard "
+                    "on held-out runs at constant and at varying speed: the share of samples it gets right.")
+    evaluate.add_argument("--model", required=True, type=Path, metavar="MODEL",
+                          help="SLIP model file from `ncd slip train`")
+    evaluate.add_argument("--json", action="store_true", help="print the accuracies (0..1) as one JSON object")
     evaluate.set_defaults(run=run_evaluate)
 
 
@@ -76,9 +96,32 @@ def run_control(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        for key, value in summary.items():
-            print(f"{key}: {value}")
+        print("\n".join(control_lines(summary)))
     return 0
+
+
+# The text of each ``run.summary()`` figure: (label, unit); the JSON keeps the keys and exact values.
+CONTROL_FIGURES = {
+    "mean_speed": ("mean forward speed after 5 s", "m/s"),
+    "target_speed": ("target speed", "m/s"),
+    "min_height": ("lowest body height", "m"),
+    "mean_height": ("mean body height after 5 s", "m"),
+    "mean_apex_height": ("mean apex height after 5 s", "m"),
+    "fell": ("fell", ""),
+    "step_ms_p50": ("controller step p50", "ms"),
+    "step_ms_p99": ("controller step p99", "ms"),
+    "step_cpu_ms_p99": ("controller step CPU p99", "ms"),
+}
+
+
+def control_lines(summary: dict) -> list[str]:
+    """One ``label: value unit`` line per figure (``-`` where the run ended before the figure exists)."""
+    width = max(len(label) for label, _ in CONTROL_FIGURES.values()) + 1
+    lines = []
+    for key, value in summary.items():
+        label, unit = CONTROL_FIGURES.get(key, (key, ""))
+        lines.append(f"{label + ':':{width}s} {number(value, unit, digits=4)}")
+    return lines
 
 
 def run_evaluate(args: argparse.Namespace) -> int:

@@ -290,17 +290,26 @@ class NodeBench:
 
 
 def run_bench(model_path: str, recording_path: str, rate_hz: float, seconds: float, *, ramp: bool,
-              ramp_seconds: float, executor: str, baseline: bool = False) -> dict:
+              ramp_seconds: float, executor: str, baseline: bool = False,
+              progress: Callable[[str], None] | None = None) -> dict:
     """The ``ncd bench-node`` report: the main phase at ``rate_hz`` and, with ``ramp``, the highest rate
-    (from ``RAMP_RATES_HZ``) held with no lost sample; with ``baseline``, of the ``RelayNode`` instead."""
+    (from ``RAMP_RATES_HZ``) held with no lost sample; with ``baseline``, of the ``RelayNode`` instead.
+    ``progress`` gets one line as each phase starts (and ends)."""
+    say = progress or (lambda _line: None)
+    say(f"starting the {RELAY_NAME if baseline else NODE_NAME} process and the publisher")
     bench = NodeBench(model_path, recording_path, executor, baseline)
     try:
+        say(f"warm-up: {WARMUP_S:g} s at {rate_hz:g} Hz")
         bench.phase(rate_hz, WARMUP_S)
+        say(f"measuring: {seconds:g} s at {rate_hz:g} Hz")
         main = bench.phase(rate_hz, seconds)
+        say(f"  lost {main['lost']} of {main['sent']}")
         ramp_reports = []
         highest = rate_hz if main["lost"] == 0 else None
         for rate in (r for r in RAMP_RATES_HZ if ramp and r > rate_hz):
+            say(f"ramp: {ramp_seconds:g} s at {rate:g} Hz")
             ramp_reports.append(bench.phase(rate, ramp_seconds))
+            say(f"  lost {ramp_reports[-1]['lost']} of {ramp_reports[-1]['sent']}")
             if ramp_reports[-1]["lost"]:
                 break
             highest = rate
