@@ -13,7 +13,6 @@ Start: ``ros2 run ncd_ros gait_phase_node --ros-args --params-file config/gait_p
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 import traceback
 from collections import deque
@@ -36,7 +35,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.qos_overriding_options import QoSOverridingOptions
-from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState, TimeReference
 from std_msgs.msg import Header, UInt8
 
@@ -44,7 +42,14 @@ from ncd_ros.errors import ModelFileError, NcdError
 from ncd_ros.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
 from ncd_ros.forecast import EventForecaster
 from ncd_ros.model import GaitModel
-from ncd_ros.nodes.runtime import EXECUTORS, create_node_or_exit, recent_percentiles_us, spin
+from ncd_ros.nodes.runtime import (
+    EXECUTORS,
+    DefaultText,
+    create_node_or_exit,
+    parse_node_arguments,
+    recent_percentiles_us,
+    spin,
+)
 from ncd_ros.recording import event_source
 
 NODE_NAME = "gait_phase_node"
@@ -391,11 +396,18 @@ class GaitPhaseNode(Node):
             DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[status]))
 
 
-def main(args: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog=NODE_NAME, description=__doc__.split("\n\n")[0])
+# The defaults --help shows: the declared ones, and in words those the node takes from the model.
+HELP_DEFAULTS = {"model_path": "", **DEFAULTS, "joint_names": DefaultText("the model's joint names"),
+                 "mode_names": DefaultText("the running model's mode names")}
+
+
+def _options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--executor", choices=tuple(EXECUTORS), default="events",
                         help="rclpy executor (default: events)")
-    options = parser.parse_args(remove_ros_args(sys.argv if args is None else args)[1:])
+
+
+def main(args: list[str] | None = None) -> None:
+    options = parse_node_arguments(NODE_NAME, __doc__, DESCRIPTORS, HELP_DEFAULTS, args, _options)
     rclpy.init(args=args)
     spin(create_node_or_exit(NODE_NAME, GaitPhaseNode), options.executor)
 

@@ -1,25 +1,84 @@
-"""What every node executable shares: its executor, start-up that fails in one line, the spin loop until a
-signal, and the percentiles its diagnostics report."""
+"""What every node executable shares: its command line (``--help`` listing the ROS parameters), its executor,
+start-up that fails in one line, the spin loop until a signal, and the percentiles its diagnostics report."""
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
-from collections.abc import Callable, Reversible
+import textwrap
+from collections.abc import Callable, Mapping, Reversible, Sequence
 from itertools import islice
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.context import Context
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
 
 from ncd_ros.errors import NcdError
 
 EXECUTORS = {"events": EventsExecutor, "single": SingleThreadedExecutor}
 NodeType = TypeVar("NodeType", bound=Node)
+PARAMETER_TYPE_NAMES = {
+    ParameterType.PARAMETER_BOOL: "bool", ParameterType.PARAMETER_INTEGER: "integer",
+    ParameterType.PARAMETER_DOUBLE: "double", ParameterType.PARAMETER_STRING: "string",
+    ParameterType.PARAMETER_STRING_ARRAY: "string array", ParameterType.PARAMETER_DOUBLE_ARRAY: "double array",
+}
+
+
+class DefaultText(str):
+    """A default the node takes from elsewhere (the model, say), described in words in ``--help``."""
+
+
+def _yaml_value(value: Any) -> str:
+    """A default as a params file would write it."""
+    if isinstance(value, DefaultText):
+        return value
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_yaml_value(item) for item in value) + "]"
+    if isinstance(value, str):
+        return f'"{value}"'
+    return repr(value) if isinstance(value, float) else str(value)  # 100.0, not 100: a double in YAML
+
+
+def parameters_help(descriptors: Mapping[str, ParameterDescriptor], defaults: Mapping[str, Any]) -> str:
+    """The ROS parameters as the node declares them: name, type (and range), default, description."""
+    lines = ["ROS parameters (--ros-args -p NAME:=VALUE, or --ros-args --params-file FILE):"]
+    for name, descriptor in descriptors.items():
+        kind = PARAMETER_TYPE_NAMES.get(descriptor.type, "any")
+        for bounds in (*descriptor.floating_point_range, *descriptor.integer_range):
+            kind += f" in [{bounds.from_value:g}, {bounds.to_value:g}]"
+        flags = ", read-only" if descriptor.read_only else ""
+        lines.append(f"  {name} ({kind}{flags}; default: {_yaml_value(defaults[name])})")
+        lines += textwrap.wrap(descriptor.description, 100, initial_indent=" " * 6, subsequent_indent=" " * 6)
+    return "\n".join(lines)
+
+
+def parse_node_arguments(name: str, doc: str, descriptors: Mapping[str, ParameterDescriptor],
+                         defaults: Mapping[str, Any], argv: Sequence[str] | None,
+                         add_options: Callable[[argparse.ArgumentParser], None] | None = None) -> argparse.Namespace:
+    """The node executable's own options (the ROS arguments removed); ``--help`` prints them, the module
+    docstring's first paragraph and the ROS parameters, and exits before anything starts."""
+    parser = argparse.ArgumentParser(prog=name, description=" ".join(doc.split("\n\n")[0].replace("``", "").split()),
+                                     epilog=parameters_help(descriptors, defaults),
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    if add_options is not None:
+        add_options(parser)
+    return parser.parse_args(remove_ros_args(list(sys.argv if argv is None else argv))[1:])
+
+
+def declare_parameters(node: Node, descriptors: Mapping[str, ParameterDescriptor],
+                       defaults: Mapping[str, Any]) -> dict[str, Any]:
+    """Declare every parameter with its default and descriptor; their values (overrides applied)."""
+    return {name: node.declare_parameter(name, defaults[name], descriptor).value
+            for name, descriptor in descriptors.items()}
 
 
 def create_executor(kind: str = "events", context: Context | None = None) -> Executor:

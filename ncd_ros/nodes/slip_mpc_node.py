@@ -13,23 +13,35 @@ import sys
 
 import numpy as np
 import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ncd_ros.errors import NcdError
-from ncd_ros.nodes.runtime import create_node_or_exit, spin
+from ncd_ros.nodes.runtime import create_node_or_exit, declare_parameters, parse_node_arguments, spin
 from ncd_ros.nodes.slip_sim_node import CONTROL_TOPIC, STATE_TOPIC
 from ncd_ros.slip.control import CONTROLLERS, CostWeights
 from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, observation
 from ncd_ros.slip.learn import HybridKoopmanModel
 
+NODE_NAME = "slip_mpc_node"
+DESCRIPTORS = {
+    "model_path": ParameterDescriptor(description="SLIP model file written by `ncd slip train` (required)",
+                                      type=ParameterType.PARAMETER_STRING),
+    "target_speed": ParameterDescriptor(description="forward speed the controller steers to, m/s",
+                                        type=ParameterType.PARAMETER_DOUBLE),
+    "controller": ParameterDescriptor(
+        description=f"{' or '.join(CONTROLLERS)}: the sampling MPC or Sequential Action Control, both on the "
+                    "learned model", type=ParameterType.PARAMETER_STRING),
+}
+DEFAULTS = {"model_path": "", "target_speed": 0.4, "controller": "sampling"}
+
 
 class SlipMpcNode(Node):
     def __init__(self, **kwargs) -> None:
-        super().__init__("slip_mpc_node", **kwargs)
-        model_path = str(self.declare_parameter("model_path", "").value)
-        target_speed = float(self.declare_parameter("target_speed", 0.4).value)
-        kind = str(self.declare_parameter("controller", "sampling").value)
+        super().__init__(NODE_NAME, **kwargs)
+        values = declare_parameters(self, DESCRIPTORS, DEFAULTS)
+        model_path, target_speed, kind = values["model_path"], values["target_speed"], values["controller"]
         if not model_path:
             raise NcdError("parameter model_path is empty: give the model file written by `ncd slip train`")
         if kind not in CONTROLLERS:
@@ -52,8 +64,9 @@ class SlipMpcNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    parse_node_arguments(NODE_NAME, __doc__, DESCRIPTORS, DEFAULTS, args)
     rclpy.init(args=sys.argv if args is None else args)
-    spin(create_node_or_exit("slip_mpc_node", SlipMpcNode), "single")
+    spin(create_node_or_exit(NODE_NAME, SlipMpcNode), "single")
 
 
 if __name__ == "__main__":

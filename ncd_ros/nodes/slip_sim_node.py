@@ -16,16 +16,30 @@ import sys
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8
 
-from ncd_ros.nodes.runtime import spin
+from ncd_ros.nodes.runtime import declare_parameters, parse_node_arguments, spin
 from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, SlipSimulator, initial_state
 
 STATE_TOPIC = "/slip/state"
 MODE_TOPIC = "/slip/mode"
 CONTROL_TOPIC = "/slip/control"
+NODE_NAME = "slip_sim_node"
+
+DESCRIPTORS = {
+    "rate_hz": ParameterDescriptor(description="simulation and publishing rate, Hz",
+                                   type=ParameterType.PARAMETER_DOUBLE),
+    "initial_height": ParameterDescriptor(description="height the hopper starts from, at rest, m",
+                                          type=ParameterType.PARAMETER_DOUBLE),
+    "lockstep": ParameterDescriptor(
+        description="advance one step per control message (a run through the nodes then equals the in-process "
+                    "one) instead of one per timer period with the latest control",
+        type=ParameterType.PARAMETER_BOOL),
+}
+DEFAULTS = {"rate_hz": 100.0, "initial_height": 2.0, "lockstep": False}
 
 
 def stamp(seconds: float) -> Time:
@@ -39,10 +53,9 @@ def stamp_seconds(time_message: Time) -> float:
 
 class SlipSimNode(Node):
     def __init__(self, **kwargs) -> None:
-        super().__init__("slip_sim_node", **kwargs)
-        rate_hz = float(self.declare_parameter("rate_hz", 100.0).value)
-        height = float(self.declare_parameter("initial_height", 2.0).value)
-        self.lockstep = bool(self.declare_parameter("lockstep", False).value)
+        super().__init__(NODE_NAME, **kwargs)
+        values = declare_parameters(self, DESCRIPTORS, DEFAULTS)
+        rate_hz, height, self.lockstep = values["rate_hz"], values["initial_height"], values["lockstep"]
         self.simulator = SlipSimulator(dt=1.0 / rate_hz, state=initial_state(height))
         self.control: np.ndarray | None = None
         self.state_publisher = self.create_publisher(JointState, STATE_TOPIC, 10)
@@ -74,6 +87,7 @@ class SlipSimNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    parse_node_arguments(NODE_NAME, __doc__, DESCRIPTORS, DEFAULTS, args)
     rclpy.init(args=sys.argv if args is None else args)
     spin(SlipSimNode(), "single")
 
