@@ -9,7 +9,9 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export FASTDDS_BUILTIN_TRANSPORTS ?= UDPv4
 
-SOURCES := setup.py setup.cfg package.xml $(shell find ncd_ros config launchers resource -type f -o -type l)
+ACTIVATE_MARK := \# ncd_ros: the ament index of this environment (added by make setup)
+
+SOURCES := Makefile setup.py setup.cfg package.xml $(shell find ncd_ros config launchers resource -type f -o -type l)
 
 .PHONY: setup test demo bench bags figures lint clean
 
@@ -20,6 +22,11 @@ $(VENV)/.installed: requirements.txt $(SOURCES)
 	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
 	# A normal (not editable) install: an editable one silently drops the data_files (ament marker, launchers).
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps --force-reinstall .
+	# `source .venv/bin/activate` then sets AMENT_PREFIX_PATH too, as make does: ament_index_python and the
+	# ros2 run-style launchers in .venv/lib/ncd_ros find the package outside make (bash/zsh activate only).
+	grep -q '$(ACTIVATE_MARK)' $(VENV)/bin/activate || printf '%s\n' '' '$(ACTIVATE_MARK)' \
+	  'case ":$${AMENT_PREFIX_PATH:-}:" in *":$$VIRTUAL_ENV:"*) ;; *) export AMENT_PREFIX_PATH="$$VIRTUAL_ENV$${AMENT_PREFIX_PATH:+:$$AMENT_PREFIX_PATH}" ;; esac' \
+	  >> $(VENV)/bin/activate
 	touch $@
 
 test: setup

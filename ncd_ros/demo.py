@@ -5,6 +5,9 @@ model, the evaluation JSON and the figures (segmentation, offset histograms, tra
 also Protocol B. Then the SLIP chain briefly: the learned guard's accuracy and a closed-loop hop on the learned
 model. Everything lands in one folder with a ``summary.md`` (Table-I style) that says what each file is.
 The SLIP training run is simulated with the seed of the bundled ``bags/slip_train`` bag, so it is that run.
+Nothing is left out silently: a case that cannot run (no dev data, SLIP switched off) is named with its reason
+on the console and in the summary; without the bundled bags (run from another folder) the synthetic walk is
+generated again, with the seed and settings of ``make bags``, so the synthetic case always runs.
 """
 
 from __future__ import annotations
@@ -15,13 +18,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ncd_ros.bag_io import import_walking_csv, load_recording
+from ncd_ros.bag_io import import_walking_csv, load_recording, write_recording_bag
 from ncd_ros.evaluation import Evaluation, evaluate, table_rows
 from ncd_ros.gait import GaitNCD
 from ncd_ros.model import GaitModel
 from ncd_ros.plots import plot_offsets, plot_segmentation, plot_transition_graph
+from ncd_ros.synth import synthesize_walk, walker_params
 
 TRAIN_START_S, TRAIN_DURATION_S, TEST_START_S = 5.0, 20.0, 25.0
+# The bundled bags/synth_walk (`make bags`): 45 s at 100 Hz, seed 0, the normal walker.
+SYNTH_WALK = {"seconds": 45.0, "rate_hz": 100.0, "seed": 0, "preset": "normal"}
+DEV_FILES = ("moore2015_s15_pre.csv", "moore2015_s15_post.csv")
 
 
 @dataclass(frozen=True)
@@ -73,23 +80,44 @@ def _headline(result: Evaluation) -> str:
     return f"{truth} true events, {fp} false positives, {fn} false negatives, worst offset MAE {mae:.1f} ms"
 
 
-def walking_cases(bags: Path, walking_dir: Path | None, out: Path) -> list[WalkingCase]:
-    """The bundled synthetic bag, and the dev pair (imported to bags first: the bag path end to end)."""
-    cases = []
-    synthetic = bags / "synth_walk"
-    if synthetic.exists():
-        cases.append(WalkingCase("synthetic", synthetic, (("test", synthetic, TEST_START_S),)))
-    if walking_dir is not None and (walking_dir / "moore2015_s15_pre.csv").is_file():
-        imported = out / "bags"
-        imported.mkdir(parents=True, exist_ok=True)
-        paths = {}
-        for name in ("pre", "post"):
-            paths[name] = imported / f"moore2015_s15_{name}"
-            if not paths[name].exists():
-                import_walking_csv(walking_dir / f"moore2015_s15_{name}.csv", paths[name])
-        cases.append(WalkingCase("dev", paths["pre"], (("protocol_a", paths["pre"], TEST_START_S),
-                                                       ("protocol_b", paths["post"], 0.0))))
-    return cases
+def synthetic_bag(bags: Path, out: Path, say: Callable[[str], None]) -> Path:
+    """The bundled ``synth_walk`` bag, or the same walk generated into ``out/bags`` when it is not there."""
+    bundled = bags / "synth_walk"
+    if bundled.exists():
+        return bundled
+    generated = out / "bags" / "synth_walk"
+    if not generated.exists():
+        say(f"  synthetic: no bundled bag {bundled} (run from another folder?): generating the same walk "
+            f"into {generated}")
+        generated.parent.mkdir(parents=True, exist_ok=True)
+        walk = synthesize_walk(SYNTH_WALK["seconds"], SYNTH_WALK["rate_hz"], SYNTH_WALK["seed"],
+                               walker_params(SYNTH_WALK["preset"]))
+        write_recording_bag(walk.joints, generated, force=walk.force)
+    return generated
+
+
+def walking_cases(bags: Path, walking_dir: Path | None, out: Path,
+                  say: Callable[[str], None] = print) -> tuple[list[WalkingCase], list[str]]:
+    """The synthetic walk, and the dev pair (imported to bags first: the bag path end to end); with a line
+    for each case that cannot run, saying why."""
+    synthetic = synthetic_bag(bags, out, say)
+    cases = [WalkingCase("synthetic", synthetic, (("test", synthetic, TEST_START_S),))]
+    missing = [name for name in DEV_FILES if walking_dir is None or not (walking_dir / name).is_file()]
+    if walking_dir is None:
+        return cases, ["dev (Protocols A and B on the Moore recordings): --no-dev-data"]
+    if missing:
+        return cases, [f"dev (Protocols A and B on the Moore recordings): {', '.join(missing)} not found in "
+                       f"{walking_dir.resolve()} (give the folder with --data)"]
+    imported = out / "bags"
+    imported.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for name, file in zip(("pre", "post"), DEV_FILES, strict=True):
+        paths[name] = imported / Path(file).stem
+        if not paths[name].exists():
+            import_walking_csv(walking_dir / file, paths[name])
+    cases.append(WalkingCase("dev", paths["pre"], (("protocol_a", paths["pre"], TEST_START_S),
+                                                   ("protocol_b", paths["post"], 0.0))))
+    return cases, []
 
 
 def run_slip(out: Path, say: Callable[[str], None], seconds: float = 20.0) -> list[str]:
@@ -129,13 +157,17 @@ def run_demo(out: Path, bags: Path, walking_dir: Path | None, say: Callable[[str
     lines = ["# ncd_ros demo results", "", "Gait: trained on [5, 25) s, scored on [25 s, end) (and Protocol B on "
              "the other dev file) with the node's causal estimator; tolerance 150 ms; offsets and delays in ms "
              "(negative delay: announced before the event).", ""]
-    cases = walking_cases(bags, walking_dir, out)
-    if not cases:
-        say(f"  no walking recordings: neither {bags / 'synth_walk'} nor the dev data in {walking_dir}")
+    cases, skipped = walking_cases(bags, walking_dir, out, say)
     for case in cases:
         lines += run_walking_case(case, out, say)
     if slip_seconds > 0:
         lines += run_slip(out, say, slip_seconds)
+    else:
+        skipped.append("SLIP hopper: --slip-seconds 0")
+    for note in skipped:
+        say(f"  skipped {note}")
+    if skipped:
+        lines += ["### Skipped", "", *(f"- {note}" for note in skipped), ""]
     summary = out / "summary.md"
     lines.append(f"Total time: {time.perf_counter() - started:.1f} s.")
     summary.write_text("\n".join(lines) + "\n")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -11,11 +12,31 @@ REPO = Path(__file__).resolve().parents[1]
 WALKING_DIR = Path(os.environ.get("NCD_WALKING_DIR", REPO.parent / "shared" / "data" / "walking"))
 
 
+def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
+    """What did not run, and why, one line per reason (a bare "128 skipped" says neither)."""
+    reasons = Counter()
+    for report in terminalreporter.stats.get("skipped", []):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        reasons[reason.removeprefix("Skipped: ")] += 1
+    deselected = len(terminalreporter.stats.get("deselected", []))
+    if not reasons and not deselected:
+        return
+    terminalreporter.write_sep("-", "not run, and why")
+    for reason, count in reasons.most_common():
+        terminalreporter.write_line(f"{count} skipped: {reason}")
+    if deselected:
+        selection = [f'{flag} "{value}"' for flag, value in (("-m", config.getoption("markexpr")),
+                                                             ("-k", config.getoption("keyword"))) if value]
+        where = " (the benchmarks run with `make bench`, the soak tests with -m soak)" if selection else ""
+        terminalreporter.write_line(f"{deselected} deselected by {' '.join(selection) or 'the selection'}{where}")
+
+
 @pytest.fixture(scope="session")
 def walking_dir() -> Path:
     """The dev walking CSVs; in CI their absence is a failure, elsewhere a skip."""
     if not (WALKING_DIR / "moore2015_s15_pre.csv").is_file():
-        message = f"walking data not found in {WALKING_DIR} (set NCD_WALKING_DIR)"
+        message = (f"the dev walking recordings are not in {WALKING_DIR} (../shared beside the repository; "
+                   "set NCD_WALKING_DIR to their folder)")
         if os.environ.get("CI", "").lower() == "true":
             pytest.fail(message)
         pytest.skip(message)
