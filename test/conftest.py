@@ -27,7 +27,8 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
     if deselected:
         selection = [f'{flag} "{value}"' for flag, value in (("-m", config.getoption("markexpr")),
                                                              ("-k", config.getoption("keyword"))) if value]
-        where = " (the benchmarks run with `make bench`, the soak tests with -m soak)" if selection else ""
+        where = (" (the benchmarks run with `make bench`, the soak tests with -m soak)"
+                 if config.getoption("markexpr") else "")
         terminalreporter.write_line(f"{deselected} deselected by {' '.join(selection) or 'the selection'}{where}")
 
 

@@ -233,3 +233,14 @@ def test_slip_control_text_has_a_label_and_a_unit_for_every_figure(tmp_path):
     assert re.search(r"^controller step p99: +[\d.]+ ms$", text.stdout, flags=re.MULTILINE)
     # a 3 s run ends before the 5 s settling time: the figures after it are '-', not None
     assert re.search(r"^mean forward speed after 5 s: +-$", text.stdout, flags=re.MULTILINE)
+
+
+# --- progress ----------------------------------------------------------------------------------------------
+def test_benchmark_shows_progress_on_stderr_and_keeps_the_json_clean(tmp_path):
+    (tmp_path / "synth_walk").symlink_to(REPO / "bags" / "synth_walk")
+    result = _cli("benchmark", "--data", str(tmp_path), "--methods", "kinematic", "oscillator", "--json")
+    assert result.returncode == 0, result.stderr
+    assert {row["method"] for row in json.loads(result.stdout)["rows"]} == {"kinematic", "oscillator"}
+    assert result.stderr.splitlines() == [f"ncd benchmark: reading {tmp_path / 'synth_walk'}",
+                                          "ncd benchmark: [1/2] kinematic: protocol A synth_walk",
+                                          "ncd benchmark: [2/2] oscillator: protocol A synth_walk"]

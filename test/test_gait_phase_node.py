@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 from collections.abc import Callable
@@ -23,6 +24,7 @@ from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_conte
 )
 
 from ncd_ros.bag_io import import_walking_csv, load_recording
+from ncd_ros.cli.node_tools import bench_lines
 from ncd_ros.estimator import UNKNOWN_MODE, StreamingEstimator
 from ncd_ros.model import GaitModel
 from ncd_ros.nodes.bag_player import BagPlayer
@@ -260,6 +262,7 @@ def _bench_node(model: Path, recording: Path, *options: str) -> dict:
         [sys.executable, "-m", "ncd_ros.cli", "bench-node", "--model", str(model), "--recording", str(recording),
          "--json", *options], cwd=REPO, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr
+    assert "ncd bench-node: measuring: " in result.stderr  # progress on stderr, the JSON alone on stdout
     return json.loads(result.stdout)
 
 
@@ -276,6 +279,9 @@ def test_bench_node_sends_a_real_recording_to_the_node_process_and_counts_what_c
     assert 0 < report["node_received"] <= report["sent"]
     assert (report["latency_us"] is None) == (report["lost"] > 0)
     assert report["ramp"] == []
+    text = "\n".join(bench_lines(report))
+    assert not re.search(r"None|[{}\[\]]", text), text  # no Python containers or None in the text report
+    assert " us" in text and " MB" in text and "no ramp run" in text
 
 
 @pytest.mark.benchmark
