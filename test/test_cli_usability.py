@@ -169,6 +169,11 @@ def test_info_text_rounds_numbers_and_prints_no_python_containers(synth_model):
     assert not re.search(r"[\[\]{}]|None", result.stdout)
     exact = json.loads(_cli("info", str(synth_model), "--json").stdout)
     assert exact["sample_rate_hz"] == pytest.approx(100.0)
+    # a reader that left before the output came (`| head`) is no error: nothing on stderr, status 0
+    piped = subprocess.run(["bash", "-c", f'set -o pipefail; {{ sleep 0.5; "{sys.executable}" -m ncd_ros.cli info '
+                            f'"{synth_model}"; }} | true'], cwd=REPO, capture_output=True, text=True, timeout=60,
+                           env=_source_tree_env())
+    assert (piped.returncode, piped.stderr) == (0, "")
 
 
 def test_evaluate_without_truth_counts_the_same_events_in_text_json_and_the_events_csv(

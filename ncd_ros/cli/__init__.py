@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -39,6 +40,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.run(args) or 0)
     except NcdError as error:
         print(f"ncd {args.command}: error: {error}", file=sys.stderr)
+    except BrokenPipeError:  # `ncd info MODEL | head`: the reader left; not an error of ours, no message
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit flush must not fail again
+        return 0
     except OSError as error:
         where = f"{error.filename}: " if error.filename else ""
         print(f"ncd {args.command}: error: {where}{error.strerror or error}", file=sys.stderr)
