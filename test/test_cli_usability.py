@@ -211,7 +211,12 @@ def test_the_events_csv_holds_the_estimators_events_of_the_window(synth_model, t
     with (tmp_path / "events.csv").open() as stream:
         rows = [(row["name"], float(row["time_s"]), float(row["stamp_s"])) for row in csv.DictReader(stream)]
     assert rows == [(event.name, event.time, event.stamp) for event in expected] and rows
-    assert f"{len(rows)} events in [30, " in result.stdout
+    assert f"{len(rows)} events in [30, 39.99] s" in result.stdout
+    report = json.loads(_cli("evaluate", "bags/synth_walk", "--model", str(synth_model), "--start", "30", "--end",
+                             "40", "--json").stdout)
+    scored = sum(figures["matched"] + figures["false_positives"] for figures in report["events"].values())
+    assert scored + report["other_events"] == len(rows)  # every exported event is counted once in the JSON
+    assert f"\n{report['other_events']} other events emitted in [30, 39.99] s" in result.stdout
 
 
 def test_window_messages_say_where_the_window_is_without_none(synth_model):

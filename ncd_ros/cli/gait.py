@@ -105,9 +105,13 @@ def run_evaluate(args: argparse.Namespace) -> int:
     report = result.report
     print(f"{report['bag']}: {report['samples']} samples, {report['duration_s']:.1f} s, model "
           f"{model.model_id} ({report['n_modes']} modes), tolerance {report['tolerance_ms']:.0f} ms")
-    window = f"[{number(report['start_s'])}, {number(report['end_s'])}) s"
+    # the scored window runs from its first sample to its last, both included (end_s is just after the last)
+    window = f"[{number(report['start_s'])}, {number(report['end_s'])}] s"
     if report["events"]:
         print("\n".join(table_rows(report)))
+        if report["other_events"]:
+            print(f"{report['other_events']} other events emitted in {window} (transitions with no truth to "
+                  "score against)")
     else:
         print(f"no contact truth to score against; {len(events)} events emitted in {window}")
     if args.events_csv:
