@@ -24,9 +24,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "when --data exists), evaluate it with the node's estimator, write the figures and a "
                     "Table-I-style summary, and run the SLIP chain briefly.")
     parser.add_argument("--out", default="results", help="output folder (default: results)")
-    parser.add_argument("--bags", default="bags", help="folder of the bundled bags (default: bags)")
+    parser.add_argument("--bags", default="bags",
+                        help="folder of the bundled bags (default: bags); without synth_walk in it the same "
+                             "synthetic walk is generated into OUT/bags")
     parser.add_argument("--data", default="../shared/data/walking",
-                        help="dev walking CSVs, used when present (default: ../shared/data/walking)")
+                        help="dev walking CSVs, used when present, else that case is skipped with the reason "
+                             "(default: ../shared/data/walking)")
     parser.add_argument("--no-dev-data", action="store_true", help="only the bundled bags")
     parser.add_argument("--slip-seconds", type=non_negative, default=20.0,
                         help="length of the SLIP closed-loop run (default 20; 0 skips the SLIP chain)")
