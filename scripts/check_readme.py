@@ -31,7 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -260,8 +260,7 @@ def run_scenario(blocks: list[Block], with_shared: bool, source: Path, skip: lis
             (Path(root) / "shared").symlink_to((source.parent / "shared").resolve())
         for number, block in enumerate(blocks):
             expected = block.exit_code if with_shared else block.no_shared_exit_code
-            kept = Block(block.line, [c for c in block.commands if not any(s in c for s in skip)], block.exit_code,
-                         block.no_shared_exit_code)
+            kept = replace(block, commands=[c for c in block.commands if not any(s in c for s in skip)])
             for command in set(block.commands) - set(kept.commands):
                 print(f"  skipped ({scenario}): {command}", flush=True)
             commands = [c for c in kept.commands if not _is_assignment(c)]
