@@ -65,14 +65,14 @@ def test_version_is_the_packages_version():
 
 
 def test_the_light_names_the_parser_lists_are_the_keys_of_the_tables_behind_them():
-    from ncd_ros import names
-    from ncd_ros.bag_io import STORAGES
-    from ncd_ros.benchmark import METHODS
-    from ncd_ros.synth import PRESETS
+    from ncd_ros import vocabulary
+    from ncd_ros.data.bag_io import STORAGES
+    from ncd_ros.data.synth import WALKER_PRESETS
+    from ncd_ros.evaluation.benchmark import METHODS
 
-    assert tuple(STORAGES) == names.BAG_STORAGES
-    assert tuple(PRESETS) == names.WALKER_PRESETS
-    assert tuple(METHODS) == names.BENCHMARK_METHODS
+    assert tuple(STORAGES) == vocabulary.BAG_STORAGES
+    assert tuple(WALKER_PRESETS) == vocabulary.WALKER_PRESET_NAMES
+    assert tuple(METHODS) == vocabulary.BENCHMARK_METHODS
 
 
 # --- --help content ------------------------------------------------------------------------------------
@@ -96,9 +96,9 @@ def test_every_option_of_every_subcommand_is_described_and_says_its_default():
 def test_node_help_lists_every_declared_parameter_and_starts_nothing(node):
     import importlib
 
-    module = importlib.import_module(f"ncd_ros.nodes.{node}")
+    module = importlib.import_module(f"ncd_ros.ros.{node}")
     # a node that started instead would never exit: the timeout turns that into a failure
-    result = subprocess.run([sys.executable, "-m", f"ncd_ros.nodes.{node}", "--help"], cwd=REPO, capture_output=True,
+    result = subprocess.run([sys.executable, "-m", f"ncd_ros.ros.{node}", "--help"], cwd=REPO, capture_output=True,
                             text=True, timeout=60, env=_source_tree_env())
     assert result.returncode == 0, result.stderr
     assert result.stderr == ""  # no model_path error, no ROS log line
@@ -112,7 +112,7 @@ def test_node_help_lists_every_declared_parameter_and_starts_nothing(node):
 
 
 def test_a_node_still_rejects_an_unknown_option_in_one_line():
-    result = subprocess.run([sys.executable, "-m", "ncd_ros.nodes.slip_sim_node", "--frobnicate"], cwd=REPO,
+    result = subprocess.run([sys.executable, "-m", "ncd_ros.ros.slip_sim_node", "--frobnicate"], cwd=REPO,
                             capture_output=True, text=True, timeout=60, env=_source_tree_env())
     assert result.returncode == 2
     assert "unrecognized arguments: --frobnicate" in result.stderr
@@ -127,7 +127,7 @@ def test_numbers_for_people():
 
 
 def test_table_rows_never_print_minus_zero():
-    from ncd_ros.evaluation import table_rows
+    from ncd_ros.evaluation.evaluation import table_rows
 
     figures = {"truth": 10, "false_positives": 0, "false_negatives": 0, "offset_ms_mean": -0.04,
                "offset_ms_std": 1.0, "offset_ms_mae": 0.5, "delay_ms_mean": -0.01, "delay_ms_p95": -0.049,
@@ -148,7 +148,7 @@ def synth_model(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def no_truth_csv(tmp_path_factory) -> Path:
     """The synthetic walk's joints only: a recording without contact truth."""
-    from ncd_ros.bag_io import load_recording
+    from ncd_ros.data.bag_io import load_recording
 
     joints = load_recording(REPO / "bags" / "synth_walk").joints
     path = tmp_path_factory.mktemp("csv") / "joints_only.csv"
@@ -199,9 +199,9 @@ def test_evaluate_without_truth_counts_the_same_events_in_text_json_and_the_even
 
 
 def test_the_events_csv_holds_the_estimators_events_of_the_window(synth_model, tmp_path):
-    from ncd_ros.bag_io import load_recording
-    from ncd_ros.evaluation import evaluate
-    from ncd_ros.model import GaitModel
+    from ncd_ros.data.bag_io import load_recording
+    from ncd_ros.evaluation.evaluation import evaluate
+    from ncd_ros.gait.model import GaitModel
 
     result = _cli("evaluate", "bags/synth_walk", "--model", str(synth_model), "--start", "30", "--end", "40",
                   "--events-csv", str(tmp_path / "events.csv"))

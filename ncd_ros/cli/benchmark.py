@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from ncd_ros.cli.text import fixed
-from ncd_ros.names import BENCHMARK_METHODS
+from ncd_ros.vocabulary import BENCHMARK_METHODS, DEFAULT_TOLERANCE_S
 
 REPO = Path(__file__).resolve().parents[2]
 SHARED_WALKING = REPO.parent / "shared" / "data" / "walking"
@@ -47,7 +47,7 @@ def table_lines(rows: list[dict]) -> list[str]:
 
 
 def run_benchmark_command(args: argparse.Namespace) -> int:
-    from ncd_ros.benchmark import METHODS, run_benchmark
+    from ncd_ros.evaluation.benchmark import METHODS, run_benchmark
 
     methods = {name: METHODS[name] for name in args.methods} if args.methods else None
     folder = Path(args.data) if args.data else default_data_dir()
@@ -59,7 +59,7 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
         print(json.dumps({"data": str(folder), "seconds": seconds, "skipped": result.skipped, "rows": result.rows},
                          indent=2))
         return 0
-    print(f"{folder}: {len(result.protocols)} protocol(s), tolerance 150 ms")
+    print(f"{folder}: {len(result.protocols)} protocol(s), tolerance {DEFAULT_TOLERANCE_S * 1000:g} ms")
     print("\n".join(table_lines(result.rows)))
     for note in result.skipped:
         print(f"skipped {note}")
