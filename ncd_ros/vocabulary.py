@@ -14,6 +14,14 @@ SIDES = ("left", "right")
 EVENT_KINDS = ("heel_strike", "toe_off")
 EVENT_NAMES = tuple(f"{side}_{kind}" for side in SIDES for kind in EVENT_KINDS)
 
+JOINT_TOPIC = "/joint_states"
+# The choices the `ncd` parser lists, here so that `ncd --help` starts without numpy, scipy or scikit-learn;
+# the tables behind them (data.bag_io.STORAGES, data.synth.WALKER_PRESETS, evaluation.benchmark.METHODS) stay
+# beside their code, and a test checks that their keys are these names.
+BAG_STORAGES = ("mcap", "sqlite3")
+WALKER_PRESET_NAMES = ("normal", "slow", "asymmetric", "impaired")
+BENCHMARK_METHODS = ("ncd", "kinematic", "oscillator", "hmm", "supervised")
+
 DEFAULT_TOLERANCE_S = 0.150
 """How far (s) an emitted event may be from its truth event and still match it (the paper's Table I)."""
 

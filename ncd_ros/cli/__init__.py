@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
+from ncd_ros import __version__
 from ncd_ros.errors import NcdError
 
 
@@ -22,7 +24,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = OneLineArgumentParser(
         prog="ncd",
         description="NCD gait-phase estimation: import recordings, train and evaluate gait models, SLIP demo.",
+        epilog="`ncd COMMAND --help` describes each command.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
                                        parser_class=OneLineArgumentParser)
     for module in (data, gait, synth, demo, node_tools, benchmark, slip):
@@ -36,6 +40,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.run(args) or 0)
     except NcdError as error:
         print(f"ncd {args.command}: error: {error}", file=sys.stderr)
+    except BrokenPipeError:  # `ncd info MODEL | head`: the reader left; not an error of ours, no message
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit flush must not fail again
+        return 0
     except OSError as error:
         where = f"{error.filename}: " if error.filename else ""
         print(f"ncd {args.command}: error: {where}{error.strerror or error}", file=sys.stderr)

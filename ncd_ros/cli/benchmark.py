@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ncd_ros.cli.arguments import non_negative, positive
+from ncd_ros.cli.text import fixed
 from ncd_ros.errors import InputDataError
-from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S
+from ncd_ros.vocabulary import BENCHMARK_METHODS, DEFAULT_TOLERANCE_S
 
 if TYPE_CHECKING:
     from ncd_ros.evaluation.benchmark import MethodSummary
@@ -37,10 +39,6 @@ def summary_lines(summaries: list[MethodSummary]) -> list[str]:
             f"{s.with_errors:2d} of {s.rows} rows" for s in summaries]
 
 
-def _ms(value: float | None) -> str:
-    return "-" if value is None else f"{value:.1f}"
-
-
 def _line(cells: list[str]) -> str:
     return " ".join(cell.ljust(width) if i < TEXT_COLUMNS else cell.rjust(width)
                     for i, (cell, (_, width)) in enumerate(zip(cells, COLUMNS, strict=True)))
@@ -53,7 +51,7 @@ def table_lines(rows: list[dict]) -> list[str]:
         protocol = row["protocol"] + " " + (row["train"] if row["train"] == row["test"]
                                             else f"{row['train']}->{row['test']}")
         cells = [row["method"], protocol, row["event"], str(row["truth"]), str(row["false_positives"]),
-                 str(row["false_negatives"]), *(_ms(row[key]) for key in ("offset_ms_mean", "offset_ms_std",
+                 str(row["false_negatives"]), *(fixed(row[key]) for key in ("offset_ms_mean", "offset_ms_std",
                                                                           "offset_ms_mae", "delay_ms_mean",
                                                                           "delay_ms_p95")),
                  f"{row['train_s']:.2f}", f"{row['run_s']:.3f}"]
@@ -73,7 +71,8 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
                              "repository root or give --data DIR")
     started = time.perf_counter()
     result = run_benchmark(folder, methods=methods, train_start=args.train_start,
-                           train_duration=args.train_duration)
+                           train_duration=args.train_duration,
+                           progress=lambda line: print(f"ncd benchmark: {line}", file=sys.stderr, flush=True))
     seconds = time.perf_counter() - started
     summaries = summarise(result.rows)
     if args.json:
@@ -93,8 +92,6 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from ncd_ros.evaluation.benchmark import METHODS
-
     benchmark = subparsers.add_parser(
         "benchmark", help="NCD against kinematic rules, adaptive oscillator, HMM and supervised classifier",
         description="Train every method on [S, S + D) s of each recording with contact truth in DIR and score it "
@@ -110,7 +107,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                            help="start of the training window, s from each recording's first sample (default 5)")
     benchmark.add_argument("--train-duration", metavar="D", type=positive, default=20.0,
                            help="length of the training window, s (default 20); scoring starts where it ends")
-    benchmark.add_argument("--methods", nargs="+", choices=tuple(METHODS), metavar="METHOD",
-                           help=f"methods to run (default all: {' '.join(METHODS)})")
+    benchmark.add_argument("--methods", nargs="+", choices=BENCHMARK_METHODS, metavar="METHOD",
+                           help=f"methods to run (default all: {' '.join(BENCHMARK_METHODS)})")
     benchmark.add_argument("--json", action="store_true", help="rows as one JSON object on stdout")
     benchmark.set_defaults(run=run_benchmark_command)

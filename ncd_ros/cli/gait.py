@@ -8,16 +8,14 @@ import json
 import sys
 from pathlib import Path
 
-import yaml
-
 from ncd_ros.cli.arguments import add_force, check_output, non_negative, positive
-from ncd_ros.data.bag_io import JOINT_TOPIC
+from ncd_ros.cli.text import number
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.presets import PRESETS
-from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, JOINT_NAMES
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, JOINT_NAMES, JOINT_TOPIC
 
 DATA_KEYS = ("joint_names", "joint_topic")
-# Held-out cost per truth event (gait.training.event_cost: miss rate + false-alarm rate + small timing terms) at
+# Fold cost per truth event (gait.training.event_cost: miss rate + false-alarm rate + small timing terms) at
 # which a channel's events are at least as many errors as truth events: the search found nothing usable.
 USELESS_COST_PER_EVENT = 1.0
 
@@ -41,6 +39,8 @@ def _warn(command: str, message: str) -> None:
 
 def _config(path: str | None) -> dict:
     """The YAML training config: GaitNCD parameters plus ``joint_names`` / ``joint_topic``; unknown keys are errors."""
+    import yaml
+
     from ncd_ros.gait.training import GaitNCD
 
     if path is None:
@@ -70,8 +70,9 @@ def run_train(args: argparse.Namespace) -> int:
     recording = _recording(args.bag, joint_names, joint_topic)
     window = recording.window(args.start, args.duration)
     if len(window.joints) < 3:
-        raise InputDataError(f"{args.bag}: no samples in the training window [{args.start}, "
-                             f"{args.start + (args.duration or float('inf'))}) s")
+        end = "the end" if args.duration is None else f"{args.start + args.duration:g} s"
+        raise InputDataError(f"{args.bag}: {len(window.joints)} samples in the training window "
+                             f"[{args.start:g} s, {end}) of a {recording.joints.duration:.1f} s recording")
     progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     estimator = GaitNCD(**config, progress=progress).fit(window)
     model = estimator.model_
@@ -106,7 +107,7 @@ def run_train(args: argparse.Namespace) -> int:
 
 def run_evaluate(args: argparse.Namespace) -> int:
     from ncd_ros.data.units import rate_mismatch, sample_rate_hz
-    from ncd_ros.evaluation.evaluation import evaluate, phase_line, table_rows
+    from ncd_ros.evaluation.evaluation import evaluate, phase_line, table_rows, write_events_csv
     from ncd_ros.evaluation.plots import plot_segmentation
     from ncd_ros.gait.model import GaitModel
 
@@ -116,6 +117,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         raise InputDataError(f"--joint-names: the model needs {len(model.joint_names)} joints "
                              f"({', '.join(model.joint_names)}), got {len(joint_names)}")
     check_output(args.plot, args.force)
+    check_output(args.events_csv, args.force)
     recording = _recording(args.bag, joint_names, args.joint_topic or JOINT_TOPIC)
     mismatch = rate_mismatch(model.sample_rate_hz, sample_rate_hz(recording.joints.stamps))
     if mismatch:
@@ -124,18 +126,28 @@ def run_evaluate(args: argparse.Namespace) -> int:
                       tolerance_s=args.tolerance_ms / 1000.0, cold_start=args.cold_start)
     if args.plot:
         plot_segmentation(model, result, args.plot)
+    events = result.scored_events
+    if args.events_csv:
+        write_events_csv(events, args.events_csv)
     if args.json:
         print(json.dumps(result.report, indent=2))
+        return 0
+    report = result.report
+    print(f"{report['bag']}: {report['samples']} samples, {report['duration_s']:.1f} s, model "
+          f"{model.model_id} ({report['n_modes']} modes), tolerance {report['tolerance_ms']:.0f} ms")
+    # the scored window runs from its first sample to its last, both included (end_s is just after the last)
+    window = f"[{number(report['start_s'])}, {number(report['end_s'])}] s"
+    if report["events"]:
+        print("\n".join(table_rows(report)))
+        if report["other_events"]:
+            print(f"{report['other_events']} other events emitted in {window} (transitions with no truth to "
+                  "score against)")
     else:
-        report = result.report
-        print(f"{report['bag']}: {report['samples']} samples, {report['duration_s']:.1f} s, model "
-              f"{model.model_id} ({report['n_modes']} modes), tolerance {report['tolerance_ms']:.0f} ms")
-        if report["events"]:
-            print("\n".join(table_rows(report)))
-        else:
-            print(f"no contact truth to score against; {len(result.output.events)} events emitted")
-        if (line := phase_line(report)) is not None:
-            print(line)
+        print(f"no contact truth to score against; {len(events)} events emitted in {window}")
+    if (line := phase_line(report)) is not None:
+        print(line)
+    if args.events_csv:
+        print(f"{len(events)} events in {window} -> {args.events_csv}")
     return 0
 
 
@@ -163,17 +175,25 @@ def run_info(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
         return 0
     for key, value in summary.items():
-        if isinstance(value, list) and value and isinstance(value[0], dict):
-            print(f"{key}:")
-            for item in value:
-                print("  " + ", ".join(f"{k}={v}" for k, v in item.items()))
-        elif isinstance(value, dict):
-            print(f"{key}:")
-            for k, v in value.items():
-                print(f"  {k}: {json.dumps(v) if isinstance(v, list | dict) else v}")
-        else:
-            print(f"{key}: {value}")
+        print("\n".join(_info_lines(key, value)))
     return 0
+
+
+def _inline(value: object) -> str:
+    if isinstance(value, dict):
+        return ", ".join(f"{key}={_inline(item)}" for key, item in value.items())
+    if isinstance(value, list | tuple):
+        return " ".join(_inline(item) for item in value)
+    return number(value)
+
+
+def _info_lines(key: str, value: object, indent: str = "") -> list[str]:
+    """``key: value`` for people: numbers to 6 significant digits, a mapping or a list of records one per line."""
+    if isinstance(value, dict):
+        return [f"{indent}{key}:"] + [line for k, v in value.items() for line in _info_lines(k, v, indent + "  ")]
+    if isinstance(value, list) and value and all(isinstance(item, dict) for item in value):
+        return [f"{indent}{key}:"] + [f"{indent}  {_inline(item)}" for item in value]
+    return [f"{indent}{key}: {_inline(value)}"]
 
 
 def _data_options(parser: argparse.ArgumentParser) -> None:
@@ -215,11 +235,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                "that was already running, and only [START, END) is scored)")
     evaluate.add_argument("--json", action="store_true", help="one JSON object on stdout (see docs/interfaces.md)")
     evaluate.add_argument("--plot", metavar="PNG", help="write the segmentation figure")
+    evaluate.add_argument("--events-csv", metavar="CSV",
+                          help="write the events emitted in [START, END) as CSV: name, time_s (the event's "
+                               "estimated time), stamp_s (the stamp of the sample that emitted it); with or "
+                               "without contact truth")
     add_force(evaluate)
     _data_options(evaluate)
     evaluate.set_defaults(run=run_evaluate)
 
-    info = subparsers.add_parser("info", help="print what a model file contains")
-    info.add_argument("model", metavar="MODEL")
-    info.add_argument("--json", action="store_true", help="as JSON")
+    info = subparsers.add_parser(
+        "info", help="print what a model file contains",
+        description="Print a gait model's joints, rate, channels, named transitions and training record "
+                    "(numbers rounded for reading; --json gives the exact values).")
+    info.add_argument("model", metavar="MODEL", help="gait model file from `ncd train`")
+    info.add_argument("--json", action="store_true", help="print the summary as one JSON object, exact values")
     info.set_defaults(run=run_info)

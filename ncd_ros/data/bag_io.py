@@ -37,13 +37,12 @@ from ncd_ros.data.recording import ContactTruth, JointSeries, Recording
 from ncd_ros.data.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact
 from ncd_ros.data.walking_csv import read_walking_csv, read_walking_table
 from ncd_ros.errors import InputDataError, NcdError
-from ncd_ros.vocabulary import JOINT_NAMES, SIDES, seconds_to_ns, stamp_parts, stamp_to_seconds
+from ncd_ros.vocabulary import JOINT_NAMES, JOINT_TOPIC, SIDES, seconds_to_ns, stamp_parts, stamp_to_seconds
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}  # keys: vocabulary.BAG_STORAGES
 BAG_VERSION: Literal[9] = 9  # rosbag2 metadata version written by Jazzy
 
-JOINT_TOPIC = "/joint_states"
 WRENCH_TOPICS = tuple(f"/{side}_foot/wrench" for side in SIDES)
 CONTACT_TOPICS = tuple(f"/{side}_foot/contact" for side in SIDES)
 

@@ -105,11 +105,14 @@ def recording_name(path: Path) -> str:
     return path.stem if path.is_file() else path.name
 
 
-def load_recordings(paths: Sequence[Path]) -> tuple[dict[str, Recording], list[str]]:
+def load_recordings(paths: Sequence[Path], progress: Callable[[str], None] | None = None
+                    ) -> tuple[dict[str, Recording], list[str]]:
     """The walking recordings among ``paths``, and a skip note for each one that is not (a bag of another kind,
     such as the SLIP hopper's, or a file that cannot be read as a walking recording)."""
     recordings, skipped = {}, []
     for path in paths:
+        if progress is not None:
+            progress(f"reading {path}")
         try:
             recordings[recording_name(path)] = load_recording(path)
         except InputDataError as error:
@@ -147,15 +150,19 @@ def score(events: list[Event], recording: Recording, test_start: float, model_ev
 
 def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], PeerDetector]] | None = None,
                   train_start: float = 5.0, train_duration: float = 20.0,
-                  tolerance_s: float = DEFAULT_TOLERANCE_S) -> BenchmarkResult:
-    """Every method on every protocol of ``folder``; each method is fitted once per training window."""
+                  tolerance_s: float = DEFAULT_TOLERANCE_S,
+                  progress: Callable[[str], None] | None = None) -> BenchmarkResult:
+    """Every method on every protocol of ``folder``; each method is fitted once per training window.
+    ``progress`` gets a line per recording read and per (method, protocol) run."""
+    say = progress or (lambda _line: None)
     methods = METHODS if methods is None else methods
-    recordings, unreadable = load_recordings(recording_paths(folder))
+    recordings, unreadable = load_recordings(recording_paths(folder), progress=say)
     protocols, skipped = plan_protocols(recordings, train_start=train_start, train_duration=train_duration)
     result = BenchmarkResult(skipped=unreadable + skipped, protocols=protocols)
-    for method, make in methods.items():
+    for method_index, (method, make) in enumerate(methods.items(), 1):
         fitted: dict[str, tuple[PeerDetector, float]] = {}
         for protocol in protocols:
+            say(f"[{method_index}/{len(methods)}] {method}: protocol {protocol.label}")
             if protocol.train not in fitted:
                 started = time.perf_counter()
                 detector = make().fit(recordings[protocol.train].window(protocol.train_start,

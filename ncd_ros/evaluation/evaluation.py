@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import csv
+import os
 from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ncd_ros.data.atomic import atomic_output
 from ncd_ros.data.recording import Recording
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.estimator import BatchOutput, StreamingEstimator, filter_lengths
@@ -16,6 +19,8 @@ from ncd_ros.gait.phase import phase_error, stride_phases, truth_phase
 from ncd_ros.gait.training import ModeTrack, learn_transitions
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
+EVENTS_CSV_HEADER = ("name", "time_s", "stamp_s")
+
 
 @dataclass(frozen=True)
 class Evaluation:
@@ -23,6 +28,22 @@ class Evaluation:
     output: BatchOutput
     report: dict
     phases: dict[str, np.ndarray]  # the node's phase per side at each fed sample (NaN: unknown)
+
+    @property
+    def scored_events(self) -> list[Event]:
+        """The emitted events whose time lies in the scored window, the ones the report counts (the estimator
+        may have run from before the window's start, see ``evaluate``)."""
+        start, end = self.report["start_s"], self.report["end_s"]
+        return [event for event in self.output.events if start <= event.time < end]
+
+
+def write_events_csv(events: list[Event], path: str | os.PathLike) -> None:
+    """One row per event: its name, its estimated time and the stamp of the sample that emitted it (s, in the
+    recording's time base, as on the node's ``events`` topic), written atomically."""
+    with atomic_output(path) as tmp, tmp.open("w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow(EVENTS_CSV_HEADER)
+        writer.writerows((event.name, repr(float(event.time)), repr(float(event.stamp))) for event in events)
 
 
 def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", start: float = 0.0,
@@ -36,8 +57,9 @@ def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", st
     """
     scored = recording.window(start, None if end is None else end - start)
     if len(scored.joints) < model.velocity_taps + 1:
-        raise InputDataError(f"{recording.source}: {len(scored.joints)} samples in [{start}, {end}) s: "
-                             "too few to evaluate")
+        window = f"[{start:g} s, {'the end' if end is None else f'{end:g} s'})"
+        raise InputDataError(f"{recording.source}: {len(scored.joints)} samples in {window} of a "
+                             f"{recording.joints.duration:.1f} s recording: too few to evaluate")
     fed = scored if cold_start else recording.window(0.0, None if end is None else end)
     joints = fed.joints
     estimator = StreamingEstimator(model, min_dwell_s=min_dwell_s)
@@ -116,7 +138,8 @@ def name_after_the_fact(model: GaitModel, recording: Recording, tolerance_s: flo
 def table_rows(report: dict) -> list[str]:
     """The paper's Table I, one line per event: truth, false positives / negatives (count and %), timing."""
     def ms(value: float | None) -> str:
-        return "   -  " if value is None else f"{value:6.1f}"
+        # rounded first, so a small negative delay prints 0.0, not -0.0
+        return "   -  " if value is None else f"{round(value, 1) + 0.0:6.1f}"
 
     lines = [f"{'event':18s} {'truth':>5s} {'FP':>4s} {'FP%':>6s} {'FN':>4s} {'FN%':>6s} "
              f"{'offset mean':>11s} {'std':>6s} {'MAE':>6s} {'delay mean':>10s} {'p95':>6s}  (ms)"]

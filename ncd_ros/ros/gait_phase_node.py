@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
 import traceback
 from collections import deque
@@ -38,7 +37,6 @@ from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos_overriding_options import QoSOverridingOptions
-from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState, TimeReference
 from std_msgs.msg import Float32, Header, UInt8
 
@@ -59,7 +57,14 @@ from ncd_ros.ros.messages import (
     stamp_seconds,
     time_message,
 )
-from ncd_ros.ros.runtime import EXECUTORS, create_node_or_exit, recent_percentiles_us, spin
+from ncd_ros.ros.runtime import (
+    EXECUTORS,
+    DefaultText,
+    create_node_or_exit,
+    parse_node_arguments,
+    recent_percentiles_us,
+    spin,
+)
 from ncd_ros.vocabulary import SIDES, event_source
 
 DEFAULT_NAMESPACE = "/gait"
@@ -447,11 +452,18 @@ class GaitPhaseNode(Node):
             DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[status]))
 
 
-def main(args: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog=NODE_NAME, description=__doc__.split("\n\n")[0])
+# The defaults --help shows: the declared ones, and in words those the node takes from the model.
+HELP_DEFAULTS = {"model_path": "", **DEFAULTS, "joint_names": DefaultText("the model's joint names"),
+                 "mode_names": DefaultText("the running model's mode names")}
+
+
+def _options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--executor", choices=tuple(EXECUTORS), default="events",
                         help="rclpy executor (default: events)")
-    options = parser.parse_args(remove_ros_args(sys.argv if args is None else args)[1:])
+
+
+def main(args: list[str] | None = None) -> None:
+    options = parse_node_arguments(NODE_NAME, __doc__, DESCRIPTORS, HELP_DEFAULTS, args, _options)
     rclpy.init(args=args)
     spin(create_node_or_exit(NODE_NAME, GaitPhaseNode), options.executor)
 

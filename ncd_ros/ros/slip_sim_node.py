@@ -15,30 +15,43 @@ import sys
 
 import numpy as np
 import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8
 
 from ncd_ros.errors import NcdError
 from ncd_ros.ros.messages import stamp_seconds, time_message
-from ncd_ros.ros.runtime import create_node_or_exit, spin
+from ncd_ros.ros.runtime import create_node_or_exit, declare_parameters, parse_node_arguments, spin
 from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, SlipSimulator, initial_state
 from ncd_ros.slip.recording import CONTROL_TOPIC, MODE_TOPIC, STATE_TOPIC
 
 MAX_RATE_HZ = 10_000.0
 MAX_HEIGHT_M = 100.0
+NODE_NAME = "slip_sim_node"
+DESCRIPTORS = {
+    "rate_hz": ParameterDescriptor(description=f"simulation and publishing rate, Hz, in (0, {MAX_RATE_HZ:g}]",
+                                   type=ParameterType.PARAMETER_DOUBLE),
+    "initial_height": ParameterDescriptor(description=f"height the hopper starts from, at rest, m, in (0, "
+                                                      f"{MAX_HEIGHT_M:g}]",
+                                          type=ParameterType.PARAMETER_DOUBLE),
+    "lockstep": ParameterDescriptor(
+        description="advance one step per control message (a run through the nodes then equals the in-process "
+                    "one) instead of one per timer period with the latest control",
+        type=ParameterType.PARAMETER_BOOL),
+}
+DEFAULTS = {"rate_hz": 100.0, "initial_height": 2.0, "lockstep": False}
 
 
 class SlipSimNode(Node):
     def __init__(self, **kwargs) -> None:
-        super().__init__("slip_sim_node", **kwargs)
-        rate_hz = float(self.declare_parameter("rate_hz", 100.0).value)
-        height = float(self.declare_parameter("initial_height", 2.0).value)
+        super().__init__(NODE_NAME, **kwargs)
+        values = declare_parameters(self, DESCRIPTORS, DEFAULTS)
+        rate_hz, height, self.lockstep = values["rate_hz"], values["initial_height"], values["lockstep"]
         if not 0.0 < rate_hz <= MAX_RATE_HZ:
             raise NcdError(f"parameter rate_hz is {rate_hz:g}: give a rate in (0, {MAX_RATE_HZ:g}] Hz")
         if not 0.0 < height <= MAX_HEIGHT_M:
             raise NcdError(f"parameter initial_height is {height:g}: give a height in (0, {MAX_HEIGHT_M:g}] m")
-        self.lockstep = bool(self.declare_parameter("lockstep", False).value)
         self.simulator = SlipSimulator(dt=1.0 / rate_hz, state=initial_state(height))
         self.control: np.ndarray | None = None
         self.state_publisher = self.create_publisher(JointState, STATE_TOPIC, 10)
@@ -70,8 +83,9 @@ class SlipSimNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    parse_node_arguments(NODE_NAME, __doc__, DESCRIPTORS, DEFAULTS, args)
     rclpy.init(args=sys.argv if args is None else args)
-    spin(create_node_or_exit("slip_sim_node", SlipSimNode), "single")
+    spin(create_node_or_exit(NODE_NAME, SlipSimNode), "single")
 
 
 if __name__ == "__main__":
