@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -23,9 +24,11 @@ def test_the_test_summary_says_what_was_skipped_and_why_one_line_per_reason(tmp_
                             cwd=REPO, capture_output=True, text=True, timeout=300, env=env)
     assert result.returncode == 0, result.stdout
     summary = result.stdout.split("not run, and why")[1].splitlines()[1:]
-    assert summary[0] == (f"2 skipped: the dev walking recordings are not in {tmp_path / 'absent'} (../shared "
-                          "beside the repository; set NCD_WALKING_DIR to their folder)")
-    assert "1 passed, 2 skipped" in result.stdout
+    totals = re.search(r"(\d+) passed, (\d+) skipped", result.stdout)
+    assert totals is not None, result.stdout
+    assert summary[0] == (f"{totals[2]} skipped: the dev walking recordings are not in {tmp_path / 'absent'} "
+                          "(../shared beside the repository; set NCD_WALKING_DIR to their folder)")
+    assert int(totals[1]) >= 1 and int(totals[2]) >= 2  # the file holds tests without data and tests with it
 
 
 def test_the_activated_environment_finds_the_package_and_runs_the_ros2_run_launchers():
