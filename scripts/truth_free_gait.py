@@ -28,6 +28,7 @@ sys.path.insert(0, str(REPO))
 
 from ncd_ros.data.bag_io import load_recording  # noqa: E402
 from ncd_ros.data.recording import Recording  # noqa: E402
+from ncd_ros.errors import InputDataError  # noqa: E402
 from ncd_ros.evaluation.evaluation import evaluate, name_after_the_fact  # noqa: E402
 from ncd_ros.gait.model import GaitModel  # noqa: E402
 from ncd_ros.gait.presets import PRESETS  # noqa: E402
@@ -38,7 +39,18 @@ CASES = (("Moore pre A", PRE, PRE, 25.0), ("Moore post B", PRE, POST, 0.0), ("va
          ("synthetic A", SYNTH, SYNTH, 25.0))
 
 
-def describe(model: GaitModel) -> str:
+def train(estimator: GaitNCD, recording: Recording, window: Recording) -> GaitModel | str:
+    """The fitted model, its transitions named from ``window``'s truth; or why no model came out."""
+    try:
+        model = estimator.fit(recording).model_
+    except InputDataError as error:
+        return f"no model ({error})"
+    return model if recording.truth is not None else name_after_the_fact(model, window)
+
+
+def describe(model: GaitModel | str) -> str:
+    if isinstance(model, str):
+        return model
     chosen = model.training["chosen"]
     return "; ".join(f"{c['channel']}: {c['basis'].split(':')[0]}, {c['window_s'] * 1000:.0f} ms, "
                      f"{c['cluster_fraction']:g}, {c['n_modes']} modes" for c in chosen) + \
@@ -63,13 +75,13 @@ def main() -> None:
     preset = PRESETS["auto"]
     first_point = {"preset": "2-mode", "bases": preset["bases"][:1], "windows_s": preset["windows_s"][:1],
                    "cluster_fractions": preset["cluster_fractions"][:1], "dwell_options_s": (0.0,)}
-    models: dict[str, dict[str, GaitModel]] = {}
+    models: dict[str, dict[str, GaitModel | str]] = {}
     for name in (PRE, VDZ, SYNTH):
         window = recordings[name].window(5.0, 20.0)
         blind = Recording(window.joints, None, window.source)
-        models[name] = {"truth-guided": GaitNCD().fit(window).model_,
-                        "truth-free": name_after_the_fact(GaitNCD().fit(blind).model_, window),
-                        "arbitrary pick": name_after_the_fact(GaitNCD(**first_point).fit(blind).model_, window)}
+        models[name] = {"truth-guided": train(GaitNCD(), window, window),
+                        "truth-free": train(GaitNCD(), blind, window),
+                        "arbitrary pick": train(GaitNCD(**first_point), blind, window)}
         for kind, model in models[name].items():
             print(f"{name} {kind}: {describe(model)}", file=sys.stderr, flush=True)
     commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True,
@@ -79,8 +91,9 @@ def main() -> None:
           "events.\n")
     kinds = ("truth-guided", "truth-free", "arbitrary pick")
     print("| case | " + " | ".join(kinds) + " |\n|---|" + "---|" * len(kinds))
-    for label, train, test, start in CASES:
-        cells = [worst(evaluate(models[train][kind], recordings[test], start=start).report) for kind in kinds]
+    for label, source, test, start in CASES:
+        cells = [worst(evaluate(model, recordings[test], start=start).report)
+                 if isinstance(model := models[source][kind], GaitModel) else "no model" for kind in kinds]
         print(f"| {label} | " + " | ".join(cells) + " |")
     print("\n| recording | " + " | ".join(kinds) + " |\n|---|" + "---|" * len(kinds))
     for name in (PRE, VDZ, SYNTH):

@@ -347,12 +347,20 @@ class GaitNCD(BaseEstimator):
         raw[data.valid] = channel.modes(data.states[data.valid][:, columns])
         track = ModeTrack(data.stamps, raw, data.valid, channel, data.states[:, columns])
         truth = {e: data.truth[e] for e in group.events}
+        if group.events:
+            costs = self._fold_costs(track, truth, data)
+        else:  # no truth to score against: the decomposition's own regularity decides
+            costs = truth_free_costs(group, track, self.dwell_options_s, rate)
+        wanted = PRESETS[self.preset]["n_modes"]
+        if wanted is not None:  # a preset's decomposition first, the best events among those second
+            costs = {d: c + 10.0 * abs(ncd.n_modes_ - wanted) for d, c in costs.items()}
+        return Fitted(group, candidate, channel, track, costs, ncd.n_modes_)
+
+    def _fold_costs(self, track: ModeTrack, truth: dict[str, np.ndarray], data: TrainingData) -> dict[float, float]:
+        """A channel's event cost per dwell, summed over the folds in time (names on one half, scored on the other)."""
         costs = {}
         for dwell_s in self.dwell_options_s:
-            lengths = filter_lengths(dwell_s, rate)
-            if not group.events:  # no truth to score against: the decomposition's own regularity decides
-                costs[dwell_s] = truth_free_cost(group, track, lengths[0])
-                continue
+            lengths = filter_lengths(dwell_s, data.sample_rate_hz)
             costs[dwell_s] = 0.0
             for (name_lo, name_hi), (score_lo, score_hi) in data.folds():
                 transitions = learn_transitions(0, track.between(name_lo, name_hi), truth, lengths, self.tolerance_s)
@@ -360,12 +368,9 @@ class GaitNCD(BaseEstimator):
                 costs[dwell_s] += sum(
                     event_cost(score_event_name([e for e in events if e.name == name], truth[name], start=score_lo,
                                                 end=score_hi, tolerance_s=self.tolerance_s))
-                    for name in group.events
+                    for name in truth
                 )
-        wanted = PRESETS[self.preset]["n_modes"]
-        if wanted is not None:  # a preset's decomposition first, the best events among those second
-            costs = {d: c + 10.0 * abs(ncd.n_modes_ - wanted) for d, c in costs.items()}
-        return Fitted(group, candidate, channel, track, costs, ncd.n_modes_)
+        return costs
 
     def _choose(self, results: list[Fitted], groups: dict[str, list[Group]]) -> tuple[list[Fitted], float]:
         """Best candidate per group, best scope and dwell by total fold cost."""
@@ -427,13 +432,25 @@ def graph_filter(transitions: Sequence[Transition], lengths: tuple[int, int]) ->
     return ModeFilter(dwell, resync, {(t.source, t.target) for t in transitions})
 
 
-def truth_free_cost(group: Group, track: ModeTrack, dwell: int) -> float:
-    """A channel's cost when it has no truth events: :func:`ncd_ros.gait.cycle.cycle_cost` of its switches over the
-    whole window (a held-out part holds too few strides to measure regularity), with an edge required for every
-    event kind of every leg the channel spans."""
-    switches = track.switches(ModeFilter(dwell, dwell, ALL_EDGES))
-    legs = 1 if group.name in SIDES else len(SIDES)
-    return cycle_cost(switches, min_edges=legs * len(EVENT_KINDS))
+def truth_free_costs(group: Group, track: ModeTrack, dwell_options_s: Sequence[float],
+                     rate: float) -> dict[float, float]:
+    """A channel's cost per dwell when it has no truth events: its :func:`ncd_ros.gait.cycle.cycle_cost` with that
+    dwell, plus the worst cycle cost over all the dwell options.
+
+    The cycle is measured over the whole window (a held-out part holds too few strides to measure regularity),
+    with an edge required for every event kind of every leg the channel spans. The worst-dwell term ranks the
+    decompositions by how well their cycle holds without relying on the filter: a mode boundary in a smooth
+    stretch of the stride, where no dynamics change, chatters, and its cycle is regular only once a dwell hides
+    that; a boundary at a change of dynamics (an impact, a lift-off) is crossed once per stride whatever the
+    dwell. The own-dwell term then chooses the dwell.
+    """
+    needed = (1 if group.name in SIDES else len(SIDES)) * len(EVENT_KINDS)
+    own = {}
+    for dwell_s in dwell_options_s:
+        dwell = filter_lengths(dwell_s, rate)[0]
+        own[dwell_s] = cycle_cost(track.switches(ModeFilter(dwell, dwell, ALL_EDGES)), min_edges=needed)
+    worst = max(own.values())
+    return {dwell_s: cost + worst for dwell_s, cost in own.items()}
 
 
 def transition_events(track: ModeTrack, transitions: Sequence[Transition], lengths: tuple[int, int]) -> list[Event]:
