@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from ncd_ros.gait.cycle import NO_CYCLE, cycle_cost, cycle_irregularity, largest_phase_gap
+from ncd_ros.gait.training import Group, ModeTrack, truth_free_costs
 
 
 def cycle(phases: list[float], strides: int = 15, period: float = 1.2, jitter: float = 0.0, seed: int = 0
@@ -51,3 +52,25 @@ def test_too_few_cycle_edges_is_no_cycle():
 
 def test_the_cost_prefers_a_cycle_that_covers_the_stride():
     assert cycle_cost(cycle([0.0, 0.3, 0.6, 0.8])) < cycle_cost(cycle([0.0, 0.6])) < cycle_cost(cycle([0.0, 0.9]))
+
+
+def test_a_cycle_that_is_regular_only_behind_the_dwell_filter_loses():
+    """Three modes whose 1/3-stride boundary flickers for two samples each stride, against a clean stance/swing
+    split: at 20 ms dwell the flicker is hidden and the three-mode cycle covers the stride better (lower cost
+    there), but ranked by ``truth_free_costs`` (its worst dwell counts) the clean split wins at every dwell."""
+    rate, period, strides = 100.0, 1.2, 15
+    stamps = np.arange(0.0, strides * period, 1.0 / rate)
+    phase = (stamps % period) / period
+    clean = np.where(phase < 0.6, 0, 1)
+    flicker = np.digitize(phase, [1 / 3, 2 / 3])
+    boundary = np.flatnonzero(np.diff(flicker) == 1)[::2]  # the 0 -> 1 boundary of every stride
+    flicker[np.concatenate([boundary - 1, boundary + 2])] = 1 - flicker[np.concatenate([boundary - 1, boundary + 2])]
+    group, dwells = Group("left", (0,), ()), (0.0, 0.02)
+    mask = np.ones(len(stamps), dtype=bool)
+    clean_costs = truth_free_costs(group, ModeTrack(stamps, clean, mask), dwells, rate)
+    flicker_costs = truth_free_costs(group, ModeTrack(stamps, flicker, mask), dwells, rate)
+    own = {d: c - max(clean_costs.values()) for d, c in clean_costs.items()}
+    flicker_own = {d: c - max(flicker_costs.values()) for d, c in flicker_costs.items()}
+    assert flicker_own[0.02] < own[0.02]  # behind the filter the flickering cycle looks better
+    assert max(flicker_costs.values()) > max(clean_costs.values())
+    assert min(flicker_costs.values()) > min(clean_costs.values())
