@@ -87,5 +87,5 @@ def test_train_says_when_no_truth_was_available(walking_dir, tmp_path):
     write_walking_csv(WalkingTable(blind, table.joints, None, None), blind)
     trained = ncd("train", blind, "-o", tmp_path / "model.npz", "--start", 5, "--duration", 20)
     assert trained.returncode == 0, trained.stderr
-    assert "no contact truth in the training window" in trained.stdout
-    assert "regularity of its switch cycle" in trained.stdout and "cycle cost" in trained.stdout
+    assert "no contact truth in the training window" in trained.stderr  # a warning, on stderr like the others
+    assert "regularity of its switch cycle" in trained.stderr and "cycle cost" in trained.stdout
