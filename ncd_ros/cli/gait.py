@@ -91,9 +91,8 @@ def run_train(args: argparse.Namespace) -> int:
             print(f"  {transition.event:18s} = {channel.mode_name(transition.source)}->"
                   f"{channel.mode_name(transition.target)}, offset {transition.offset_s * 1000:+.1f} ms")
     if blind:
-        print("  no contact truth in the training window: the decomposition was chosen by the regularity of its "
-              "switch cycle, not by event scores")
-        _warn("train", f"{args.bag}: no contact truth in the training window: no transition is named after a gait "
+        _warn("train", f"{args.bag}: no contact truth in the training window: the decomposition was chosen by the "
+                       "regularity of its switch cycle, not by event scores, and no transition is named after a gait "
                        "event (the node publishes them as mode_a->mode_b); name them with transition_names in "
                        "--config, or train on a recording with contact truth to name and score them")
     for chosen in model.training["chosen"]:
