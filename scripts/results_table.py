@@ -63,8 +63,8 @@ def main() -> int:
                                     (protocol.name, protocol.train, protocol.test) and row["method"] == method])
                      for method in ("ncd", *PEERS)}
         ncd = by_method["ncd"]
-        print(f"| {protocol.label} | {ncd['events']} | {ncd['fp_pct']:.1f} % | {ncd['fn_pct']:.1f} % | {ms(ncd['mae_ms'])} | "
-              f"{ms(ncd['delay_p95_ms'])} | "
+        print(f"| {protocol.label} | {ncd['events']} | {ncd['fp_pct']:.1f} % | {ncd['fn_pct']:.1f} % | "
+              f"{ms(ncd['mae_ms'])} | {ms(ncd['delay_p95_ms'])} | "
               + " | ".join(f"{ms(by_method[peer]['mae_ms'])} ({by_method[peer]['errors']})" for peer in PEERS) + " |")
     for note in result.skipped:
         print(f"skipped: {note}", file=sys.stderr)
