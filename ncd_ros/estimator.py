@@ -26,6 +26,7 @@ from ncd_ros.model import GaitModel
 
 UNKNOWN_MODE = 255
 DEFAULT_MAX_GAP_S = 0.1
+_NO_TAIL = (np.zeros(0), np.zeros(0))
 
 
 class InvalidSample(InputDataError):
@@ -105,30 +106,53 @@ class ModeFilter:
         return switch
 
     def run(self, raw: np.ndarray) -> tuple[np.ndarray, list[Switch]]:
-        """``step`` over a whole segment at once, by runs of equal raw modes: committed mode per sample and switches.
-
-        A run of mode r starting at s with length L commits at s + needed - 1 when L >= needed: exactly what
-        ``step`` does sample by sample, in O(runs) instead of O(samples).
-        """
+        """``step`` over a whole segment at once: committed mode per sample and switches (both as indices)."""
         self.reset()
+        committed, switches = self.feed(raw, np.arange(len(raw)).tolist())
+        self.reset()
+        return committed, switches
+
+    def feed(self, raw: np.ndarray, at: Sequence[float]) -> tuple[np.ndarray, list[Switch]]:
+        """``step`` over the next samples, by runs of equal raw modes, continuing from the current state.
+
+        ``at[i]`` labels sample i (its stamp or index); a switch's ``switch`` is the label where the new mode
+        began (possibly in an earlier call), its ``commit`` the index in this call where it committed. A run of
+        mode r with length L (plus the samples a candidate r already had) commits at the sample where the count
+        reaches ``needed``: exactly what ``step`` does sample by sample, in O(runs) instead of O(samples).
+        """
         committed = np.empty(len(raw), dtype=np.int64)
         if len(raw) == 0:
             return committed, []
-        run_starts = np.flatnonzero(np.concatenate([[True], raw[1:] != raw[:-1]]))
-        run_ends = np.append(run_starts[1:], len(raw))
-        mode = int(raw[0])
-        switches = []
-        for start, end in zip(run_starts.tolist(), run_ends.tolist(), strict=True):
-            target = int(raw[start])
-            if target != mode and end - start >= self.needed(mode, target):
-                switches.append(Switch(mode, target, start, start + self.needed(mode, target) - 1))
+        if self.mode is None:
+            self.mode = int(raw[0])
+        run_starts = np.flatnonzero(np.concatenate([[True], raw[1:] != raw[:-1]])).tolist()
+        run_ends = [*run_starts[1:], len(raw)]
+        targets = raw[run_starts].tolist()
+        carried = self._candidate, self._candidate_start, self._candidate_count
+        mode, switches, candidate = self.mode, [], None
+        for start, end, target in zip(run_starts, run_ends, targets, strict=True):
+            candidate = None
+            if target == mode:
+                continue
+            begin, before = at[start], 0
+            if start == 0 and carried[0] == target:
+                _, begin, before = carried
+            needed = self.needed(mode, target)
+            if before + end - start >= needed:
+                switches.append(Switch(mode, target, begin, start + needed - before - 1))
                 mode = target
-        previous, current = 0, int(raw[0])
+            else:
+                candidate = (target, begin, before + end - start)
+        previous, current = 0, self.mode
         for switch in switches:
             committed[previous : switch.commit] = current
             previous, current = switch.commit, switch.target
         committed[previous:] = current
-        self.reset()
+        self.mode = mode
+        if candidate is None:
+            self._candidate = None
+        else:
+            self._candidate, self._candidate_start, self._candidate_count = candidate
         return committed, switches
 
 
@@ -173,12 +197,16 @@ class StreamingEstimator:
         self._positions: deque[list[float]] = deque(maxlen=self._taps)
         self._last_stamp: float | None = None
         self._backward_run: tuple[float, float] | None = None  # first and last stamp of samples before the last
+        self._tail = _NO_TAIL  # batch path: the last samples of the current segment, for the next chunk's velocities
+        self._fed = 0  # batch path: rows fed since the last reset, to name a bad row
 
     def reset(self) -> None:
         self._stamps.clear()
         self._positions.clear()
         self._last_stamp = None
         self._backward_run = None
+        self._tail = _NO_TAIL
+        self._fed = 0
         for mode_filter in self._filters:
             mode_filter.reset()
 
@@ -247,37 +275,71 @@ class StreamingEstimator:
 
     # --- batch ----------------------------------------------------------------------------------------------
     def run(self, stamps: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None = None) -> BatchOutput:
-        """The same output as ``update`` on every sample in turn, vectorised (``ModeFilter.run`` works on runs).
+        """The same output as ``update`` on every sample in turn, vectorised (``ModeFilter.feed`` works on runs).
 
         A recording ``update`` would reject part of is rejected whole: ``InvalidSample`` names the row.
+        """
+        self.reset()
+        try:
+            return self.feed(stamps, positions, velocities)
+        finally:
+            self.reset()
+
+    def feed(self, stamps: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None = None) -> BatchOutput:
+        """The next chunk of a recording, vectorised: chunks fed in turn give exactly the modes and events of
+        ``run`` over their concatenation, so a long recording is estimated in bounded memory. The state carried
+        from one chunk to the next is the filters' and the last ``velocity_taps`` samples.
         """
         stamps = np.asarray(stamps, dtype=float)
         positions = np.asarray(positions, dtype=float)
         bad = np.flatnonzero(~np.isfinite(positions).all(axis=1) | ~np.isfinite(stamps))
         if bad.size:
-            raise InvalidSample("non_finite", f"non-finite stamp or position in row {bad[0]}")
-        if np.any(np.diff(stamps) <= 0):
-            row = int(np.flatnonzero(np.diff(stamps) <= 0)[0]) + 1
-            raise InvalidSample("stamp_not_increasing", f"stamp in row {row} is not after the previous one")
+            raise InvalidSample("non_finite", f"non-finite stamp or position in row {self._fed + bad[0]}")
+        # steps[k] is the step into row k + first (the first row of a continued recording steps from the last chunk)
+        first = 1 if self._last_stamp is None else 0
+        steps = np.diff(stamps if first else np.concatenate([[self._last_stamp], stamps]))
+        backward = np.flatnonzero(steps <= 0)
+        if backward.size:
+            raise InvalidSample("stamp_not_increasing",
+                                f"stamp in row {self._fed + first + int(backward[0])} is not after the previous one")
         measured = velocities is not None and self.model.velocity_source == "measured"
         modes = np.full(len(stamps), UNKNOWN_MODE, dtype=np.int64)
         events: list[tuple[int, int, Event]] = []
-        for segment in np.split(np.arange(len(stamps)), np.flatnonzero(np.diff(stamps) > self.max_gap_s) + 1):
-            seg_velocities = (np.asarray(velocities, dtype=float)[segment] if measured
-                              else causal_velocities(stamps[segment], positions[segment], self._taps))
-            rows = segment[np.isfinite(seg_velocities).all(axis=1)]
+        starts = np.flatnonzero(steps > self.max_gap_s) + first  # rows after a gap
+        for number, segment in enumerate(np.split(np.arange(len(stamps)), starts[starts > 0])):
+            if number > 0 or (starts.size and starts[0] == 0):
+                self._restart_segment()
+            if measured:
+                seg_velocities = np.asarray(velocities, dtype=float)[segment]
+            else:
+                tail_stamps, tail_positions = self._tail
+                seg_stamps = np.concatenate([tail_stamps, stamps[segment]])
+                seg_positions = np.concatenate([tail_positions.reshape(-1, positions.shape[1]), positions[segment]])
+                seg_velocities = causal_velocities(seg_stamps, seg_positions, self._taps)[len(tail_stamps):]
+                self._tail = seg_stamps[-(self._taps - 1):], seg_positions[-(self._taps - 1):]
+            finite = np.isfinite(seg_velocities).all(axis=1)
+            rows = segment[finite]
             if rows.size == 0:
                 continue
-            states = state_vector(positions[rows], seg_velocities[np.isfinite(seg_velocities).all(axis=1)])
+            states = state_vector(positions[rows], seg_velocities[finite])
+            at = stamps[rows].tolist()
             channel_modes = []
             for index, channel, columns, mode_filter in self._channels:
-                committed, switches = mode_filter.run(channel.modes(states[:, columns]))
+                committed, switches = mode_filter.feed(channel.modes(states[:, columns]), at)
                 channel_modes.append(committed)
                 for switch in switches:
-                    commit_row = rows[int(switch.commit)]
-                    event = self._event(index, switch, stamps[rows[int(switch.switch)]], stamps[commit_row])
+                    commit_row = rows[switch.commit]
+                    event = self._event(index, switch, switch.switch, at[switch.commit])
                     if event is not None:
-                        events.append((commit_row, index, event))
+                        events.append((int(commit_row), index, event))
             modes[rows] = self.model.mode_ids(np.stack(channel_modes, axis=1))
-        self.reset()
+        if stamps.size:
+            self._last_stamp = float(stamps[-1])
+        self._fed += len(stamps)
         return BatchOutput(modes, [event for _, _, event in sorted(events, key=lambda e: (e[0], e[1]))])
+
+    def _restart_segment(self) -> None:
+        """A gap in the batch path: velocity history and filters start over (as ``update`` does)."""
+        self._tail = _NO_TAIL
+        for mode_filter in self._filters:
+            mode_filter.reset()

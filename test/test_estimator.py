@@ -30,6 +30,28 @@ def test_streaming_and_batch_give_identical_modes_and_events(dev_model, dev_reco
     assert len(events) > 40 and (modes != UNKNOWN_MODE).mean() > 0.99
 
 
+@pytest.mark.parametrize("chunk", [1, 7, 250, 4096])
+def test_feeding_chunks_gives_exactly_the_whole_run(dev_model, dev_recordings, chunk):
+    """Long recordings are estimated chunk by chunk: same modes and events whatever the chunk size, gaps included."""
+    joints = dev_recordings[0].window(0, 60).joints
+    stamps = joints.stamps.copy()
+    stamps[2000:] += 0.5  # a gap: the estimator restarts there, in mid-chunk or at a chunk boundary
+    whole = StreamingEstimator(dev_model).run(stamps, joints.positions)
+    estimator = StreamingEstimator(dev_model)
+    parts = [estimator.feed(stamps[i:i + chunk], joints.positions[i:i + chunk]) for i in range(0, len(stamps), chunk)]
+    np.testing.assert_array_equal(np.concatenate([part.modes for part in parts]), whole.modes)
+    assert [event for part in parts for event in part.events] == whole.events
+    assert len(whole.events) > 100
+
+
+def test_feeding_rejects_a_chunk_that_goes_back_in_time(dev_model, dev_recordings):
+    joints = dev_recordings[0].window(0, 5).joints
+    estimator = StreamingEstimator(dev_model)
+    estimator.feed(joints.stamps[:100], joints.positions[:100])
+    with pytest.raises(InvalidSample, match="row 100 "):
+        estimator.feed(joints.stamps[50:150], joints.positions[50:150])
+
+
 def test_no_look_ahead_output_up_to_t_ignores_the_future(dev_model, dev_recordings):
     joints = dev_recordings[0].window(0, 15).joints
     full = StreamingEstimator(dev_model).run(joints.stamps, joints.positions)
