@@ -32,8 +32,20 @@ from rosbags.rosbag2.errors import ReaderError
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
+from ncd_ros.bag_stream import (
+    ALL_TIMES,
+    Layout,
+    RawBatch,
+    TemplateDecoder,
+    cdr_align,
+    cdr_u32,
+    header_end,
+    make_layout,
+    raw_batches,
+    slot_values,
+)
 from ncd_ros.errors import InputDataError, NcdError
-from ncd_ros.recording import JOINT_NAMES, SIDES, ContactTruth, JointSeries, Recording
+from ncd_ros.recording import JOINT_NAMES, SIDES, ContactTruth, JointSeries, Recording, check_magnitude
 from ncd_ros.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact
 from ncd_ros.walking_csv import read_walking_csv, read_walking_table
 
@@ -209,104 +221,404 @@ def iter_bag_messages(path: str | Path, topics: Iterable[str] | None = None) -> 
             yield connection.topic, connection.msgtype, log_time_ns, bytes(raw)
 
 
-def _read_topic(path: Path, reader: Reader, topic: str, msgtype: str) -> tuple[np.ndarray, list]:
-    """Sample times (s) and decoded messages of one topic, sorted by time (see the module docstring)."""
-    connections = _topic_connections(path, reader, [topic])
-    wrong = {connection.msgtype for connection in connections} - {msgtype}
+# --- decoding: templates for the three message types the recordings use ------------------------------------
+class _JointStateDecoder(TemplateDecoder):
+    """JointState -> sample stamp, and position / velocity / effort in ``joint_names`` order (with validation)."""
+
+    FIELDS = ("position", "velocity", "effort")
+
+    def __init__(self, path: Path, topic: str, joint_names: Sequence[str]) -> None:
+        super().__init__(lambda raw: TYPESTORE.deserialize_cdr(raw, JOINT_STATE))
+        self.path, self.topic, self.joint_names = path, topic, tuple(joint_names)
+
+    def build(self, raw: bytes) -> Layout | None:
+        position = cdr_align(header_end(raw), 4)
+        count = cdr_u32(raw, position)
+        position += 4
+        names = []
+        for _ in range(count):
+            position = cdr_align(position, 4)
+            size = cdr_u32(raw, position)
+            names.append(raw[8 + position: 7 + position + size].decode())
+            position += 4 + size
+        keys, slots = [(0, 4), (12, 4 + position)], {"sec": (4, "<i4", 1), "nanosec": (8, "<u4", 1)}
+        for field in self.FIELDS:
+            position = cdr_align(position, 4)
+            count = cdr_u32(raw, position)
+            keys.append((4 + position, 8 + position))
+            position += 4
+            if count:
+                position = cdr_align(position, 8)
+            slots[field] = (4 + position, "<f8", count)
+            position += 8 * count
+        return make_layout(raw, keys, slots, tuple(names)) if 4 + position == len(raw) else None
+
+    def empty(self, n: int) -> dict[str, np.ndarray]:
+        shape = (n, len(self.joint_names))
+        return {"log_time": np.zeros(n, np.int64), "stamp": np.zeros(n), "position": np.zeros(shape),
+                "velocity": np.zeros(shape), "velocity_given": np.zeros(n, bool), "effort": np.zeros(shape),
+                "effort_given": np.zeros(n, bool)}
+
+    def _columns(self, names: tuple[str, ...], sizes: dict[str, int], when: float) -> np.ndarray:
+        missing = [joint for joint in self.joint_names if joint not in names]
+        if missing:
+            raise InputDataError(f"{self.path}: topic {self.topic}: joint {', '.join(missing)} missing at "
+                                 f"t={when:.6f} s; names present: {', '.join(names) or 'none'}")
+        for field, size in sizes.items():
+            if size != len(names) and (field == "position" or size):
+                raise InputDataError(f"{self.path}: topic {self.topic}: {size} {field} values for {len(names)} "
+                                     f"names at t={when:.6f} s")
+        return np.array([names.index(joint) for joint in self.joint_names])
+
+    def fill_layout(self, out: dict, rows: np.ndarray, batch: RawBatch, layout: Layout) -> None:
+        stamps = (slot_values(batch, rows, layout, "sec")[:, 0].astype(np.int64) * 1_000_000_000
+                  + slot_values(batch, rows, layout, "nanosec")[:, 0]) / 1e9
+        out["stamp"][rows] = stamps
+        out["log_time"][rows] = batch.log_times[rows]
+        when = stamps[0] or batch.log_times[rows[0]] / 1e9
+        columns = self._columns(layout.info, {f: layout.slots[f][2] for f in self.FIELDS}, when)
+        for field in self.FIELDS:
+            if layout.slots[field][2]:
+                out[field][rows] = slot_values(batch, rows, layout, field)[:, columns]
+                if field != "position":
+                    out[f"{field}_given"][rows] = True
+
+    def fill_message(self, out: dict, row: int, message: object, log_time: int) -> None:
+        stamp = _stamp_seconds(message)
+        out["stamp"][row], out["log_time"][row] = stamp, log_time
+        names = tuple(message.name)
+        values = {field: getattr(message, field) for field in self.FIELDS}
+        columns = self._columns(names, {f: len(v) for f, v in values.items()}, stamp or log_time / 1e9)
+        for field, value in values.items():
+            if len(value):
+                out[field][row] = np.asarray(value, dtype=np.float64)[columns]
+                if field != "position":
+                    out[f"{field}_given"][row] = True
+
+
+class _WrenchDecoder(TemplateDecoder):
+    """WrenchStamped -> sample stamp and ``wrench.force.z``."""
+
+    def __init__(self) -> None:
+        super().__init__(lambda raw: TYPESTORE.deserialize_cdr(raw, WRENCH_STAMPED))
+
+    def build(self, raw: bytes) -> Layout | None:
+        end = header_end(raw)
+        force = cdr_align(end, 8)
+        slots = {"sec": (4, "<i4", 1), "nanosec": (8, "<u4", 1), "value": (4 + force + 16, "<f8", 1)}
+        return make_layout(raw, [(0, 4), (12, 4 + end)], slots) if 4 + force + 48 == len(raw) else None
+
+    def empty(self, n: int) -> dict[str, np.ndarray]:
+        return {"log_time": np.zeros(n, np.int64), "stamp": np.zeros(n), "value": np.zeros(n)}
+
+    def fill_layout(self, out: dict, rows: np.ndarray, batch: RawBatch, layout: Layout) -> None:
+        out["stamp"][rows] = (slot_values(batch, rows, layout, "sec")[:, 0].astype(np.int64) * 1_000_000_000
+                              + slot_values(batch, rows, layout, "nanosec")[:, 0]) / 1e9
+        out["log_time"][rows] = batch.log_times[rows]
+        out["value"][rows] = slot_values(batch, rows, layout, "value")[:, 0]
+
+    def fill_message(self, out: dict, row: int, message: object, log_time: int) -> None:
+        out["stamp"][row], out["log_time"][row] = _stamp_seconds(message), log_time
+        out["value"][row] = message.wrench.force.z
+
+
+class _BoolDecoder(TemplateDecoder):
+    """Bool -> ``data`` (no header: the sample time is the log time)."""
+
+    def __init__(self) -> None:
+        super().__init__(lambda raw: TYPESTORE.deserialize_cdr(raw, BOOL))
+
+    def build(self, raw: bytes) -> Layout | None:
+        return make_layout(raw, [(0, 4)], {"value": (4, "u1", 1)}) if len(raw) == 5 else None
+
+    def empty(self, n: int) -> dict[str, np.ndarray]:
+        return {"log_time": np.zeros(n, np.int64), "value": np.zeros(n, bool)}
+
+    def fill_layout(self, out: dict, rows: np.ndarray, batch: RawBatch, layout: Layout) -> None:
+        out["log_time"][rows] = batch.log_times[rows]
+        out["value"][rows] = slot_values(batch, rows, layout, "value")[:, 0] != 0
+
+    def fill_message(self, out: dict, row: int, message: object, log_time: int) -> None:
+        out["log_time"][row], out["value"][row] = log_time, bool(message.data)
+
+
+# --- time order and windows ------------------------------------------------------------------------------------
+REORDER_S = 1.0
+"""How far a bag's log order may disagree with its sample times (transport reordering): a message whose sample
+time is more than this before one already read is an error, since a chunked reader has released the samples before
+it (a whole-bag sort would have accepted it)."""
+WINDOW_MARGIN_S = 2.0
+"""Read this much beyond a window: it covers the reordering, and contact truth computed on the margin gives the
+window's events exactly as a whole-bag read unless the force stays inside the hysteresis band for that long."""
+
+
+def _take(columns: dict[str, np.ndarray], index: np.ndarray | slice) -> dict[str, np.ndarray]:
+    return {name: values[index] for name, values in columns.items()}
+
+
+def _concat(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    return {name: np.concatenate([part[name] for part in parts]) for name in parts[-1]}
+
+
+class _TimeOrder:
+    """One topic's decoded batches as chunks sorted by sample time ``t`` (see the module docstring for which time),
+    each released once no later message can come before it (``REORDER_S``), kept only inside [begin, end)."""
+
+    def __init__(self, path: Path, topic: str, stamped: bool, begin: float = -np.inf, end: float = np.inf):
+        self.path, self.topic, self.begin, self.end = path, topic, begin, end
+        self._use_log_time = None if stamped else True
+        self._pending: dict[str, np.ndarray] | None = None
+        self._last = -np.inf
+
+    def push(self, columns: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
+        pending = columns if self._pending is None else _concat([self._pending, columns])
+        self._pending = pending
+        if self._use_log_time is None:
+            if pending["stamp"].size < 2:
+                return None
+            # Publishers that never set header.stamp: the log time. Two zero stamps cannot both be sample times.
+            self._use_log_time = bool(pending["stamp"][0] == 0 and pending["stamp"][1] == 0)
+        return self._release(int(np.searchsorted(self._pending["t"], self._pending["t"][-1] - REORDER_S,
+                                                side="right")) if self._order() else 0)
+
+    def finish(self) -> dict[str, np.ndarray] | None:
+        if self._pending is None:
+            return None
+        if self._use_log_time is None:
+            self._use_log_time = bool(np.all(self._pending["stamp"] == 0))
+        self._order()
+        return self._release(len(self._pending["t"]))
+
+    def _order(self) -> bool:
+        """Sample times of the pending rows, sorted; True when there is any row."""
+        pending = self._pending
+        if self._use_log_time and "stamp" in pending and np.any(pending["stamp"] != 0):
+            raise InputDataError(f"{self.path}: topic {self.topic}: header.stamp is zero in its first messages and "
+                                 "set in later ones; stamp every message or none")
+        pending["t"] = pending["log_time"] / 1e9 if self._use_log_time else pending["stamp"]
+        self._pending = _take(pending, np.argsort(pending["t"], kind="stable"))
+        return pending["t"].size > 0
+
+    def _release(self, count: int) -> dict[str, np.ndarray] | None:
+        ready, self._pending = _take(self._pending, slice(0, count)), _take(self._pending, slice(count, None))
+        times = ready["t"]
+        if times.size == 0:
+            return None
+        if times[0] <= self._last:
+            if times[0] == self._last:
+                raise InputDataError(f"{self.path}: topic {self.topic} has two samples stamped {times[0]:.9f} s")
+            raise InputDataError(f"{self.path}: topic {self.topic}: a sample stamped {times[0]:.6f} s comes after "
+                                 f"samples up to {self._last + REORDER_S:.6f} s (more than {REORDER_S:g} s out of "
+                                 "order in the bag)")
+        repeated = np.flatnonzero(np.diff(times) == 0)
+        if repeated.size:
+            raise InputDataError(f"{self.path}: topic {self.topic} has two samples stamped {times[repeated[0]]:.9f} s")
+        self._last = float(times[-1])
+        inside = (times >= self.begin) & (times < self.end)
+        return _take(ready, inside) if inside.any() else None
+
+
+_DECODERS = {WRENCH_STAMPED: _WrenchDecoder, BOOL: _BoolDecoder}
+
+
+def _sorted_chunks(path: Path, reader: Reader, topics: Mapping[str, tuple[TemplateDecoder, bool, float, float]],
+                   log_range: tuple[int, int] = ALL_TIMES) -> Iterator[tuple[str, dict[str, np.ndarray]]]:
+    """``(topic, chunk)`` in one pass over the bag: ``topics[topic] = (decoder, stamped, begin, end)``."""
+    orders = {topic: _TimeOrder(path, topic, stamped, begin, end)
+              for topic, (_, stamped, begin, end) in topics.items()}
+    for batch in raw_batches(path, reader, list(topics), *log_range):
+        ready = orders[batch.topic].push(topics[batch.topic][0].decode(batch))
+        if ready is not None:
+            yield batch.topic, ready
+    for topic, order in orders.items():
+        if (ready := order.finish()) is not None:
+            yield topic, ready
+
+
+def _typed_connections(path: Path, reader: Reader, topic: str, msgtype: str) -> None:
+    wrong = {connection.msgtype for connection in _topic_connections(path, reader, [topic])} - {msgtype}
     if wrong:
         raise InputDataError(f"{path}: topic {topic} has type {', '.join(sorted(wrong))}, expected {msgtype}")
-    log_times, messages = [], []
-    for connection, log_time_ns, raw in reader.messages(connections=connections):
-        messages.append(TYPESTORE.deserialize_cdr(raw, connection.msgtype))
-        log_times.append(log_time_ns / 1e9)
-    if not messages:
-        raise InputDataError(f"{path}: topic {topic} has no messages")
-    stamps = np.array(log_times)
-    if hasattr(messages[0], "header"):
-        header_stamps = np.array([_stamp_seconds(message) for message in messages])
-        if np.any(header_stamps != 0):
-            stamps = header_stamps
-    order = np.argsort(stamps, kind="stable")
-    stamps = stamps[order]
-    repeated = np.flatnonzero(np.diff(stamps) == 0)
-    if repeated.size:
-        raise InputDataError(f"{path}: topic {topic} has two samples stamped {stamps[repeated[0]]:.9f} s")
-    return stamps, [messages[index] for index in order]
 
 
-def _optional_field(path: Path, topic: str, field: str, values: list[np.ndarray],
-                    columns: list[np.ndarray]) -> np.ndarray | None:
-    """A JointState array field (velocity/effort): empty in every message, or given for every joint."""
-    given = np.array([value.size > 0 for value in values])
-    if not given.any():
-        return None
-    if not given.all():
-        raise InputDataError(f"{path}: topic {topic}: {field} is empty in {int((~given).sum())} of "
-                             f"{given.size} messages; give it in all of them or in none")
-    return np.array([value[index] for value, index in zip(values, columns, strict=True)])
+def _first_sample(path: Path, reader: Reader, topic: str, decoder: TemplateDecoder, stamped: bool
+                  ) -> tuple[float, float]:
+    """The first sample time of ``topic`` and its log time minus sample time (s), from the start of the bag only."""
+    for _, chunk in _sorted_chunks(path, reader, {topic: (decoder, stamped, -np.inf, np.inf)}):
+        return float(chunk["t"][0]), float(np.median(chunk["log_time"] / 1e9 - chunk["t"]))
+    raise InputDataError(f"{path}: topic {topic} has no messages")
 
 
-def _read_joints(path: Path, reader: Reader, topic: str, joint_names: Sequence[str]) -> JointSeries:
-    stamps, messages = _read_topic(path, reader, topic, JOINT_STATE)
-    columns = []
-    layouts: dict[tuple[str, ...], np.ndarray] = {}
-    for number, message in enumerate(messages):
-        names = tuple(message.name)
-        if names not in layouts:
-            missing = [joint for joint in joint_names if joint not in names]
-            if missing:
-                raise InputDataError(f"{path}: topic {topic}: joint {', '.join(missing)} missing at "
-                                     f"t={stamps[number]:.6f} s; names present: {', '.join(names) or 'none'}")
-            layouts[names] = np.array([names.index(joint) for joint in joint_names])
-        for field in ("position", "velocity", "effort"):
-            size = len(getattr(message, field))
-            if size != len(names) and (field == "position" or size):
-                raise InputDataError(f"{path}: topic {topic}: {size} {field} values for {len(names)} names "
-                                     f"at t={stamps[number]:.6f} s")
-        columns.append(layouts[names])
-    positions = np.array([message.position[index] for message, index in zip(messages, columns, strict=True)])
-    velocities = _optional_field(path, topic, "velocity", [m.velocity for m in messages], columns)
-    efforts = _optional_field(path, topic, "effort", [m.effort for m in messages], columns)
-    for field, values in (("position", positions), ("velocity", velocities)):
-        if values is not None and not np.isfinite(values).all():
-            row, column = np.argwhere(~np.isfinite(values))[0]
-            raise InputDataError(f"{path}: topic {topic}: {field} of {joint_names[column]} is {values[row, column]} "
-                                 f"at t={stamps[row]:.6f} s (must be a finite number)")
-    return JointSeries(stamps, tuple(joint_names), positions, velocities, efforts)
+class _JointCollector:
+    """Joint chunks -> JointSeries, with the checks a whole topic needs (finite values, velocity/effort in all
+    messages or in none)."""
+
+    def __init__(self, path: Path, topic: str, joint_names: Sequence[str]) -> None:
+        self.path, self.topic, self.joint_names = path, topic, tuple(joint_names)
+        self.count = 0
+        self.given = {"velocity": 0, "effort": 0}
+
+    def series(self, chunk: dict[str, np.ndarray]) -> JointSeries:
+        stamps = chunk["t"]
+        self.count += stamps.size
+        for field in self.given:
+            self.given[field] += int(chunk[f"{field}_given"].sum())
+        for field in ("position", "velocity"):
+            values = chunk[field]
+            if not np.isfinite(values).all():
+                row, column = np.argwhere(~np.isfinite(values))[0]
+                raise InputDataError(f"{self.path}: topic {self.topic}: {field} of {self.joint_names[column]} is "
+                                     f"{values[row, column]} at t={stamps[row]:.6f} s (must be a finite number)")
+        check_magnitude(f"{self.path}: topic {self.topic}", stamps, chunk["position"], self.joint_names)
+        check_magnitude(f"{self.path}: topic {self.topic}", stamps, chunk["velocity"], self.joint_names, "velocity")
+        return JointSeries(stamps, self.joint_names, chunk["position"],
+                           chunk["velocity"] if chunk["velocity_given"].any() else None,
+                           chunk["effort"] if chunk["effort_given"].any() else None)
+
+    def check_complete(self) -> None:
+        if self.count == 0:
+            raise InputDataError(f"{self.path}: topic {self.topic} has no messages")
+        for field, given in self.given.items():
+            if 0 < given < self.count:
+                raise InputDataError(f"{self.path}: topic {self.topic}: {field} is empty in {self.count - given} of "
+                                     f"{self.count} messages; give it in all of them or in none")
 
 
-def _read_truth(path: Path, reader: Reader, wrench_topics: Sequence[str], contact_topics: Sequence[str],
-                force_threshold: float, hysteresis: float, min_duration: float) -> ContactTruth | None:
-    """Per side: force thresholding where the wrench topic exists, else the Bool contact topic, else none."""
+def _join(parts: list[JointSeries], names: tuple[str, ...]) -> JointSeries:
+    def optional(field: str) -> np.ndarray | None:
+        values = [getattr(part, field) for part in parts]
+        return None if any(value is None for value in values) else np.concatenate(values)
+
+    return JointSeries(np.concatenate([part.stamps for part in parts]), names,
+                       np.concatenate([part.positions for part in parts]), optional("velocities"),
+                       optional("efforts"))
+
+
+def _truth_topics(reader: Reader, wrench_topics: Sequence[str], contact_topics: Sequence[str]
+                  ) -> dict[str, tuple[str, str]]:
+    """side -> (topic, msgtype) of its truth: the wrench topic where the bag has it, else the Bool contact topic."""
     available = {connection.topic for connection in reader.connections}
-    signals = {}
+    chosen = {}
     for side, wrench_topic, contact_topic in zip(SIDES, wrench_topics, contact_topics, strict=True):
         if wrench_topic in available:
-            stamps, messages = _read_topic(path, reader, wrench_topic, WRENCH_STAMPED)
-            force = np.array([message.wrench.force.z for message in messages])
-            signals[side] = (stamps, contact_from_force(stamps, force, force_threshold, hysteresis, 0.0))
+            chosen[side] = (wrench_topic, WRENCH_STAMPED)
         elif contact_topic in available:
-            stamps, messages = _read_topic(path, reader, contact_topic, BOOL)
-            signals[side] = (stamps, np.array([message.data for message in messages], dtype=bool))
-    return truth_from_contact(signals, min_duration) if signals else None
+            chosen[side] = (contact_topic, BOOL)
+    return chosen
+
+
+def _truth(path: Path, chosen: Mapping[str, tuple[str, str]], signals: Mapping[str, list[dict[str, np.ndarray]]],
+           force_threshold: float, hysteresis: float, min_duration: float) -> ContactTruth | None:
+    contact = {}
+    for side, (topic, msgtype) in chosen.items():
+        if not signals[side]:
+            raise InputDataError(f"{path}: topic {topic} has no messages")
+        samples = _concat(signals[side])
+        stamps, values = samples["t"], samples["value"]
+        contact[side] = (stamps, contact_from_force(stamps, values, force_threshold, hysteresis, 0.0)
+                         if msgtype == WRENCH_STAMPED else values)
+    return truth_from_contact(contact, min_duration) if contact else None
+
+
+class BagRecordingStream:
+    """A bag's joint samples in chunks (``JointSeries`` in time order, up to ``end`` s after the first sample), in
+    bounded memory; after the iteration ``truth`` holds the contact truth of the samples read (the truth signals
+    are kept as arrays, a few bytes per sample, and turned into events at the end)."""
+
+    def __init__(self, path: str | Path, *, end: float | None = None, joint_topic: str = JOINT_TOPIC,
+                 joint_names: Sequence[str] = JOINT_NAMES, wrench_topics: Sequence[str] = WRENCH_TOPICS,
+                 contact_topics: Sequence[str] = CONTACT_TOPICS, force_threshold: float = FORCE_THRESHOLD_N,
+                 hysteresis: float = HYSTERESIS_N, min_duration: float = MIN_DURATION_S) -> None:
+        self.path, self.source = Path(path), str(path)
+        self.end, self.joint_topic, self.joint_names = end, joint_topic, tuple(joint_names)
+        self.wrench_topics, self.contact_topics = tuple(wrench_topics), tuple(contact_topics)
+        self.truth_options = (force_threshold, hysteresis, min_duration)
+        self.truth: ContactTruth | None = None
+
+    def __iter__(self) -> Iterator[JointSeries]:
+        path = self.path
+        with _open(path) as reader:
+            _typed_connections(path, reader, self.joint_topic, JOINT_STATE)
+            joints = _JointStateDecoder(path, self.joint_topic, self.joint_names)
+            chosen = _truth_topics(reader, self.wrench_topics, self.contact_topics)
+            log_range, stop = ALL_TIMES, np.inf
+            if self.end is not None:
+                first, offset = _first_sample(path, reader, self.joint_topic, joints, True)
+                stop = first + self.end
+                log_range = (0, max(0, seconds_to_ns(stop + offset + WINDOW_MARGIN_S)))
+            topics = {self.joint_topic: (joints, True, -np.inf, stop)}
+            for topic, msgtype in chosen.values():
+                topics[topic] = (_DECODERS[msgtype](), msgtype != BOOL, -np.inf, stop + WINDOW_MARGIN_S)
+            collector = _JointCollector(path, self.joint_topic, self.joint_names)
+            signals: dict[str, list] = {side: [] for side in chosen}
+            side_of = {topic: side for side, (topic, _) in chosen.items()}
+            for topic, chunk in _sorted_chunks(path, reader, topics, log_range):
+                if topic == self.joint_topic:
+                    yield collector.series(chunk)
+                else:
+                    signals[side_of[topic]].append({"t": chunk["t"], "value": chunk["value"]})
+            collector.check_complete()
+            self.truth = _truth(path, chosen, signals, *self.truth_options)
 
 
 def read_recording(path: str | Path, *, joint_topic: str = JOINT_TOPIC, joint_names: Sequence[str] = JOINT_NAMES,
                    wrench_topics: Sequence[str] = WRENCH_TOPICS, contact_topics: Sequence[str] = CONTACT_TOPICS,
                    force_threshold: float = FORCE_THRESHOLD_N, hysteresis: float = HYSTERESIS_N,
-                   min_duration: float = MIN_DURATION_S) -> Recording:
+                   min_duration: float = MIN_DURATION_S, start: float = 0.0,
+                   duration: float | None = None) -> Recording:
     """A bag (folder, bare ``.mcap`` or ``.db3``) as a :class:`Recording`, joints in ``joint_names`` order.
 
     JointState name order is free and extra joints are ignored; topics are ``(left, right)`` pairs. Contact
     truth per side: the wrench topic thresholded (see :mod:`ncd_ros.truth`) if the bag has it, else the Bool
     contact topic, else none; ``truth`` is None when neither side has either.
+
+    ``start`` / ``duration`` (s, relative to the first joint sample) read only that window, through the bag's
+    index: the result equals ``read_recording(path).window(start, duration)`` (truth computed on the window plus
+    ``WINDOW_MARGIN_S``).
     """
     path = Path(path)
+    windowed = start != 0.0 or duration is not None
     with _open(path) as reader:
-        joints = _read_joints(path, reader, joint_topic, joint_names)
-        truth = _read_truth(path, reader, wrench_topics, contact_topics, force_threshold, hysteresis,
-                            min_duration)
-    return Recording(joints, truth, str(path))
+        _typed_connections(path, reader, joint_topic, JOINT_STATE)
+        joints = _JointStateDecoder(path, joint_topic, joint_names)
+        chosen = _truth_topics(reader, wrench_topics, contact_topics)
+        for topic, msgtype in chosen.values():
+            _typed_connections(path, reader, topic, msgtype)
+        begin, end, log_range = -np.inf, np.inf, ALL_TIMES
+        decoders: dict[str, tuple[TemplateDecoder, bool, float, float]] = {}
+        if windowed:
+            first, offset = _first_sample(path, reader, joint_topic, joints, True)
+            begin = first + start
+            end = np.inf if duration is None else begin + duration
+            offsets = [offset]
+            for topic, msgtype in chosen.values():
+                decoder, stamped = _DECODERS[msgtype](), msgtype != BOOL
+                offsets.append(_first_sample(path, reader, topic, decoder, stamped)[1])
+                decoders[topic] = (decoder, stamped, begin - WINDOW_MARGIN_S, end + WINDOW_MARGIN_S)
+            low = max(0, seconds_to_ns(begin + min(offsets) - WINDOW_MARGIN_S))
+            high = ALL_TIMES[1] if end == np.inf else seconds_to_ns(end + max(offsets) + WINDOW_MARGIN_S)
+            log_range = (low, min(high, ALL_TIMES[1]))
+        else:
+            decoders = {topic: (_DECODERS[msgtype](), msgtype != BOOL, -np.inf, np.inf)
+                        for topic, msgtype in chosen.values()}
+        decoders[joint_topic] = (joints, True, begin, end)
+        collector = _JointCollector(path, joint_topic, joint_names)
+        parts: list[JointSeries] = []
+        signals: dict[str, list] = {side: [] for side in chosen}
+        side_of = {topic: side for side, (topic, _) in chosen.items()}
+        for topic, chunk in _sorted_chunks(path, reader, decoders, log_range):
+            if topic == joint_topic:
+                parts.append(collector.series(chunk))
+            else:
+                signals[side_of[topic]].append({"t": chunk["t"], "value": chunk["value"]})
+        if windowed and not parts:
+            return Recording(JointSeries(np.zeros(0), tuple(joint_names), np.zeros((0, len(joint_names)))),
+                             None, str(path))
+        collector.check_complete()
+        truth = _truth(path, chosen, signals, force_threshold, hysteresis, min_duration)
+    if windowed and truth is not None:
+        truth = truth.window(begin, end)
+    return Recording(_join(parts, tuple(joint_names)), truth, str(path))
 
 
 def load_recording(path: str | Path, **options) -> Recording:

@@ -11,10 +11,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ncd_ros.errors import InputDataError
+
 JOINT_NAMES = ("left_hip", "left_knee", "right_hip", "right_knee")
 SIDES = ("left", "right")
 EVENT_KINDS = ("heel_strike", "toe_off")
 EVENT_NAMES = tuple(f"{side}_{kind}" for side in SIDES for kind in EVENT_KINDS)
+MAX_JOINT_VALUE = 1e6
+"""Largest joint position or velocity magnitude a reader accepts: far beyond any joint in radians or degrees, so
+only a broken sensor or export gets there, and squared or cubed by a lift such values overflow to inf."""
+
+
+def check_magnitude(where: str, stamps: np.ndarray, values: np.ndarray, joint_names: tuple[str, ...],
+                    field: str = "position") -> None:
+    """InputDataError naming the first sample whose ``field`` exceeds :data:`MAX_JOINT_VALUE` in magnitude."""
+    beyond = np.abs(values) > MAX_JOINT_VALUE
+    if beyond.any():
+        row, column = np.argwhere(beyond)[0]
+        raise InputDataError(f"{where}: {field} of {joint_names[column]} is {values[row, column]:g} at "
+                             f"t={stamps[row]:.6f} s: beyond +-{MAX_JOINT_VALUE:g}, not a joint measurement")
 
 
 def event_source(name: str) -> str:

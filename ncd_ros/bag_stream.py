@@ -1,0 +1,350 @@
+"""Windowed, chunked reading of rosbag2 storage: the raw CDR of some topics in a log-time range, read through the
+storage's index, decoded into numpy columns without building one object per message.
+
+* MCAP: the summary's chunk index (read with ``mcap``) names the chunks that overlap the range; only those are read
+  and their records are walked directly (measured 2.5-4x faster than ``mcap``'s own message iterator, and rosbags
+  builds per-message objects we do not need).
+* sqlite3: one query on ``messages.timestamp`` (rosbag2 indexes it), each row's SQLite types checked.
+* Anything else - an MCAP without a chunk index, a compressed or split bag - is read by rosbags from the start
+  (it skips what is outside the range but cannot seek), and the first such read of a file says so once
+  (a :class:`SequentialReadWarning`). A sqlite3 file without the timestamp index says so too.
+
+Messages of one layout (the same names, frame id and array lengths: nearly every message of a topic) are decoded by
+a template - the byte offsets of their fields, checked once against rosbags' own deserialiser - in one vectorised
+step per chunk; any other message goes through rosbags.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import struct
+import warnings
+from collections.abc import Collection, Iterator
+from dataclasses import dataclass
+from itertools import pairwise
+from pathlib import Path, PurePath
+
+import numpy as np
+import yaml
+
+from ncd_ros.errors import InputDataError
+
+ALL_TIMES = (0, 2**63 - 1)
+FALLBACK_BATCH = 20_000  # messages per batch where rosbags or sqlite3 hands them over one by one
+MAX_LAYOUTS = 8  # distinct layouts tried per batch before the rest go through rosbags
+
+
+class SequentialReadWarning(UserWarning):
+    """A bag that cannot be read by its index: every read goes through the file from the start."""
+
+
+@dataclass(frozen=True, eq=False)
+class RawBatch:
+    """Messages of one topic, in log-time order: message i is ``data[offsets[i] : offsets[i] + lengths[i]]``."""
+
+    topic: str
+    log_times: np.ndarray  # int64 ns
+    data: np.ndarray  # uint8
+    offsets: np.ndarray  # int64
+    lengths: np.ndarray  # int64
+
+    def __len__(self) -> int:
+        return int(self.log_times.size)
+
+    def raw(self, index: int) -> bytes:
+        return self.data[self.offsets[index]: self.offsets[index] + self.lengths[index]].tobytes()
+
+
+def _batch(topic: str, log_times: list[int], messages: list[bytes]) -> RawBatch:
+    lengths = np.fromiter(map(len, messages), np.int64, len(messages))
+    offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    return RawBatch(topic, np.array(log_times, dtype=np.int64), np.frombuffer(b"".join(messages), np.uint8),
+                    offsets, lengths)
+
+
+def _storage(path: Path) -> tuple[str, list[Path], bool]:
+    """Storage id, storage files and whether rosbag2 compressed them, from metadata.yaml or a bare file's suffix."""
+    if path.is_dir():
+        info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        files = [path / PurePath(name).name for name in info["relative_file_paths"]]
+        compressed = str(info.get("compression_mode") or "none").lower() != "none"
+        return str(info["storage_identifier"]), files, compressed
+    return ("sqlite3" if path.suffix == ".db3" else "mcap"), [path], False
+
+
+def _say_sequential(path: Path, why: str) -> None:
+    warnings.warn(f"{path}: {why}: reading it sequentially (slow for long recordings)", SequentialReadWarning,
+                  stacklevel=4)
+
+
+def raw_batches(path: Path, reader: object, topics: Collection[str], start_ns: int = ALL_TIMES[0],
+                stop_ns: int = ALL_TIMES[1]) -> Iterator[RawBatch]:
+    """Batches of the messages of ``topics`` with log time in [start_ns, stop_ns), per topic in log order.
+
+    ``reader`` is the open rosbags Reader of ``path``, used where the storage cannot be read by its index.
+    """
+    storage, files, compressed = _storage(path)
+    if not compressed and len(files) == 1:
+        if storage == "mcap":
+            plan = _mcap_plan(files[0], topics)
+            if plan is not None:
+                yield from _mcap_batches(files[0], *plan, start_ns, stop_ns)
+                return
+            _say_sequential(path, "no MCAP chunk index")
+        elif storage == "sqlite3":
+            yield from _sqlite_batches(path, files[0], topics, start_ns, stop_ns)
+            return
+    else:
+        _say_sequential(path, "compressed bag" if compressed else f"{len(files)} storage files")
+    yield from _rosbags_batches(reader, topics, start_ns, stop_ns)
+
+
+# --- MCAP ------------------------------------------------------------------------------------------------------
+_RECORD = struct.Struct("<BQ")  # opcode, content length
+_MESSAGE = struct.Struct("<HIQ")  # channel id, sequence, log time (publish time follows)
+_MESSAGE_HEAD = 9 + 22
+
+
+def _mcap_plan(file: Path, topics: Collection[str]) -> tuple[dict[int, str], list] | None:
+    """Wanted channels and the chunk index in time order; None when the file has no usable index."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    with file.open("rb") as handle:
+        try:
+            summary = make_reader(handle).get_summary()
+        except (McapError, struct.error, ValueError, EOFError):
+            return None
+    if summary is None or not summary.chunk_indexes:
+        return None
+    channels = {cid: channel.topic for cid, channel in summary.channels.items() if channel.topic in topics}
+    chunks = sorted(summary.chunk_indexes, key=lambda chunk: (chunk.message_start_time, chunk.chunk_start_offset))
+    if any(later.message_start_time < earlier.message_end_time for earlier, later in pairwise(chunks)):
+        return None  # overlapping chunks would need a merge by time: leave that to rosbags
+    return channels, chunks
+
+
+def _decompress(payload: bytes, compression: str, size: int) -> bytes:
+    if compression == "":
+        return payload
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(payload, max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(payload)
+    raise InputDataError(f"unsupported MCAP chunk compression {compression!r}")
+
+
+def _mcap_batches(file: Path, channels: dict[int, str], chunks: list, start_ns: int,
+                  stop_ns: int) -> Iterator[RawBatch]:
+    with file.open("rb") as handle:
+        for chunk in chunks:
+            if chunk.message_end_time < start_ns or chunk.message_start_time >= stop_ns:
+                continue
+            if not any(cid in chunk.message_index_offsets for cid in channels) and chunk.message_index_offsets:
+                continue
+            handle.seek(chunk.chunk_start_offset)
+            record = handle.read(chunk.chunk_length)
+            head = 9 + 28 + 4 + len(chunk.compression)
+            (size,) = struct.unpack_from("<Q", record, head)
+            data = _decompress(record[head + 8: head + 8 + size], chunk.compression, chunk.uncompressed_size)
+            if len(data) != chunk.uncompressed_size:
+                raise struct.error(f"chunk at byte {chunk.chunk_start_offset}: {len(data)} bytes, "
+                                   f"index says {chunk.uncompressed_size}")
+            found: dict[int, tuple[list, list, list]] = {cid: ([], [], []) for cid in channels}
+            position, end = 0, len(data)
+            while position < end:
+                opcode, length = _RECORD.unpack_from(data, position)
+                if opcode == 0x05:
+                    cid, _, log_time = _MESSAGE.unpack_from(data, position + 9)
+                    lists = found.get(cid)
+                    if lists is not None and start_ns <= log_time < stop_ns:
+                        lists[0].append(log_time)
+                        lists[1].append(position + _MESSAGE_HEAD)
+                        lists[2].append(length - 22)
+                position += 9 + length
+            if position != end:
+                raise struct.error(f"chunk at byte {chunk.chunk_start_offset}: a record runs past its end")
+            buffer = np.frombuffer(data, np.uint8)
+            for cid, (log_times, offsets, lengths) in found.items():
+                if log_times:
+                    times = np.array(log_times, dtype=np.int64)
+                    order = np.argsort(times, kind="stable")
+                    yield RawBatch(channels[cid], times[order], buffer, np.array(offsets, dtype=np.int64)[order],
+                                   np.array(lengths, dtype=np.int64)[order])
+
+
+# --- sqlite3 ---------------------------------------------------------------------------------------------------
+def _sqlite_batches(path: Path, file: Path, topics: Collection[str], start_ns: int,
+                    stop_ns: int) -> Iterator[RawBatch]:
+    """A time-range query; each row must hold an integer timestamp and a blob (another SQLite type is an error)."""
+    connection = sqlite3.connect(f"{file.resolve().as_uri()}?mode=ro", uri=True)
+    try:
+        indexed = connection.execute("SELECT 1 FROM sqlite_master WHERE type = 'index' AND tbl_name = 'messages' "
+                                     "AND sql LIKE '%timestamp%'").fetchone()
+        if not indexed:
+            _say_sequential(path, "no timestamp index in the sqlite3 file")
+        names = sorted(topics)
+        query = ("SELECT messages.id, topics.name, messages.timestamp, messages.data FROM messages JOIN topics "
+                 f"ON messages.topic_id = topics.id WHERE topics.name IN ({', '.join('?' * len(names))})")
+        arguments: list = list(names)
+        if (start_ns, stop_ns) != ALL_TIMES:
+            query += " AND messages.timestamp >= ? AND messages.timestamp < ?"
+            arguments += [start_ns, stop_ns]
+        cursor = connection.execute(query + " ORDER BY messages.timestamp, messages.id", arguments)
+        while rows := cursor.fetchmany(FALLBACK_BATCH):
+            pending: dict[str, tuple[list, list]] = {}
+            for row_id, topic, stamp, data in rows:
+                if type(stamp) is not int or type(data) is not bytes:
+                    raise InputDataError(
+                        f"{path}: damaged bag (messages row {row_id} of topic {topic}: timestamp is "
+                        f"{_sqlite_type(stamp)} and data {_sqlite_type(data)}; rosbag2 stores an integer and a blob)")
+                times, messages = pending.setdefault(topic, ([], []))
+                times.append(stamp)
+                messages.append(data)
+            for topic, (times, messages) in pending.items():
+                yield _batch(topic, times, messages)
+    finally:
+        connection.close()
+
+
+def _sqlite_type(value: object) -> str:
+    return {int: "integer", float: "real", str: "text", bytes: "blob", type(None): "null"}.get(type(value), "unknown")
+
+
+# --- rosbags (no index) ----------------------------------------------------------------------------------------
+def _rosbags_batches(reader, topics: Collection[str], start_ns: int, stop_ns: int) -> Iterator[RawBatch]:
+    connections = [connection for connection in reader.connections if connection.topic in topics]
+    pending: dict[str, tuple[list, list]] = {}
+    count = 0
+    for connection, log_time, raw in reader.messages(connections=connections, start=start_ns, stop=stop_ns):
+        times, messages = pending.setdefault(connection.topic, ([], []))
+        times.append(log_time)
+        messages.append(bytes(raw))
+        count += 1
+        if count == FALLBACK_BATCH:
+            yield from (_batch(topic, *lists) for topic, lists in pending.items())
+            pending, count = {}, 0
+    yield from (_batch(topic, *lists) for topic, lists in pending.items())
+
+
+# --- decoding by templates -------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Layout:
+    """Where the fields of messages of one layout are: every message of ``length`` bytes whose bytes at ``key``
+    equal ``key_bytes`` (encapsulation, frame id, names, array lengths) has ``slots[name] = (offset, dtype,
+    count)``; ``info`` is what the decoder needs besides (e.g. the joint names)."""
+
+    length: int
+    key: np.ndarray
+    key_bytes: np.ndarray
+    slots: dict[str, tuple[int, str, int]]
+    info: object = None
+
+
+def make_layout(raw: bytes, key_ranges: list[tuple[int, int]], slots: dict[str, tuple[int, str, int]],
+                info: object = None) -> Layout:
+    key = np.concatenate([np.arange(begin, end, dtype=np.int64) for begin, end in key_ranges])
+    return Layout(len(raw), key, np.frombuffer(raw, np.uint8)[key], slots, info)
+
+
+def layout_rows(batch: RawBatch, candidates: np.ndarray, layout: Layout) -> np.ndarray:
+    """The candidates (message indices) that have ``layout``: same length and key bytes."""
+    same_length = candidates[batch.lengths[candidates] == layout.length]
+    if same_length.size == 0:
+        return same_length
+    key_bytes = batch.data[batch.offsets[same_length, None] + layout.key[None, :]]
+    return same_length[(key_bytes == layout.key_bytes).all(axis=1)]
+
+
+def slot_values(batch: RawBatch, rows: np.ndarray, layout: Layout, name: str) -> np.ndarray:
+    """Field ``name`` of messages ``rows`` as an array (len(rows), count)."""
+    offset, dtype, count = layout.slots[name]
+    width = np.dtype(dtype).itemsize * count
+    raw = batch.data[batch.offsets[rows, None] + (offset + np.arange(width))[None, :]]
+    return raw.view(dtype).reshape(len(rows), count)
+
+
+def cdr_u32(raw: bytes, body_offset: int) -> int:
+    """A little-endian uint32 at ``body_offset`` after the 4-byte CDR encapsulation header."""
+    return struct.unpack_from("<I", raw, 4 + body_offset)[0]
+
+
+def cdr_align(body_offset: int, size: int) -> int:
+    return body_offset + (-body_offset) % size
+
+
+def header_end(raw: bytes) -> int:
+    """Body offset just past a ``std_msgs/Header`` at the start of a little-endian CDR message (stamp, frame id)."""
+    return 12 + cdr_u32(raw, 8)
+
+
+class TemplateDecoder:
+    """Decodes raw batches of one message type into arrays: by layout templates where it can, else by
+    ``deserialize`` message by message. Subclasses say how to find a layout and fill the arrays."""
+
+    def __init__(self, deserialize) -> None:
+        self._deserialize = deserialize
+        self._layouts: list[Layout] = []
+
+    def build(self, raw: bytes) -> Layout | None:
+        """The layout of ``raw`` if it is little-endian CDR whose fields are where the template says."""
+        raise NotImplementedError
+
+    def empty(self, n: int) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+    def fill_layout(self, out: dict, rows: np.ndarray, batch: RawBatch, layout: Layout) -> None:
+        raise NotImplementedError
+
+    def fill_message(self, out: dict, row: int, message: object, log_time: int) -> None:
+        raise NotImplementedError
+
+    def decode(self, batch: RawBatch) -> dict[str, np.ndarray]:
+        out = self.empty(len(batch))
+        remaining = np.arange(len(batch))
+        for layout in self._layouts:
+            remaining = self._take(out, batch, remaining, layout)
+        attempts = 0
+        while remaining.size and attempts < MAX_LAYOUTS:
+            attempts += 1
+            first = int(remaining[0])
+            layout = self._checked(batch.raw(first))
+            if layout is None:
+                self.fill_message(out, first, self._deserialize(batch.raw(first)), int(batch.log_times[first]))
+                remaining = remaining[1:]
+                continue
+            self._layouts = [layout, *self._layouts[: MAX_LAYOUTS - 1]]
+            remaining = self._take(out, batch, remaining, layout)
+        for row in remaining.tolist():
+            self.fill_message(out, row, self._deserialize(batch.raw(row)), int(batch.log_times[row]))
+        return out
+
+    def _take(self, out: dict, batch: RawBatch, remaining: np.ndarray, layout: Layout) -> np.ndarray:
+        rows = layout_rows(batch, remaining, layout)
+        if rows.size:
+            self.fill_layout(out, rows, batch, layout)
+            remaining = np.setdiff1d(remaining, rows, assume_unique=True)
+        return remaining
+
+    def _checked(self, raw: bytes) -> Layout | None:
+        """``build``, kept only if decoding ``raw`` by it gives what rosbags gives."""
+        if raw[:2] != b"\x00\x01":  # CDR little-endian
+            return None
+        try:
+            layout = self.build(raw)
+        except (struct.error, UnicodeDecodeError, IndexError):
+            return None
+        if layout is None or layout.length != len(raw):
+            return None
+        single = RawBatch("", np.zeros(1, np.int64), np.frombuffer(raw, np.uint8), np.zeros(1, np.int64),
+                          np.array([len(raw)], np.int64))
+        by_layout, by_rosbags = self.empty(1), self.empty(1)
+        self.fill_layout(by_layout, np.zeros(1, np.int64), single, layout)
+        self.fill_message(by_rosbags, 0, self._deserialize(raw), 0)
+        same = all(np.array_equal(by_layout[name], by_rosbags[name], equal_nan=True) for name in by_layout
+                   if name != "log_time")
+        return layout if same else None
