@@ -621,13 +621,15 @@ def read_recording(path: str | Path, *, joint_topic: str = JOINT_TOPIC, joint_na
     return Recording(_join(parts, tuple(joint_names)), truth, str(path))
 
 
-def load_recording(path: str | Path, **options) -> Recording:
-    """A recording from a canonical CSV (``*.csv``) or a bag (anything else); ``options`` go to
+def load_recording(path: str | Path, *, start: float = 0.0, duration: float | None = None, **options) -> Recording:
+    """A recording from a canonical CSV (``*.csv``) or a bag (anything else), or its window [start, start +
+    duration) s relative to the first sample (a bag reads only that window); ``options`` go to
     :func:`read_recording` for bags; for a CSV only the contact-truth options apply.
     """
     path = Path(path)
     if path.suffix.lower() == ".csv":
         truth_options = {key: options[key] for key in ("force_threshold", "hysteresis", "min_duration")
                          if key in options}
-        return read_walking_csv(path, **truth_options)
-    return read_recording(path, **options)
+        recording = read_walking_csv(path, **truth_options)
+        return recording if start == 0.0 and duration is None else recording.window(start, duration)
+    return read_recording(path, start=start, duration=duration, **options)

@@ -72,7 +72,13 @@ def _storage(path: Path) -> tuple[str, list[Path], bool]:
     return ("sqlite3" if path.suffix == ".db3" else "mcap"), [path], False
 
 
+_SAID: set[Path] = set()  # the files a sequential read was already reported for, in this process
+
+
 def _say_sequential(path: Path, why: str) -> None:
+    if path.resolve() in _SAID:
+        return
+    _SAID.add(path.resolve())
     warnings.warn(f"{path}: {why}: reading it sequentially (slow for long recordings)", SequentialReadWarning,
                   stacklevel=4)
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -10,7 +12,7 @@ from ncd_ros.errors import InputDataError
 from ncd_ros.estimator import BatchOutput, StreamingEstimator
 from ncd_ros.metrics import DEFAULT_TOLERANCE_S, Event, evaluation_report
 from ncd_ros.model import GaitModel
-from ncd_ros.recording import Recording
+from ncd_ros.recording import ContactTruth, JointSeries, Recording
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,57 @@ def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", st
     report = score_window(output.events, scored, model_path=model_path, n_modes=model.n_modes,
                           model_events=model.event_names, tolerance_s=tolerance_s)
     return Evaluation(fed, output, report)
+
+
+class RecordingChunks(Protocol):
+    """A recording read in chunks (e.g. ``bag_io.BagRecordingStream``): joint chunks in time order, then ``truth``."""
+
+    source: str
+    truth: ContactTruth | None
+
+    def __iter__(self) -> Iterator[JointSeries]: ...
+
+
+@dataclass(frozen=True)
+class StreamedEvaluation:
+    events: list[Event]
+    report: dict
+
+
+def evaluate_chunks(model: GaitModel, recording: RecordingChunks, *, model_path: str = "", start: float = 0.0,
+                    end: float | None = None, tolerance_s: float = DEFAULT_TOLERANCE_S,
+                    min_dwell_s: float | None = None, cold_start: bool = False) -> StreamedEvaluation:
+    """:func:`evaluate` over a recording that is read chunk by chunk: the same events and report, in memory that
+    does not grow with the recording (the estimator carries its state from chunk to chunk)."""
+    estimator = StreamingEstimator(model, min_dwell_s=min_dwell_s)
+    events: list[Event] = []
+    origin = begin = scored_end = fed_end = None
+    count, first, last = 0, np.nan, np.nan
+    for chunk in recording:
+        stamps = chunk.stamps
+        if origin is None:  # the same arithmetic as Recording.window
+            origin = float(stamps[0])
+            begin = origin + start
+            scored_end = np.inf if end is None else begin + (end - start)
+            fed_end = np.inf if end is None else origin + 0.0 + end
+        scored = (stamps >= begin) & (stamps < scored_end)
+        fed = scored if cold_start else stamps < fed_end
+        rows = np.flatnonzero(fed)
+        if rows.size:
+            velocities = None if chunk.velocities is None else chunk.velocities[rows]
+            events.extend(estimator.feed(stamps[rows], chunk.positions[rows], velocities).events)
+        if scored.any():
+            first = first if count else float(stamps[scored][0])
+            last = float(stamps[scored][-1])
+            count += int(scored.sum())
+    if count < model.velocity_taps + 1:
+        raise InputDataError(f"{recording.source}: {count} samples in [{start}, {end}) s: too few to evaluate")
+    truth = {} if recording.truth is None else dict(recording.truth.window(begin, scored_end).events)
+    report = evaluation_report(
+        model=model_path, bag=recording.source, samples=count, duration_s=last - first, n_modes=model.n_modes,
+        emitted=events, truth=truth, start=first, end=float(np.nextafter(last, np.inf)), tolerance_s=tolerance_s,
+        model_events=model.event_names)
+    return StreamedEvaluation(events, report)
 
 
 def score_window(emitted: list[Event], scored: Recording, *, model_path: str = "", n_modes: int = 0,

@@ -19,12 +19,19 @@ from ncd_ros.recording import JOINT_NAMES
 DATA_KEYS = ("joint_names", "joint_topic")
 
 
-def _recording(path: str, joint_names: list[str] | None, joint_topic: str):
+def _is_csv(path: str) -> bool:
+    return Path(path).suffix.lower() == ".csv"
+
+
+def _recording(path: str, joint_names: list[str] | None, joint_topic: str, start: float = 0.0,
+               duration: float | None = None):
+    """The recording, or only its window [start, start + duration) s (a bag then reads no more than that)."""
     from ncd_ros.bag_io import load_recording
 
-    if Path(path).suffix.lower() == ".csv":
-        return load_recording(path)
-    return load_recording(path, joint_names=tuple(joint_names or JOINT_NAMES), joint_topic=joint_topic)
+    if _is_csv(path):
+        return load_recording(path, start=start, duration=duration)
+    return load_recording(path, start=start, duration=duration, joint_names=tuple(joint_names or JOINT_NAMES),
+                          joint_topic=joint_topic)
 
 
 def _config(path: str | None) -> dict:
@@ -54,8 +61,7 @@ def run_train(args: argparse.Namespace) -> int:
         config["preset"] = args.preset
     joint_names = args.joint_names or config.pop("joint_names", None)
     joint_topic = args.joint_topic or config.pop("joint_topic", JOINT_TOPIC)
-    recording = _recording(args.bag, joint_names, joint_topic)
-    window = recording.window(args.start, args.duration)
+    window = _recording(args.bag, joint_names, joint_topic, args.start, args.duration)
     if len(window.joints) < 3:
         raise InputDataError(f"{args.bag}: no samples in the training window [{args.start}, "
                              f"{args.start + (args.duration or float('inf'))}) s")
@@ -81,7 +87,8 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from ncd_ros.evaluation import evaluate, table_rows
+    from ncd_ros.bag_io import BagRecordingStream
+    from ncd_ros.evaluation import evaluate, evaluate_chunks, table_rows
     from ncd_ros.model import GaitModel
     from ncd_ros.plots import plot_segmentation
 
@@ -90,11 +97,19 @@ def run_evaluate(args: argparse.Namespace) -> int:
     if len(joint_names) != len(model.joint_names):
         raise InputDataError(f"--joint-names: the model needs {len(model.joint_names)} joints "
                              f"({', '.join(model.joint_names)}), got {len(joint_names)}")
-    recording = _recording(args.bag, joint_names, args.joint_topic or JOINT_TOPIC)
-    result = evaluate(model, recording, model_path=args.model, start=args.start, end=args.end,
-                      tolerance_s=args.tolerance_ms / 1000.0, cold_start=args.cold_start)
-    if args.plot:
-        plot_segmentation(model, result, args.plot)
+    joint_topic = args.joint_topic or JOINT_TOPIC
+    options = {"model_path": args.model, "start": args.start, "end": args.end,
+               "tolerance_s": args.tolerance_ms / 1000.0, "cold_start": args.cold_start}
+    if args.plot or _is_csv(args.bag):  # the figure needs every sample: the fed span is read into memory
+        recording = _recording(args.bag, joint_names, joint_topic, 0.0, args.end)
+        result = evaluate(model, recording, **options)
+        if args.plot:
+            plot_segmentation(model, result, args.plot)
+        emitted = result.output.events
+    else:  # a bag of any length in bounded memory
+        stream = BagRecordingStream(args.bag, end=args.end, joint_topic=joint_topic, joint_names=joint_names)
+        result = evaluate_chunks(model, stream, **options)
+        emitted = result.events
     if args.json:
         print(json.dumps(result.report, indent=2))
     else:
@@ -104,7 +119,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         if report["events"]:
             print("\n".join(table_rows(report)))
         else:
-            print(f"no contact truth to score against; {len(result.output.events)} events emitted")
+            print(f"no contact truth to score against; {len(emitted)} events emitted")
     return 0
 
 

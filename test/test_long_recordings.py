@@ -1,0 +1,91 @@
+"""Long recordings: a window read through the bag's index, a whole bag in chunks, and streaming writers all give
+exactly what a whole-bag read in memory gives; a bag that cannot be read by its index still reads, and says so."""
+
+from __future__ import annotations
+
+import sqlite3
+import warnings
+
+import numpy as np
+import pytest
+
+from ncd_ros.bag_io import BagRecordingStream, import_walking_csv, read_recording
+from ncd_ros.bag_stream import SequentialReadWarning
+from ncd_ros.errors import InputDataError
+from ncd_ros.evaluation import evaluate, evaluate_chunks
+
+
+@pytest.fixture(scope="module", params=["mcap", "sqlite3"])
+def dev_bag(request, walking_dir, tmp_path_factory):
+    return import_walking_csv(walking_dir / "moore2015_s15_post.csv",
+                              tmp_path_factory.mktemp("long") / f"post_{request.param}", storage=request.param)
+
+
+def assert_same_recording(read, expected):
+    np.testing.assert_array_equal(read.joints.stamps, expected.joints.stamps)
+    np.testing.assert_array_equal(read.joints.positions, expected.joints.positions)
+    assert read.truth.events.keys() == expected.truth.events.keys()
+    for name, times in expected.truth.events.items():
+        np.testing.assert_array_equal(read.truth.events[name], times, err_msg=name)
+
+
+@pytest.mark.parametrize("start, duration", [(0.0, 20.0), (37.3, 20.0), (50.0, None), (5.0, 0.5)])
+def test_a_window_read_equals_the_window_of_a_whole_read(dev_bag, start, duration):
+    whole = read_recording(dev_bag)
+    window = read_recording(dev_bag, start=start, duration=duration)
+    expected = whole.window(start, duration)
+    assert len(window.joints) == len(expected.joints) > 10
+    assert_same_recording(window, expected)
+
+
+@pytest.mark.parametrize("start, end, cold_start", [(0.0, None, False), (30.0, 90.0, False), (30.0, 90.0, True)])
+def test_evaluating_in_chunks_gives_the_whole_read_events_and_report(dev_model, dev_bag, start, end, cold_start):
+    options = {"start": start, "end": end, "cold_start": cold_start, "model_path": "m"}
+    whole = evaluate(dev_model, read_recording(dev_bag), **options)
+    stream = BagRecordingStream(dev_bag, end=end)
+    chunked = evaluate_chunks(dev_model, stream, **options)
+    assert sum(1 for _ in BagRecordingStream(dev_bag)) > 1  # really in several chunks
+    assert chunked.events == whole.output.events and len(chunked.events) > 50
+    assert chunked.report == whole.report
+
+
+def test_an_mcap_without_index_reads_the_same_and_says_so_once(dev_bag, tmp_path):
+    if dev_bag.joinpath(f"{dev_bag.name}.mcap").exists() is False:
+        pytest.skip("MCAP only")
+    from mcap.reader import make_reader
+    from mcap.writer import IndexType, Writer
+
+    source = dev_bag / f"{dev_bag.name}.mcap"
+    bare = tmp_path / "unindexed.mcap"
+    with source.open("rb") as handle, bare.open("wb") as out:
+        reader = make_reader(handle)
+        writer = Writer(out, index_types=IndexType.NONE, use_chunking=False, use_summary_offsets=False,
+                        repeat_channels=False, repeat_schemas=False, use_statistics=False)
+        writer.start(profile="ros2", library="test")
+        schemas, channels = {}, {}
+        for schema, channel, message in reader.iter_messages():
+            if schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
+                                                               schemas[schema.id], channel.metadata)
+            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+        writer.finish()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        first = read_recording(bare, start=10, duration=20)
+        read_recording(bare, start=30, duration=20)
+    said = [w for w in caught if issubclass(w.category, SequentialReadWarning)]
+    assert len(said) == 1 and "sequentially" in str(said[0].message)
+    assert_same_recording(first, read_recording(dev_bag).window(10, 20))
+
+
+@pytest.mark.parametrize("column, value, sqlite_type", [("data", "'text'", "text"), ("data", "7", "integer"),
+                                                         ("timestamp", "'five'", "text"), ("timestamp", "1.5", "real")])
+def test_a_sqlite3_bag_with_another_sqlite_type_is_a_clear_error(walking_dir, tmp_path, column, value, sqlite_type):
+    bag = import_walking_csv(walking_dir / "moore2015_s15_pre.csv", tmp_path / "pre", storage="sqlite3")
+    with sqlite3.connect(bag / "pre.db3") as connection:
+        connection.execute(f"UPDATE messages SET {column} = {value} WHERE id = 40")
+    with pytest.raises(InputDataError, match=rf"damaged bag \(messages row 40 .*{column if column == 'data' else ''}"
+                                             rf".*{sqlite_type}"):
+        read_recording(bag)
