@@ -9,10 +9,10 @@ import warnings
 import numpy as np
 import pytest
 
-from ncd_ros.bag_io import BagRecordingStream, import_walking_csv, read_recording
-from ncd_ros.bag_stream import SequentialReadWarning
+from ncd_ros.data.bag_io import BagRecordingStream, import_walking_csv, read_recording
+from ncd_ros.data.bag_stream import SequentialReadWarning
 from ncd_ros.errors import InputDataError
-from ncd_ros.evaluation import evaluate, evaluate_chunks
+from ncd_ros.evaluation.evaluation import evaluate, evaluate_chunks
 
 
 @pytest.fixture(scope="module", params=["mcap", "sqlite3"])

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import yaml
 
-from ncd_ros.bag_io import JOINT_TOPIC
 from ncd_ros.cli.arguments import non_negative, positive
+from ncd_ros.data.bag_io import JOINT_TOPIC
 from ncd_ros.errors import InputDataError
-from ncd_ros.presets import PRESETS
-from ncd_ros.recording import JOINT_NAMES
+from ncd_ros.gait.presets import PRESETS
+from ncd_ros.vocabulary import JOINT_NAMES
 
 DATA_KEYS = ("joint_names", "joint_topic")
 
@@ -26,7 +26,7 @@ def _is_csv(path: str) -> bool:
 def _recording(path: str, joint_names: list[str] | None, joint_topic: str, start: float = 0.0,
                duration: float | None = None):
     """The recording, or only its window [start, start + duration) s (a bag then reads no more than that)."""
-    from ncd_ros.bag_io import load_recording
+    from ncd_ros.data.bag_io import load_recording
 
     if _is_csv(path):
         return load_recording(path, start=start, duration=duration)
@@ -36,7 +36,7 @@ def _recording(path: str, joint_names: list[str] | None, joint_topic: str, start
 
 def _config(path: str | None) -> dict:
     """The YAML training config: GaitNCD parameters plus ``joint_names`` / ``joint_topic``; unknown keys are errors."""
-    from ncd_ros.gait import GaitNCD
+    from ncd_ros.gait.training import GaitNCD
 
     if path is None:
         return {}
@@ -54,7 +54,7 @@ def _config(path: str | None) -> dict:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from ncd_ros.gait import GaitNCD
+    from ncd_ros.gait.training import GaitNCD
 
     config = _config(args.config)
     if args.preset:
@@ -87,10 +87,10 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from ncd_ros.bag_io import BagRecordingStream
-    from ncd_ros.evaluation import evaluate, evaluate_chunks, table_rows
-    from ncd_ros.model import GaitModel
-    from ncd_ros.plots import plot_segmentation
+    from ncd_ros.data.bag_io import BagRecordingStream
+    from ncd_ros.evaluation.evaluation import evaluate, evaluate_chunks, table_rows
+    from ncd_ros.evaluation.plots import plot_segmentation
+    from ncd_ros.gait.model import GaitModel
 
     model = GaitModel.load(args.model)
     joint_names = args.joint_names or list(model.joint_names)
@@ -124,7 +124,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
 
 def run_info(args: argparse.Namespace) -> int:
-    from ncd_ros.model import GaitModel
+    from ncd_ros.gait.model import GaitModel
 
     model = GaitModel.load(args.model)
     summary = {
