@@ -86,3 +86,61 @@ def test_help_and_usage_errors():
     assert ncd("import-csv", "--help").returncode == 0
     result = ncd("import-csv", "only_one_argument.csv")
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_a_huge_finite_value_is_one_line_for_import_and_train(tmp_path):
+    """1e300 is a finite float: it used to import, then end `ncd train` in a scikit-learn overflow traceback."""
+    csv_path = bad_csv(tmp_path, "none")
+    csv_path.write_text(csv_path.read_text().replace("0.03,0.1", "0.03,1e300"))
+    for command in (["import-csv", csv_path, tmp_path / "out"], ["train", csv_path, "-o", tmp_path / "m.npz"]):
+        result = ncd(*command)
+        assert result.returncode == 2, result.stderr
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and "line 5, column left_hip: 1e300 is beyond" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.csv"]
+
+
+def test_a_utf8_bom_before_the_header_is_not_part_of_the_first_column(walking_dir, tmp_path):
+    csv_path = tmp_path / "bom.csv"
+    csv_path.write_bytes(b"\xef\xbb\xbf" + (walking_dir / "moore2015_s15_pre.csv").read_bytes())
+    result = ncd("import-csv", csv_path, tmp_path / "out")
+    assert result.returncode == 0, result.stderr
+    assert len(read_recording(tmp_path / "out").joints) == len(read_walking_csv(csv_path).joints)
+
+
+def test_the_duplicate_column_check_is_linear_in_the_header(tmp_path):
+    """40,000 columns took 17 s with a count() per column; a hang guard (timeout), not a speed figure."""
+    csv_path = tmp_path / "wide.csv"
+    header = ["time", *JOINT_NAMES, *(f"extra{i % 20_000}" for i in range(40_000))]
+    csv_path.write_text(",".join(header) + "\n")
+    result = subprocess.run([*NCD, "import-csv", str(csv_path), str(tmp_path / "out")], cwd=REPO,
+                            capture_output=True, text=True, timeout=15)
+    assert result.returncode == 2 and "duplicated column extra0, extra1," in result.stderr
+
+
+def test_sigterm_during_import_leaves_nothing_behind(walking_dir, tmp_path):
+    """SIGTERM is handled like Ctrl-C: the staging folder goes, exit 143 with one line (no traceback)."""
+    import signal
+    import time
+
+    source = (walking_dir / "moore2015_s15_pre.csv").read_text().splitlines()
+    rows = source[1:]
+    step = float(rows[1].split(",")[0]) - float(rows[0].split(",")[0])
+    lines = [source[0]]
+    for repeat in range(40):  # a long recording: about 40 copies of the walk end to end
+        for row in rows:
+            cells = row.split(",")
+            cells[0] = f"{float(cells[0]) + repeat * (len(rows) * step):.6f}"
+            lines.append(",".join(cells))
+    csv_path = tmp_path / "long.csv"
+    csv_path.write_text("\n".join(lines) + "\n")
+    process = subprocess.Popen([*NCD, "import-csv", str(csv_path), str(tmp_path / "out")], cwd=REPO,
+                               stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not any(path.name.endswith(".partial") for path in tmp_path.iterdir()) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 143, stderr
+    assert stderr.strip().splitlines() == ["ncd import-csv: terminated"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.csv"]

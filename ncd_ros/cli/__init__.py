@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
+import warnings
 from collections.abc import Sequence
 
 from ncd_ros.errors import NcdError
@@ -30,10 +33,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt so that every writer's cleanup runs (nothing half-written)."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"ncd: warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
+    warnings.showwarning = _one_line_warning
     try:
         return int(args.run(args) or 0)
+    except Terminated:
+        print(f"ncd {args.command}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except NcdError as error:
         print(f"ncd {args.command}: error: {error}", file=sys.stderr)
     except OSError as error:

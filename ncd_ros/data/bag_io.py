@@ -16,6 +16,7 @@ Two samples of one topic with the same time are rejected, since no estimator cou
 from __future__ import annotations
 
 import errno
+import heapq
 import os
 import shutil
 import sqlite3
@@ -157,15 +158,15 @@ def write_recording_bag(joints: JointSeries, bag_path: str | Path, *,
     if len(joints) and not (joints.stamps[0] >= 0 and joints.stamps[-1] < MAX_STAMP_S):
         raise InputDataError(f"{bag_path}: sample times {joints.stamps[0]:g} .. {joints.stamps[-1]:g} s do not fit "
                              f"a bag (0 <= t < {MAX_STAMP_S} s); shift the recording's time column")
-    streams: list[BagMessage] = list(_joint_messages(joints, joint_topic))
+    streams: list[Iterator[BagMessage]] = [_joint_messages(joints, joint_topic)]
     for side, topic in zip(SIDES, wrench_topics, strict=True):
         if force and side in force:
-            streams.extend(_wrench_messages(side, *force[side], topic))
+            streams.append(_wrench_messages(side, *force[side], topic))
     for side, topic in zip(SIDES, contact_topics, strict=True):
         if contact and side in contact:
-            streams.extend(_contact_messages(*contact[side], topic))
-    streams.sort(key=lambda item: item[2])
-    return write_bag(bag_path, streams, storage=storage)
+            streams.append(_contact_messages(*contact[side], topic))
+    # Each stream is in time order: merged lazily, one message at a time is built (ties keep the stream order).
+    return write_bag(bag_path, heapq.merge(*streams, key=lambda item: item[2]), storage=storage)
 
 
 def import_walking_csv(csv_path: str | Path, bag_path: str | Path, *, storage: str = "mcap") -> Path:

@@ -12,6 +12,8 @@ from __future__ import annotations
 import csv
 import math
 import os
+from array import array
+from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ncd_ros.data.atomic import atomic_output
-from ncd_ros.data.recording import ContactTruth, JointSeries, Recording
+from ncd_ros.data.recording import MAX_JOINT_VALUE, ContactTruth, JointSeries, Recording
 from ncd_ros.data.truth import (
     FORCE_THRESHOLD_N,
     HYSTERESIS_N,
@@ -74,7 +76,7 @@ def _optional_group(path: Path, header: list[str], names: tuple[str, ...],
 
 
 def _columns(path: Path, header: list[str]) -> dict[str, tuple[str, ...] | None]:
-    duplicated = sorted({name for name in header if header.count(name) > 1})
+    duplicated = sorted(name for name, count in Counter(header).items() if count > 1)
     if duplicated:
         raise InputDataError(f"{path}: line 1: duplicated column {', '.join(duplicated)}")
     required = (TIME_COLUMN, *JOINT_NAMES)
@@ -94,13 +96,14 @@ def _parse_rows(path: Path, rows_after_header: Iterable[list[str]], header: list
                 wanted: list[str]) -> tuple[np.ndarray, np.ndarray]:
     """Line numbers and the ``wanted`` columns as floats; each cell must be a finite number."""
     indices = [header.index(name) for name in wanted]
-    rows = []
+    joint_columns = {*JOINT_NAMES, *(joint + VELOCITY_SUFFIX for joint in JOINT_NAMES)}
+    lines, cells = array("q"), array("d")  # compact: a million rows cost 8 bytes a value, not a Python float each
     for line, row in enumerate(rows_after_header, start=2):
         if not row:
             continue
         if len(row) != len(header):
             raise InputDataError(f"{path}: line {line}: {len(row)} cells, the header has {len(header)}")
-        values = []
+        lines.append(line)
         for name, index in zip(wanted, indices, strict=True):
             cell = row[index].strip()
             try:
@@ -110,20 +113,20 @@ def _parse_rows(path: Path, rows_after_header: Iterable[list[str]], header: list
                 raise InputDataError(f"{path}: line {line}, column {name}: {problem}") from None
             if not math.isfinite(value):
                 raise InputDataError(f"{path}: line {line}, column {name}: {cell} is not a finite number")
-            values.append(value)
-        rows.append((line, values))
-    if not rows:
+            if name != TIME_COLUMN and name in joint_columns and abs(value) > MAX_JOINT_VALUE:
+                raise InputDataError(f"{path}: line {line}, column {name}: {cell} is beyond +-{MAX_JOINT_VALUE:g}, "
+                                     "not a joint measurement")
+            cells.append(value)
+    if not lines:
         raise InputDataError(f"{path}: no data rows after the header")
-    lines = np.array([line for line, _ in rows])
-    table = np.array([values for _, values in rows], dtype=np.float64)
-    return lines, table
+    return np.frombuffer(lines, dtype=np.int64), np.frombuffer(cells, dtype=np.float64).reshape(len(lines), -1)
 
 
 def read_walking_table(path: str | Path) -> WalkingTable:
     """Parse and validate a canonical walking CSV; raise InputDataError naming file, line and column."""
     path = Path(path)
     try:
-        with path.open(newline="", encoding="utf-8") as handle:
+        with path.open(newline="", encoding="utf-8-sig") as handle:  # a BOM (spreadsheet export) is no column name
             reader = csv.reader(handle)
             header = [name.strip() for name in next(reader, [])]
             groups = _columns(path, header)
