@@ -25,7 +25,14 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- mcap (chunk index of MCAP bags), zstandard and lz4 (MCAP chunk compression), apsw (rosbags' sqlite3 driver,
+       whose errors the reader catches), threadpoolctl (BLAS threads of the training): no rosdep keys either,
+       rosdep/ncd_ros.yaml maps them to PyPI. -->
+  <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-zstandard-pip</exec_depend>
+  <exec_depend>python3-lz4-pip</exec_depend>
+  <exec_depend>python3-apsw-pip</exec_depend>
+  <exec_depend>python3-threadpoolctl-pip</exec_depend>
   <!-- hdbscan has no rosdep key: rosdep/ncd_ros.yaml maps python3-hdbscan-pip to the PyPI package
        (see the README, "Jazzy robot"); or `pip install hdbscan==0.8.44` before building. -->
   <exec_depend>python3-hdbscan-pip</exec_depend>

@@ -15,3 +15,38 @@ python3-hmmlearn-pip:
   debian:
     pip:
       packages: [hmmlearn]
+python3-mcap-pip:
+  ubuntu:
+    pip:
+      packages: [mcap]
+  debian:
+    pip:
+      packages: [mcap]
+python3-zstandard-pip:
+  ubuntu:
+    pip:
+      packages: [zstandard]
+  debian:
+    pip:
+      packages: [zstandard]
+python3-lz4-pip:
+  ubuntu:
+    pip:
+      packages: [lz4]
+  debian:
+    pip:
+      packages: [lz4]
+python3-apsw-pip:
+  ubuntu:
+    pip:
+      packages: [apsw]
+  debian:
+    pip:
+      packages: [apsw]
+python3-threadpoolctl-pip:
+  ubuntu:
+    pip:
+      packages: [threadpoolctl]
+  debian:
+    pip:
+      packages: [threadpoolctl]

@@ -20,3 +20,42 @@ def test_every_node_module_has_a_ros2_run_launcher_and_the_launchers_are_executa
     assert nodes <= launchers
     for name in launchers:
         assert (REPO / "launchers" / name).resolve().stat().st_mode & 0o111
+
+
+# Third-party imports of the package -> (requirements.txt name, package.xml key). ROS message packages are ROS keys.
+DECLARED = {
+    "apsw": ("apsw", "python3-apsw-pip"), "hdbscan": ("hdbscan", "python3-hdbscan-pip"),
+    "hmmlearn": ("hmmlearn", "python3-hmmlearn-pip"), "lz4": ("lz4", "python3-lz4-pip"),
+    "matplotlib": ("matplotlib", "python3-matplotlib"), "mcap": ("mcap", "python3-mcap-pip"),
+    "numpy": ("numpy", "python3-numpy"), "rosbags": ("rosbags", "python3-rosbags-pip"),
+    "scipy": ("scipy", "python3-scipy"), "sklearn": ("scikit-learn", "python3-sklearn"),
+    "threadpoolctl": ("threadpoolctl", "python3-threadpoolctl-pip"), "yaml": ("PyYAML", "python3-yaml"),
+    "zstandard": ("zstandard", "python3-zstandard-pip"),
+    **{ros: (f"ros-jazzy-{ros.replace('_', '-')}", ros) for ros in
+       ("rclpy", "std_msgs", "sensor_msgs", "diagnostic_msgs", "rcl_interfaces", "builtin_interfaces")},
+}
+# Declared without an import: needed at run time by what the package starts, not by a Python import.
+RUNTIME_ONLY = {"geometry_msgs": "the bag player publishes WrenchStamped, whose type support it loads",
+                "ament_index_python": "`ros2 run` finds the package's launchers through it"}
+
+
+def test_dependencies_declared_are_the_dependencies_used():
+    import ast
+    import sys
+
+    imported = set()
+    for path in (REPO / "ncd_ros").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                imported |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                imported.add(node.module.split(".")[0])
+    third_party = {name for name in imported if name not in sys.stdlib_module_names and name != "ncd_ros"}
+    assert third_party - set(DECLARED) == set(), "imported but not declared"
+    root = ET.parse(REPO / "package.xml").getroot()
+    exec_depends = {element.text for element in root.iter("exec_depend")}
+    assert {DECLARED[name][1] for name in third_party} | set(RUNTIME_ONLY) == exec_depends
+    pinned = {line.split("==")[0].lower() for line in (REPO / "requirements.txt").read_text().splitlines()
+              if "==" in line}
+    missing = [DECLARED[name][0] for name in third_party if DECLARED[name][0].lower() not in pinned]
+    assert missing == []
