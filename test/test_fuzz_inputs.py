@@ -180,6 +180,31 @@ def test_a_damaged_bag_reads_or_fails_with_an_input_data_error(data, suffix, bag
     assert_sane(recording.joints)
 
 
+SQLITE_VALUES = st.one_of(st.integers(-2**63, 2**63 - 1), st.floats(allow_nan=False), st.text(max_size=8),
+                          st.binary(max_size=64))
+
+
+@fuzz(60)
+@given(changes=st.lists(st.tuples(st.integers(1, 300), st.sampled_from(["timestamp", "data"]), SQLITE_VALUES),
+                        min_size=1, max_size=4))
+def test_a_sqlite3_bag_with_odd_column_types_reads_or_fails_with_an_input_data_error(changes, bag_files, scratch):
+    """Rows whose timestamp or data hold another SQLite type (text, real, integer, a foreign blob)."""
+    import sqlite3
+
+    path = scratch / "odd_types.db3"
+    path.write_bytes(bag_files[".db3"].read_bytes())
+    with sqlite3.connect(path) as connection:
+        for row, column, value in changes:
+            connection.execute(f"UPDATE messages SET {column} = ? WHERE id = ?", (value, row))
+    connection.close()
+    try:
+        recording = read_recording(path)
+    except InputDataError as error:
+        assert str(path) in str(error)
+        return
+    assert_sane(recording.joints)
+
+
 NAME_LISTS = st.one_of(st.permutations(JOINT_NAMES).map(list), st.lists(st.sampled_from([*JOINT_NAMES, "ankle"]),
                                                                         max_size=6))
 VALUES = st.floats(allow_nan=True, allow_infinity=True)
