@@ -89,3 +89,27 @@ def test_a_sqlite3_bag_with_another_sqlite_type_is_a_clear_error(walking_dir, tm
     with pytest.raises(InputDataError, match=rf"damaged bag \(messages row 40 .*{column if column == 'data' else ''}"
                                              rf".*{sqlite_type}"):
         read_recording(bag)
+
+
+def test_the_walk_synthesised_in_chunks_is_the_walk_synthesised_whole():
+    from ncd_ros.data.synth import iter_synthetic_walk, walker_params
+
+    whole = next(iter_synthetic_walk(50, 200, 4, walker_params("impaired"), chunk_samples=10**6))
+    parts = list(iter_synthetic_walk(50, 200, 4, walker_params("impaired"), chunk_samples=777))
+    assert len(parts) > 10
+    np.testing.assert_array_equal(np.concatenate([p.joints.positions for p in parts]), whole.joints.positions)
+    np.testing.assert_array_equal(np.concatenate([p.joints.stamps for p in parts]), whole.joints.stamps)
+    for side in ("left", "right"):
+        np.testing.assert_array_equal(np.concatenate([p.force[side][1] for p in parts]), whole.force[side][1])
+        np.testing.assert_array_equal(np.concatenate([p.contact[side] for p in parts]), whole.contact[side])
+
+
+def test_a_bag_written_in_chunks_is_the_bag_written_whole(tmp_path):
+    from ncd_ros.data.bag_io import write_recording_bag, write_recording_chunks
+    from ncd_ros.data.synth import iter_synthetic_walk, synthesize_walk
+
+    walk = synthesize_walk(30, 100, 2)
+    whole = write_recording_bag(walk.joints, tmp_path / "whole", force=walk.force)
+    chunks = ((part.joints, part.force, None) for part in iter_synthetic_walk(30, 100, 2, chunk_samples=500))
+    chunked = write_recording_chunks(chunks, tmp_path / "chunked")
+    assert_same_recording(read_recording(chunked), read_recording(whole))

@@ -5,13 +5,13 @@ from __future__ import annotations
 import argparse
 
 from ncd_ros.cli.arguments import positive
-from ncd_ros.data.bag_io import STORAGES, write_recording_bag
-from ncd_ros.data.synth import WALKER_PRESETS, synthesize_walk, walker_params
+from ncd_ros.data.bag_io import STORAGES, write_recording_chunks
+from ncd_ros.data.synth import WALKER_PRESETS, iter_synthetic_walk, walker_params
 
 
 def run_synth_walk(args: argparse.Namespace) -> int:
-    walk = synthesize_walk(args.seconds, args.rate, args.seed, walker_params(args.preset))
-    write_recording_bag(walk.joints, args.bag, force=walk.force, storage=args.storage)
+    chunks = iter_synthetic_walk(args.seconds, args.rate, args.seed, walker_params(args.preset))
+    write_recording_chunks(((walk.joints, walk.force, None) for walk in chunks), args.bag, storage=args.storage)
     return 0
 
 

@@ -148,25 +148,41 @@ def _contact_messages(stamps: np.ndarray, contact: np.ndarray, topic: str) -> It
 def write_recording_bag(joints: JointSeries, bag_path: str | Path, *,
                         force: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
                         contact: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
-                        storage: str = "mcap", joint_topic: str = JOINT_TOPIC,
-                        wrench_topics: Sequence[str] = WRENCH_TOPICS,
-                        contact_topics: Sequence[str] = CONTACT_TOPICS) -> Path:
+                        storage: str = "mcap", **topics: object) -> Path:
     """A bag of the contract layout: JointState samples, and per side ``(stamps, values)`` of vertical force
     (WrenchStamped ``wrench.force.z``) and/or contact (Bool). Messages are logged at their sample time, in
-    time order. A :class:`Recording` is written with ``contact=recording.truth.contact``.
+    time order. A :class:`Recording` is written with ``contact=recording.truth.contact``. ``topics``:
+    ``joint_topic``, ``wrench_topics``, ``contact_topics`` (default the contract's).
     """
-    if len(joints) and not (joints.stamps[0] >= 0 and joints.stamps[-1] < MAX_STAMP_S):
-        raise InputDataError(f"{bag_path}: sample times {joints.stamps[0]:g} .. {joints.stamps[-1]:g} s do not fit "
-                             f"a bag (0 <= t < {MAX_STAMP_S} s); shift the recording's time column")
-    streams: list[Iterator[BagMessage]] = [_joint_messages(joints, joint_topic)]
-    for side, topic in zip(SIDES, wrench_topics, strict=True):
-        if force and side in force:
-            streams.append(_wrench_messages(side, *force[side], topic))
-    for side, topic in zip(SIDES, contact_topics, strict=True):
-        if contact and side in contact:
-            streams.append(_contact_messages(*contact[side], topic))
-    # Each stream is in time order: merged lazily, one message at a time is built (ties keep the stream order).
-    return write_bag(bag_path, heapq.merge(*streams, key=lambda item: item[2]), storage=storage)
+    return write_recording_chunks([(joints, force, contact)], bag_path, storage=storage, **topics)
+
+
+RecordingChunk = tuple[JointSeries, Mapping[str, tuple[np.ndarray, np.ndarray]] | None,
+                       Mapping[str, tuple[np.ndarray, np.ndarray]] | None]
+"""(joints, force, contact) of one stretch of a recording, as :func:`write_recording_bag` takes them."""
+
+
+def write_recording_chunks(chunks: Iterable[RecordingChunk], bag_path: str | Path, *, storage: str = "mcap",
+                           joint_topic: str = JOINT_TOPIC, wrench_topics: Sequence[str] = WRENCH_TOPICS,
+                           contact_topics: Sequence[str] = CONTACT_TOPICS) -> Path:
+    """:func:`write_recording_bag` of a recording given in consecutive stretches (each later than the last), so a
+    writer never holds more than one stretch: the bag is the one the whole recording would give."""
+    def messages() -> Iterator[BagMessage]:
+        for joints, force, contact in chunks:
+            if len(joints) and not (joints.stamps[0] >= 0 and joints.stamps[-1] < MAX_STAMP_S):
+                raise InputDataError(f"{bag_path}: sample times {joints.stamps[0]:g} .. {joints.stamps[-1]:g} s do "
+                                     f"not fit a bag (0 <= t < {MAX_STAMP_S} s); shift the recording's time column")
+            streams: list[Iterator[BagMessage]] = [_joint_messages(joints, joint_topic)]
+            for side, topic in zip(SIDES, wrench_topics, strict=True):
+                if force and side in force:
+                    streams.append(_wrench_messages(side, *force[side], topic))
+            for side, topic in zip(SIDES, contact_topics, strict=True):
+                if contact and side in contact:
+                    streams.append(_contact_messages(*contact[side], topic))
+            # Each stream is in time order: merged lazily, one message at a time (ties keep the stream order).
+            yield from heapq.merge(*streams, key=lambda item: item[2])
+
+    return write_bag(bag_path, messages(), storage=storage)
 
 
 def import_walking_csv(csv_path: str | Path, bag_path: str | Path, *, storage: str = "mcap") -> Path:

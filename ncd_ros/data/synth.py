@@ -35,6 +35,7 @@ Model (sagittal plane, one pelvis point carrying both hips):
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -127,8 +128,9 @@ def walker_params(preset: str, **overrides: object) -> WalkerParams:
     return replace(WALKER_PRESETS[preset], **overrides)
 
 
-def _stride_phase(times: np.ndarray, params: WalkerParams, rng: np.random.Generator) -> np.ndarray:
-    """Left-leg gait phase (cycles, integer = left heel strike) with stride-time jitter and slow cadence change."""
+def _stride_phase(times: np.ndarray, params: WalkerParams, rng: np.random.Generator) -> PchipInterpolator:
+    """Left-leg gait phase (cycles, integer = left heel strike) as a function of time, over [times[0], times[-1]],
+    with stride-time jitter and slow cadence change."""
     cadence_phase = rng.uniform(0.0, 2 * np.pi)
     boundaries = [times[0] - rng.uniform(1.0, 2.0) * params.stride_s]
     while boundaries[-1] <= times[-1] + params.stride_s:
@@ -136,7 +138,7 @@ def _stride_phase(times: np.ndarray, params: WalkerParams, rng: np.random.Genera
                                                     + cadence_phase)
         jitter = max(1.0 + params.stride_cv * rng.standard_normal(), 0.5)
         boundaries.append(boundaries[-1] + params.stride_s * slow * jitter)
-    return PchipInterpolator(boundaries, np.arange(len(boundaries), dtype=np.float64))(times)
+    return PchipInterpolator(boundaries, np.arange(len(boundaries), dtype=np.float64))
 
 
 def _leg_angles(phase: np.ndarray, side: int, params: WalkerParams, jitter: CubicSpline
@@ -173,32 +175,45 @@ def _bump(phase: np.ndarray, begin: float, end: float) -> np.ndarray:
     return np.where((within >= begin) & (within < end), bump, 0.0)
 
 
-def _contact_force(times: np.ndarray, contact: np.ndarray, params: WalkerParams,
-                   rng: np.random.Generator) -> np.ndarray:
-    """Vertical force (N): a double hump over each contact run, zero in swing, plus sensor noise."""
-    force = np.zeros(times.size)
+def _force_shape(times_at, contact: np.ndarray, lo: int, hi: int, first: int, total: int,
+                 params: WalkerParams) -> np.ndarray:
+    """Vertical force (N) without noise at global samples [lo, hi): a double hump over each contact run, zero in
+    swing. ``contact`` covers global samples [first, first + len(contact)), enough around [lo, hi) to hold every
+    run that reaches into it; ``times_at(k)`` is the time of global sample k."""
+    force = np.zeros(hi - lo)
     change = np.flatnonzero(np.diff(contact.astype(np.int8))) + 1
-    starts = np.r_[0, change]
-    ends = np.r_[change, times.size]
+    starts = np.r_[0, change] + first
+    ends = np.r_[change, contact.size] + first
     shape_max = np.max(np.sin(np.pi * (grid := np.linspace(0, 1, 501)))
                        + FORCE_THIRD_HARMONIC * np.sin(3 * np.pi * grid))
     scale = params.peak_force_bw * params.mass_kg * GRAVITY / shape_max
-    for start, end in zip(starts, ends, strict=True):
-        if not contact[start]:
+    step = times_at(1) - times_at(0)
+    for start, end in zip(starts.tolist(), ends.tolist(), strict=True):
+        if not contact[start - first] or end <= lo or start >= hi:
             continue
+        if (start == first and first > 0) or (end == first + contact.size and end < total):
+            raise AssertionError("a contact run longer than the synthesis overlap")  # cannot happen for walking
         # Contact runs from half a sample before the first contact sample to half a sample after the last.
-        step = times[1] - times[0]
-        s = (times[start:end] - times[start] + 0.5 * step) / (times[end - 1] - times[start] + step)
-        force[start:end] = scale * (np.sin(np.pi * s) + FORCE_THIRD_HARMONIC * np.sin(3 * np.pi * s))
-    return force + params.force_noise_n * rng.standard_normal(times.size)
+        inside = times_at(np.arange(max(start, lo), min(end, hi)))
+        s = (inside - times_at(start) + 0.5 * step) / (times_at(end - 1) - times_at(start) + step)
+        force[max(start, lo) - lo: min(end, hi) - lo] = scale * (np.sin(np.pi * s)
+                                                               + FORCE_THIRD_HARMONIC * np.sin(3 * np.pi * s))
+    return force
 
 
-MAX_SAMPLES = 10**7  # about 5.5 h at 500 Hz; a bag of many more samples is not held in memory to be written
+MAX_SAMPLES = 10**8  # about 55 h at 500 Hz
+CHUNK_SAMPLES = 100_000  # synthesised at a time: memory does not grow with the duration
 
 
-def synthesize_walk(seconds: float = 60.0, rate_hz: float = 100.0, seed: int = 0,
-                    params: WalkerParams | None = None) -> SyntheticWalk:
-    """Generate ``seconds`` of walking sampled at ``rate_hz``; the same seed gives the same walk."""
+def iter_synthetic_walk(seconds: float = 60.0, rate_hz: float = 100.0, seed: int = 0,
+                        params: WalkerParams | None = None,
+                        chunk_samples: int = CHUNK_SAMPLES) -> Iterator[SyntheticWalk]:
+    """:func:`synthesize_walk` in consecutive chunks of ``chunk_samples``: concatenated, exactly the same walk.
+
+    Every random draw of the whole walk is made in the same order as in one piece (each noise stream from its own
+    copy of the generator, advanced to where that stream starts), and every other quantity is computed per sample,
+    with the contact runs found on an overlap of two strides around each chunk.
+    """
     if not (seconds > 0 and rate_hz > 0 and seconds * rate_hz <= MAX_SAMPLES):
         raise InputDataError(f"synthetic walk needs positive duration and rate and at most {MAX_SAMPLES} samples "
                              f"(got {seconds} s at {rate_hz} Hz)")
@@ -209,41 +224,89 @@ def synthesize_walk(seconds: float = 60.0, rate_hz: float = 100.0, seed: int = 0
     # Simulate a margin on both sides so that contacts cut by the recording's ends still get a full force hump.
     margin = int(np.ceil(2 * params.stride_s * rate_hz))
     samples = round(seconds * rate_hz)
-    times = np.arange(-margin, samples + margin) / rate_hz
-    left_phase = _stride_phase(times, params, rng)
-    strides = int(np.ceil(left_phase[-1])) + 2
+    total = samples + 2 * margin
+
+    def times_at(index):
+        return (np.asarray(index) - margin) / rate_hz
+
+    phase_of = _stride_phase(times_at(np.array([0, total - 1])), params, rng)
+    strides = int(np.ceil(phase_of(times_at(total - 1)))) + 2
     factors = 1.0 + params.amplitude_cv * rng.standard_normal((strides + 1, len(SIDES), 2))
-
-    angles, lowest, heels, balls = [], [], [], []
-    for side in range(len(SIDES)):
-        phase = left_phase - side * params.contralateral_phase
-        jitter = CubicSpline(np.arange(-1, strides), factors[:, side], axis=0)
-        hip, knee, ankle = _leg_angles(phase, side, params, jitter)
-        heel, ball = _foot_points(hip, knee, ankle, params)
-        lift = params.swing_hip_lift_m[side] * _bump(phase, *SWING)
-        heels.append(heel + lift)
-        balls.append(ball + lift)
-        lowest.append(np.minimum(heel, ball) + lift)
-        angles.extend([hip, knee])
-    pelvis = -np.minimum(*lowest)  # the stance leg carries the pelvis
-
-    keep = slice(margin, margin + samples)
-    stamps = times[keep] - times[margin]
-    true_angles = np.radians(np.column_stack(angles))[keep]  # JOINT_NAMES order: left hip, knee, right hip, knee
-    contact, force, heel_height, ball_height = {}, {}, {}, {}
-    for side, name in enumerate(SIDES):
-        in_contact = lowest[side] + pelvis < params.contact_height_m
-        contact[name] = in_contact[keep]
-        force[name] = (stamps, _contact_force(times, in_contact, params, rng)[keep])
-        heel_height[name] = (heels[side] + pelvis)[keep]
-        ball_height[name] = (balls[side] + pelvis)[keep]
-
+    jitters = [CubicSpline(np.arange(-1, strides), factors[:, side], axis=0) for side in range(len(SIDES))]
+    # The draws after these, in the one-piece order: force noise of each side over all samples (margins
+    # included), then the joint offsets, then the encoder noise of the kept samples.
+    noise_rngs = []
+    for _ in SIDES:
+        noise_rngs.append(_copy(rng))
+        _advance(rng, total)
     offsets = np.radians(rng.uniform(-params.offset_deg, params.offset_deg, len(JOINT_NAMES)))
-    noise = np.radians(params.encoder_noise_deg) * rng.standard_normal(true_angles.shape)
+    encoder_rng = rng
+    for noise_rng in noise_rngs:
+        _advance(noise_rng, margin)
+    overlap = margin
     count = 2 * np.pi / params.encoder_counts
-    measured = np.round((true_angles + offsets + noise) / count) * count
-    joints = JointSeries(stamps, JOINT_NAMES, measured)
-    return SyntheticWalk(joints, force, contact, heel_height, ball_height, true_angles, params)
+    origin = times_at(margin)
+    for lo in range(margin, margin + samples, chunk_samples):
+        hi = min(lo + chunk_samples, margin + samples)
+        first, last = max(0, lo - overlap), min(total, hi + overlap)
+        times = times_at(np.arange(first, last))
+        left_phase = phase_of(times)
+        angles, lowest, heels, balls = [], [], [], []
+        for side in range(len(SIDES)):
+            phase = left_phase - side * params.contralateral_phase
+            hip, knee, ankle = _leg_angles(phase, side, params, jitters[side])
+            heel, ball = _foot_points(hip, knee, ankle, params)
+            lift = params.swing_hip_lift_m[side] * _bump(phase, *SWING)
+            heels.append(heel + lift)
+            balls.append(ball + lift)
+            lowest.append(np.minimum(heel, ball) + lift)
+            angles.extend([hip, knee])
+        pelvis = -np.minimum(*lowest)  # the stance leg carries the pelvis
+        keep = slice(lo - first, hi - first)
+        stamps = times[keep] - origin
+        true_angles = np.radians(np.column_stack(angles))[keep]  # JOINT_NAMES order
+        contact, force, heel_height, ball_height = {}, {}, {}, {}
+        for side, name in enumerate(SIDES):
+            in_contact = lowest[side] + pelvis < params.contact_height_m
+            contact[name] = in_contact[keep]
+            shape = _force_shape(times_at, in_contact, lo, hi, first, total, params)
+            force[name] = (stamps, shape + params.force_noise_n * noise_rngs[side].standard_normal(hi - lo))
+            heel_height[name] = (heels[side] + pelvis)[keep]
+            ball_height[name] = (balls[side] + pelvis)[keep]
+        noise = np.radians(params.encoder_noise_deg) * encoder_rng.standard_normal(true_angles.shape)
+        measured = np.round((true_angles + offsets + noise) / count) * count
+        yield SyntheticWalk(JointSeries(stamps, JOINT_NAMES, measured), force, contact, heel_height, ball_height,
+                            true_angles, params)
+
+
+def _copy(rng: np.random.Generator) -> np.random.Generator:
+    bit_generator = type(rng.bit_generator)()
+    bit_generator.state = rng.bit_generator.state
+    return np.random.Generator(bit_generator)
+
+
+def _advance(rng: np.random.Generator, normals: int) -> None:
+    """Draw and drop ``normals`` standard normals, in blocks."""
+    for start in range(0, normals, CHUNK_SAMPLES):
+        rng.standard_normal(min(CHUNK_SAMPLES, normals - start))
+
+
+def synthesize_walk(seconds: float = 60.0, rate_hz: float = 100.0, seed: int = 0,
+                    params: WalkerParams | None = None) -> SyntheticWalk:
+    """Generate ``seconds`` of walking sampled at ``rate_hz``; the same seed gives the same walk."""
+    chunks = list(iter_synthetic_walk(seconds, rate_hz, seed, params))
+    if len(chunks) == 1:
+        return chunks[0]
+
+    def joined(pick) -> np.ndarray:
+        return np.concatenate([pick(chunk) for chunk in chunks])
+
+    joints = JointSeries(joined(lambda c: c.joints.stamps), JOINT_NAMES, joined(lambda c: c.joints.positions))
+    per_side = {field: {side: joined(lambda c, f=field, s=side: getattr(c, f)[s]) for side in SIDES}
+                for field in ("contact", "heel_height", "ball_height")}
+    force = {side: (joints.stamps, joined(lambda c, s=side: c.force[s][1])) for side in SIDES}
+    return SyntheticWalk(joints, force, per_side["contact"], per_side["heel_height"], per_side["ball_height"],
+                         joined(lambda c: c.true_angles), chunks[0].params)
 
 
 def gait_statistics(recording: Recording) -> dict[str, dict[str, float]]:

@@ -59,9 +59,10 @@ RELAY_NAME = "bench_relay"
 
 def resampled_positions(recording_path: str | Path, joint_names: Sequence[str], rate_hz: float,
                         seconds: float) -> np.ndarray:
-    """``seconds`` of the recording's joint positions at ``rate_hz`` (linear interpolation, looped)."""
+    """``seconds`` of the recording's joint positions at ``rate_hz`` (linear interpolation, looped). Only that much
+    of a bag is read (plus a second, so a recording longer than ``seconds`` never loops)."""
     options = {} if Path(recording_path).suffix.lower() == ".csv" else {"joint_names": tuple(joint_names)}
-    joints = load_recording(recording_path, **options).joints
+    joints = load_recording(recording_path, duration=seconds + 1.0, **options).joints
     columns = [joints.joint_names.index(name) for name in joint_names]
     relative = joints.stamps - joints.stamps[0]
     times = (np.arange(int(np.ceil(seconds * rate_hz))) / rate_hz) % relative[-1]
