@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ncd_ros.gait.metrics import evaluation_report, match_events, score_events
 from ncd_ros.vocabulary import Event
@@ -113,3 +115,28 @@ def test_evaluation_report_is_the_contract_json_object():
     assert decoded["events"]["left_toe_off"]["emitted"] is False
     assert decoded["other_events"] == 1
     assert {"model", "bag", "samples", "duration_s", "n_modes"} <= set(decoded)
+
+
+@settings(max_examples=200, deadline=None)
+@given(emitted=st.lists(st.floats(0, 20), max_size=40), truth=st.lists(st.floats(0, 20), max_size=40),
+       tolerance=st.floats(0.01, 1.0))
+def test_matching_by_stretches_is_as_good_as_one_dense_assignment(emitted, truth, tolerance):
+    """The matcher solves each stretch between gaps > tolerance alone: same pair count and total |dt| as one
+    assignment over every event (pairs may differ only where two matchings tie exactly)."""
+    from scipy.optimize import linear_sum_assignment
+
+    emitted, truth = np.array(emitted), np.array(truth)
+    pairs = match_events(emitted, truth, tolerance)
+    assert len({e for e, _ in pairs}) == len(pairs) == len({t for _, t in pairs})
+    assert all(abs(emitted[e] - truth[t]) <= tolerance for e, t in pairs)
+    if emitted.size and truth.size:
+        distance = np.abs(emitted[:, None] - truth[None, :])
+        feasible = distance <= tolerance
+        bonus = (min(emitted.size, truth.size) + 1) * (tolerance + 1.0)
+        rows, cols = linear_sum_assignment(np.where(feasible, distance - bonus, 0.0))
+        dense = [(r, c) for r, c in zip(rows, cols, strict=True) if feasible[r, c]]
+    else:
+        dense = []
+    assert len(pairs) == len(dense)
+    assert sum(abs(emitted[e] - truth[t]) for e, t in pairs) == pytest.approx(
+        sum(abs(emitted[e] - truth[t]) for e, t in dense), abs=1e-9)

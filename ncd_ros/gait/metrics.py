@@ -26,18 +26,30 @@ def match_events(emitted: np.ndarray, truth: np.ndarray, tolerance_s: float) -> 
     """Optimal one-to-one pairs ``(emitted_index, truth_index)`` with ``|emitted - truth| <= tolerance_s``.
 
     Maximises the number of pairs first, then minimises the summed ``|dt|``: each feasible pair costs
-    ``|dt| - bonus`` with a bonus larger than any possible total of ``|dt|``, infeasible pairs cost 0.
+    ``|dt| - bonus`` with a bonus larger than any possible total of ``|dt|``, infeasible pairs cost 0. No pair
+    can span a gap of more than ``tolerance_s`` between consecutive event times (emitted and truth together),
+    so each stretch between such gaps is its own small assignment problem: an hour of walking costs a few
+    thousand tiny problems instead of one dense matrix of emitted x truth events.
     """
     emitted = np.asarray(emitted, dtype=np.float64)
     truth = np.asarray(truth, dtype=np.float64)
     if emitted.size == 0 or truth.size == 0:
         return []
-    distance = np.abs(emitted[:, None] - truth[None, :])
-    feasible = distance <= tolerance_s
-    bonus = (min(emitted.size, truth.size) + 1) * (tolerance_s + 1.0)
-    cost = np.where(feasible, distance - bonus, 0.0)
-    rows, cols = linear_sum_assignment(cost)
-    return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if feasible[r, c]]
+    times = np.concatenate([emitted, truth])
+    order = np.argsort(times, kind="stable")
+    breaks = np.flatnonzero(np.diff(times[order]) > tolerance_s) + 1
+    pairs = []
+    for block in np.split(order, breaks):
+        rows_in = block[block < emitted.size]
+        cols_in = block[block >= emitted.size] - emitted.size
+        if rows_in.size == 0 or cols_in.size == 0:
+            continue
+        distance = np.abs(emitted[rows_in, None] - truth[None, cols_in])
+        feasible = distance <= tolerance_s
+        bonus = (min(rows_in.size, cols_in.size) + 1) * (tolerance_s + 1.0)
+        rows, cols = linear_sum_assignment(np.where(feasible, distance - bonus, 0.0))
+        pairs.extend((int(rows_in[r]), int(cols_in[c])) for r, c in zip(rows, cols, strict=True) if feasible[r, c])
+    return sorted(pairs)
 
 
 def _ms_stats(values_s: np.ndarray) -> dict[str, float | None]:
