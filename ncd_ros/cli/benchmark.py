@@ -7,6 +7,8 @@ import json
 import time
 from pathlib import Path
 
+from ncd_ros.errors import InputDataError
+
 REPO = Path(__file__).resolve().parents[2]
 SHARED_WALKING = REPO.parent / "shared" / "data" / "walking"
 BUNDLED_BAGS = REPO / "bags"
@@ -49,6 +51,9 @@ def table_lines(rows: list[dict]) -> list[str]:
 def run_benchmark_command(args: argparse.Namespace) -> int:
     from ncd_ros.evaluation.benchmark import METHODS, run_benchmark
 
+    unknown = [name for name in args.methods or () if name not in METHODS]
+    if unknown:
+        raise InputDataError(f"--methods: unknown method {', '.join(unknown)} (choose from {', '.join(METHODS)})")
     methods = {name: METHODS[name] for name in args.methods} if args.methods else None
     folder = Path(args.data) if args.data else default_data_dir()
     started = time.perf_counter()
@@ -67,8 +72,8 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from ncd_ros.evaluation.benchmark import METHODS
-
+    # No import of the methods here: they pull in every peer's libraries, which every `ncd` command would pay
+    # for (about 70 MB) just to build its parser; --methods is checked when the benchmark runs.
     benchmark = subparsers.add_parser(
         "benchmark", help="NCD against kinematic rules, adaptive oscillator, HMM and supervised classifier",
         description="Train every method on [5, 25) s of each recording with contact truth in DIR and score it on "
@@ -77,7 +82,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     benchmark.add_argument("--data", metavar="DIR",
                            help=f"folder of recordings: every *.csv and bag in it (default: {SHARED_WALKING} when "
                                 f"present, else {BUNDLED_BAGS})")
-    benchmark.add_argument("--methods", nargs="+", choices=tuple(METHODS), metavar="METHOD",
-                           help=f"methods to run (default all: {' '.join(METHODS)})")
+    benchmark.add_argument("--methods", nargs="+", metavar="METHOD",
+                           help="methods to run (default all: ncd, kinematic, oscillator, hmm, supervised)")
     benchmark.add_argument("--json", action="store_true", help="rows as one JSON object on stdout")
     benchmark.set_defaults(run=run_benchmark_command)

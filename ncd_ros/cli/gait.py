@@ -89,7 +89,6 @@ def run_train(args: argparse.Namespace) -> int:
 def run_evaluate(args: argparse.Namespace) -> int:
     from ncd_ros.data.bag_io import BagRecordingStream
     from ncd_ros.evaluation.evaluation import evaluate, evaluate_chunks, table_rows
-    from ncd_ros.evaluation.plots import plot_segmentation
     from ncd_ros.gait.model import GaitModel
 
     model = GaitModel.load(args.model)
@@ -104,6 +103,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
         recording = _recording(args.bag, joint_names, joint_topic, 0.0, args.end)
         result = evaluate(model, recording, **options)
         if args.plot:
+            from ncd_ros.evaluation.plots import plot_segmentation  # matplotlib: 30 MB, only for a figure
+
             plot_segmentation(model, result, args.plot)
         emitted = result.output.events
     else:  # a bag of any length in bounded memory

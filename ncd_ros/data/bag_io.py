@@ -526,6 +526,7 @@ def _truth(path: Path, chosen: Mapping[str, tuple[str, str]], signals: Mapping[s
         if not signals[side]:
             raise InputDataError(f"{path}: topic {topic} has no messages")
         samples = _concat(signals[side])
+        signals[side].clear()  # one side's chunks and its joined copy at a time
         stamps, values = samples["t"], samples["value"]
         contact[side] = (stamps, contact_from_force(stamps, values, force_threshold, hysteresis, 0.0)
                          if msgtype == WRENCH_STAMPED else values)

@@ -37,13 +37,16 @@ from __future__ import annotations
 import itertools
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.interpolate import CubicSpline, PchipInterpolator
 
 from ncd_ros.data.recording import JointSeries, Recording
 from ncd_ros.errors import InputDataError
 from ncd_ros.vocabulary import JOINT_NAMES, SIDES
+
+if TYPE_CHECKING:  # scipy is imported where a walk is made: the CLI's parser needs only the presets
+    from scipy.interpolate import CubicSpline, PchipInterpolator
 
 # (a0, ((a_k, b_k) for k = 1..6)): angle(deg) = a0 + sum a_k cos(2 pi k p) + b_k sin(2 pi k p), p = cycle phase.
 HIP_FOURIER = (15.12, ((19.30, -4.85), (-4.32, -3.34), (0.12, 1.76), (-0.04, -0.46), (-0.35, 0.37), (0.03, -0.01)))
@@ -131,6 +134,8 @@ def walker_params(preset: str, **overrides: object) -> WalkerParams:
 def _stride_phase(times: np.ndarray, params: WalkerParams, rng: np.random.Generator) -> PchipInterpolator:
     """Left-leg gait phase (cycles, integer = left heel strike) as a function of time, over [times[0], times[-1]],
     with stride-time jitter and slow cadence change."""
+    from scipy.interpolate import PchipInterpolator
+
     cadence_phase = rng.uniform(0.0, 2 * np.pi)
     boundaries = [times[0] - rng.uniform(1.0, 2.0) * params.stride_s]
     while boundaries[-1] <= times[-1] + params.stride_s:
@@ -219,6 +224,8 @@ def iter_synthetic_walk(seconds: float = 60.0, rate_hz: float = 100.0, seed: int
                              f"(got {seconds} s at {rate_hz} Hz)")
     if seed < 0:
         raise InputDataError(f"synthetic walk needs a seed >= 0 (got {seed})")
+    from scipy.interpolate import CubicSpline
+
     params = params or WALKER_PRESETS["normal"]
     rng = np.random.default_rng(seed)
     # Simulate a margin on both sides so that contacts cut by the recording's ends still get a full force hump.

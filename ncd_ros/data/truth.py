@@ -45,7 +45,8 @@ def _schmitt(force: np.ndarray, threshold: float, hysteresis: float) -> np.ndarr
     raw = force > threshold
     on = force > threshold + hysteresis
     off = force < threshold - hysteresis
-    decisive = np.where(on | off, np.arange(force.size), -1)
+    index = np.arange(force.size, dtype=np.int32 if force.size < 2**31 else np.int64)  # half the memory of an hour
+    decisive = np.where(on | off, index, -1)
     last_decisive = np.maximum.accumulate(decisive)
     state = np.where(last_decisive >= 0, on[np.maximum(last_decisive, 0)], raw[0])
     # Date each state change back to the start of its raw run: every sample takes the state reached at the

@@ -88,7 +88,9 @@ def evaluate_chunks(model: GaitModel, recording: RecordingChunks, *, model_path:
             count += int(scored.sum())
     if count < model.velocity_taps + 1:
         raise InputDataError(f"{recording.source}: {count} samples in [{start}, {end}) s: too few to evaluate")
-    truth = {} if recording.truth is None else dict(recording.truth.window(begin, scored_end).events)
+    # The scored window's truth events (ContactTruth.window would also copy the contact signals)
+    truth = {} if recording.truth is None else {name: times[(times >= begin) & (times < scored_end)]
+                                                for name, times in recording.truth.events.items()}
     report = evaluation_report(
         model=model_path, bag=recording.source, samples=count, duration_s=last - first, n_modes=model.n_modes,
         emitted=events, truth=truth, start=first, end=float(np.nextafter(last, np.inf)), tolerance_s=tolerance_s,
