@@ -113,3 +113,18 @@ def test_a_bag_written_in_chunks_is_the_bag_written_whole(tmp_path):
     chunks = ((part.joints, part.force, None) for part in iter_synthetic_walk(30, 100, 2, chunk_samples=500))
     chunked = write_recording_chunks(chunks, tmp_path / "chunked")
     assert_same_recording(read_recording(chunked), read_recording(whole))
+
+
+def test_bag_info_lists_topics_counts_and_how_windows_seek(dev_bag, capsys):
+    import json
+
+    from ncd_ros.cli import main
+
+    assert main(["bag-info", str(dev_bag), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    recording = read_recording(dev_bag)
+    counts = {topic["topic"]: topic["messages"] for topic in summary["topics"]}
+    assert counts == {"/joint_states": len(recording.joints), "/left_foot/wrench": len(recording.joints),
+                      "/right_foot/wrench": len(recording.joints)}
+    assert summary["window_reads"] in ("MCAP chunk index", "sqlite3 timestamp index")
+    assert summary["duration_s"] == pytest.approx(recording.joints.duration, abs=1e-6)

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import json
 
-from ncd_ros.data.bag_io import STORAGES, import_walking_csv
+from ncd_ros.data.bag_io import STORAGES, bag_summary, import_walking_csv
 
 
 def run_import_csv(args: argparse.Namespace) -> int:
@@ -12,7 +13,27 @@ def run_import_csv(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_bag_info(args: argparse.Namespace) -> int:
+    summary = bag_summary(args.bag)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f"{summary['bag']}: {summary['storage']} ({', '.join(summary['files'])}), {summary['messages']} messages, "
+          f"{summary['duration_s']:.1f} s (log time {summary['start_s']:.3f} .. {summary['end_s']:.3f} s); "
+          f"window reads: {summary['window_reads']}")
+    for topic in summary["topics"]:
+        print(f"  {topic['topic']:28s} {topic['type']:36s} {topic['messages']}")
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
+    info = subparsers.add_parser(
+        "bag-info", help="what a bag holds: topics, types, message counts, duration, whether it has an index",
+        description="List a bag from its metadata and index only (nothing is decoded): storage, duration and "
+                    "log-time range, messages per topic, and how `ncd train/evaluate` windows seek in it.")
+    info.add_argument("bag", metavar="BAG", help="bag (folder, .mcap, .db3)")
+    info.add_argument("--json", action="store_true", help="as one JSON object")
+    info.set_defaults(run=run_bag_info)
     parser = subparsers.add_parser(
         "import-csv", help="canonical walking CSV -> rosbag2 (MCAP or sqlite3)",
         description="Convert a canonical walking CSV (time, left_hip, left_knee, right_hip, right_knee, optional "

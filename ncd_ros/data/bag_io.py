@@ -41,9 +41,11 @@ from ncd_ros.data.bag_stream import (
     cdr_align,
     cdr_u32,
     header_end,
+    index_used,
     make_layout,
     raw_batches,
     slot_values,
+    storage_files,
 )
 from ncd_ros.data.recording import ContactTruth, JointSeries, Recording, check_magnitude
 from ncd_ros.data.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact
@@ -632,6 +634,26 @@ def read_recording(path: str | Path, *, joint_topic: str = JOINT_TOPIC, joint_na
     if windowed and truth is not None:
         truth = truth.window(begin, end)
     return Recording(_join(parts, tuple(joint_names)), truth, str(path))
+
+
+def bag_summary(path: str | Path) -> dict:
+    """What a bag holds, from its metadata and index only (no message is read where the bag has an index):
+    storage, duration, log-time range, messages per topic and how window reads seek in it."""
+    path = Path(path)
+    with _open(path) as reader:
+        storage, files, _ = storage_files(path)
+        start, end = (reader.start_time, reader.end_time) if reader.message_count else (0, 0)
+        try:
+            seek = index_used(path)
+        except sqlite3.DatabaseError as error:
+            raise InputDataError(f"{path}: damaged bag ({type(error).__name__}: {error})") from None
+        return {
+            "bag": str(path), "storage": storage, "files": [file.name for file in files],
+            "duration_s": (end - start) / 1e9, "start_s": start / 1e9, "end_s": end / 1e9,
+            "messages": reader.message_count, "window_reads": seek or "sequential (no index)",
+            "topics": [{"topic": c.topic, "type": c.msgtype, "messages": c.msgcount}
+                       for c in sorted(reader.connections, key=lambda c: c.topic)],
+        }
 
 
 def load_recording(path: str | Path, *, start: float = 0.0, duration: float | None = None, **options) -> Recording:

@@ -62,7 +62,7 @@ def _batch(topic: str, log_times: list[int], messages: list[bytes]) -> RawBatch:
                     offsets, lengths)
 
 
-def _storage(path: Path) -> tuple[str, list[Path], bool]:
+def storage_files(path: Path) -> tuple[str, list[Path], bool]:
     """Storage id, storage files and whether rosbag2 compressed them, from metadata.yaml or a bare file's suffix."""
     if path.is_dir():
         info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
@@ -89,7 +89,7 @@ def raw_batches(path: Path, reader: object, topics: Collection[str], start_ns: i
 
     ``reader`` is the open rosbags Reader of ``path``, used where the storage cannot be read by its index.
     """
-    storage, files, compressed = _storage(path)
+    storage, files, compressed = storage_files(path)
     if not compressed and len(files) == 1:
         if storage == "mcap":
             plan = _mcap_plan(files[0], topics)
@@ -103,6 +103,28 @@ def raw_batches(path: Path, reader: object, topics: Collection[str], start_ns: i
     else:
         _say_sequential(path, "compressed bag" if compressed else f"{len(files)} storage files")
     yield from _rosbags_batches(reader, topics, start_ns, stop_ns)
+
+
+def index_used(path: Path) -> str | None:
+    """How :func:`raw_batches` seeks in ``path`` ("MCAP chunk index", "sqlite3 timestamp index"), None when it
+    reads sequentially."""
+    storage, files, compressed = storage_files(path)
+    if compressed or len(files) != 1:
+        return None
+    if storage == "mcap":
+        return "MCAP chunk index" if _mcap_plan(files[0], ()) is not None else None
+    if storage == "sqlite3":
+        connection = sqlite3.connect(f"{files[0].resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            return "sqlite3 timestamp index" if _sqlite_indexed(connection) else None
+        finally:
+            connection.close()
+    return None
+
+
+def _sqlite_indexed(connection: sqlite3.Connection) -> bool:
+    return connection.execute("SELECT 1 FROM sqlite_master WHERE type = 'index' AND tbl_name = 'messages' "
+                              "AND sql LIKE '%timestamp%'").fetchone() is not None
 
 
 # --- MCAP ------------------------------------------------------------------------------------------------------
@@ -189,9 +211,7 @@ def _sqlite_batches(path: Path, file: Path, topics: Collection[str], start_ns: i
     """A time-range query; each row must hold an integer timestamp and a blob (another SQLite type is an error)."""
     connection = sqlite3.connect(f"{file.resolve().as_uri()}?mode=ro", uri=True)
     try:
-        indexed = connection.execute("SELECT 1 FROM sqlite_master WHERE type = 'index' AND tbl_name = 'messages' "
-                                     "AND sql LIKE '%timestamp%'").fetchone()
-        if not indexed:
+        if not _sqlite_indexed(connection):
             _say_sequential(path, "no timestamp index in the sqlite3 file")
         names = sorted(topics)
         query = ("SELECT messages.id, topics.name, messages.timestamp, messages.data FROM messages JOIN topics "
