@@ -128,3 +128,26 @@ def test_bag_info_lists_topics_counts_and_how_windows_seek(dev_bag, capsys):
                       "/right_foot/wrench": len(recording.joints)}
     assert summary["window_reads"] in ("MCAP chunk index", "sqlite3 timestamp index")
     assert summary["duration_s"] == pytest.approx(recording.joints.duration, abs=1e-6)
+
+
+def test_template_serialisation_writes_the_bytes_rosbags_writes(dev_recordings, tmp_path):
+    """The writers copy one serialised message per block and write each sample's values into it: every message
+    must be byte for byte what rosbags serialises from the message object."""
+    from ncd_ros.data.bag_io import TYPESTORE, iter_bag_messages, write_recording_bag
+    from ncd_ros.data.recording import JointSeries
+
+    recording = dev_recordings[0].window(0, 30)
+    joints = recording.joints
+    joints = JointSeries(joints.stamps + 1.7e9, joints.joint_names, joints.positions,
+                         np.gradient(joints.positions, axis=0))  # epoch stamps, velocities given
+    force = {side: (joints.stamps, np.linspace(-5.0, 900.0, len(joints))) for side in ("left", "right")}
+    contact = {side: (joints.stamps, np.arange(len(joints)) % 7 < 3) for side in ("left",)}
+    bag = write_recording_bag(joints, tmp_path / "b", force=force, contact=contact, storage="sqlite3")
+    count = 0
+    for _, msgtype, _, raw in iter_bag_messages(bag):
+        assert raw == TYPESTORE.serialize_cdr(TYPESTORE.deserialize_cdr(raw, msgtype), msgtype)
+        count += 1
+    assert count == 4 * len(joints)
+    read = read_recording(bag, contact_topics=("/none", "/none2"))
+    np.testing.assert_array_equal(read.joints.velocities, joints.velocities)
+    np.testing.assert_allclose(read.joints.stamps, joints.stamps, rtol=0, atol=1e-6)  # stamps are whole ns

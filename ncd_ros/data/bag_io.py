@@ -25,6 +25,7 @@ import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import NamedTuple
 
 import apsw
 import numpy as np
@@ -51,7 +52,7 @@ from ncd_ros.data.recording import ContactTruth, JointSeries, Recording, check_m
 from ncd_ros.data.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact
 from ncd_ros.data.walking_csv import read_walking_csv, read_walking_table
 from ncd_ros.errors import InputDataError, NcdError
-from ncd_ros.vocabulary import JOINT_NAMES, SIDES, seconds_to_ns, stamp_parts, stamp_to_seconds
+from ncd_ros.vocabulary import JOINT_NAMES, NS_PER_S, SIDES, seconds_to_ns, stamp_parts, stamp_to_seconds
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -81,7 +82,7 @@ CORRUPT_BAG_ERRORS = (ReaderError, SerdeError, UnicodeDecodeError, struct.error,
 MAX_STAMP_S = 2**31  # builtin_interfaces/Time.sec is an int32 and a bag's log time an unsigned count of ns
 
 BagMessage = tuple[str, object, int]
-"""What :func:`write_bag` takes: (topic, rosbags message instance, log time in ns)."""
+"""What :func:`write_bag` takes: (topic, rosbags message instance or :class:`RawMessage`, log time in ns)."""
 
 
 def make_header(seconds: float, frame_id: str = "") -> object:
@@ -111,40 +112,102 @@ def write_bag(bag_path: str | Path, messages: Iterable[BagMessage], *, storage: 
         with Writer(staged, version=BAG_VERSION, storage_plugin=STORAGES[storage]) as writer:
             connections = {}
             for topic, message, log_time_ns in messages:
-                msgtype = message.__msgtype__
+                raw = isinstance(message, RawMessage)
+                msgtype = message.msgtype if raw else message.__msgtype__
                 if topic not in connections:
                     connections[topic] = writer.add_connection(topic, msgtype, typestore=TYPESTORE)
-                writer.write(connections[topic], log_time_ns, TYPESTORE.serialize_cdr(message, msgtype))
+                writer.write(connections[topic], log_time_ns,
+                             message.data if raw else TYPESTORE.serialize_cdr(message, msgtype))
         os.rename(staged, bag_path)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return bag_path
 
 
+class RawMessage(NamedTuple):
+    """A message already serialised to CDR: :func:`write_bag` writes it as is."""
+
+    msgtype: str
+    data: bytes
+
+
+ENCODE_BLOCK = 10_000  # messages serialised by one template
+
+
+def _stamp_columns(stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``seconds_to_ns`` and ``stamp_parts`` of every stamp at once: (ns, sec, nanosec)."""
+    ns = np.rint(np.asarray(stamps, dtype=np.float64) * 1e9).astype(np.int64)
+    sec, nanosec = np.divmod(ns, NS_PER_S)
+    return ns, sec, nanosec
+
+
+def _encoded(topic: str, message_at, count: int, slots: Mapping[str, np.ndarray], decoder: TemplateDecoder,
+             log_ns: np.ndarray) -> Iterator[BagMessage]:
+    """The ``count`` messages ``message_at(i)`` describes, serialised a block at a time: rosbags serialises the
+    block's first message, the others are copies of it with their ``slots`` values written in (the layout of
+    :class:`TemplateDecoder`); the block's last message is checked against rosbags, and a block that does not match
+    is serialised message by message. Building and serialising a message object costs about 15 us, a copy 1 us."""
+    for low in range(0, count, ENCODE_BLOCK):
+        high = min(count, low + ENCODE_BLOCK)
+        first = message_at(low)
+        msgtype = first.__msgtype__
+        template = bytes(TYPESTORE.serialize_cdr(first, msgtype))
+        layout, size, blob = decoder.layout_of(template), len(template), None
+        if layout is not None:
+            rows = np.tile(np.frombuffer(template, np.uint8), (high - low, 1))
+            for name, values in slots.items():
+                offset, dtype, width = layout.slots[name]
+                if width:
+                    block = np.ascontiguousarray(values[low:high], dtype=dtype).reshape(high - low, width)
+                    rows[:, offset: offset + block.itemsize * width] = block.view(np.uint8)
+            blob = rows.tobytes()
+            if blob[-size:] != bytes(TYPESTORE.serialize_cdr(message_at(high - 1), msgtype)):
+                blob = None
+        for index in range(low, high):
+            data = (TYPESTORE.serialize_cdr(message_at(index), msgtype) if blob is None
+                    else blob[(index - low) * size: (index - low + 1) * size])
+            yield topic, RawMessage(msgtype, data), int(log_ns[index])
+
+
 def _joint_messages(joints: JointSeries, topic: str) -> Iterator[BagMessage]:
     names = list(joints.joint_names)
     empty = np.zeros(0, dtype=np.float64)
-    for row, stamp in enumerate(joints.stamps):
-        message = JointState(
-            header=make_header(stamp),
+
+    def message_at(row: int) -> object:
+        return JointState(
+            header=make_header(joints.stamps[row]),
             name=names,
             position=joints.positions[row],
             velocity=empty if joints.velocities is None else joints.velocities[row],
             effort=empty if joints.efforts is None else joints.efforts[row],
         )
-        yield topic, message, seconds_to_ns(stamp)
+
+    ns, sec, nanosec = _stamp_columns(joints.stamps)
+    slots = {"sec": sec, "nanosec": nanosec, "position": joints.positions}
+    for field, values in (("velocity", joints.velocities), ("effort", joints.efforts)):
+        if values is not None:
+            slots[field] = values
+    yield from _encoded(topic, message_at, len(joints), slots, _JointStateDecoder(Path(topic), topic, names), ns)
 
 
 def _wrench_messages(side: str, stamps: np.ndarray, force_z: np.ndarray, topic: str) -> Iterator[BagMessage]:
     zero = Vector3(x=0.0, y=0.0, z=0.0)
-    for stamp, value in zip(stamps, force_z, strict=True):
-        wrench = Wrench(force=Vector3(x=0.0, y=0.0, z=float(value)), torque=zero)
-        yield topic, WrenchStamped(header=make_header(stamp, f"{side}_foot"), wrench=wrench), seconds_to_ns(stamp)
+
+    def message_at(row: int) -> object:
+        wrench = Wrench(force=Vector3(x=0.0, y=0.0, z=float(force_z[row])), torque=zero)
+        return WrenchStamped(header=make_header(stamps[row], f"{side}_foot"), wrench=wrench)
+
+    ns, sec, nanosec = _stamp_columns(stamps)
+    slots = {"sec": sec, "nanosec": nanosec, "value": np.asarray(force_z, dtype=np.float64)}
+    yield from _encoded(topic, message_at, len(stamps), slots, _WrenchDecoder(), ns)
 
 
 def _contact_messages(stamps: np.ndarray, contact: np.ndarray, topic: str) -> Iterator[BagMessage]:
-    for stamp, value in zip(stamps, contact, strict=True):
-        yield topic, Bool(data=bool(value)), seconds_to_ns(stamp)
+    def message_at(row: int) -> object:
+        return Bool(data=bool(contact[row]))
+
+    ns = _stamp_columns(stamps)[0]
+    yield from _encoded(topic, message_at, len(stamps), {"value": np.asarray(contact, dtype=bool)}, _BoolDecoder(), ns)
 
 
 def write_recording_bag(joints: JointSeries, bag_path: str | Path, *,

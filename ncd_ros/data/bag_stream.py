@@ -338,7 +338,7 @@ class TemplateDecoder:
         while remaining.size and attempts < MAX_LAYOUTS:
             attempts += 1
             first = int(remaining[0])
-            layout = self._checked(batch.raw(first))
+            layout = self.layout_of(batch.raw(first))
             if layout is None:
                 self.fill_message(out, first, self._deserialize(batch.raw(first)), int(batch.log_times[first]))
                 remaining = remaining[1:]
@@ -356,7 +356,7 @@ class TemplateDecoder:
             remaining = np.setdiff1d(remaining, rows, assume_unique=True)
         return remaining
 
-    def _checked(self, raw: bytes) -> Layout | None:
+    def layout_of(self, raw: bytes) -> Layout | None:
         """``build``, kept only if decoding ``raw`` by it gives what rosbags gives."""
         if raw[:2] != b"\x00\x01":  # CDR little-endian
             return None
