@@ -141,24 +141,30 @@ def _stamp_columns(stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return ns, sec, nanosec
 
 
-def _encoded(topic: str, message_at, count: int, slots: Mapping[str, np.ndarray], decoder: TemplateDecoder,
-             log_ns: np.ndarray) -> Iterator[BagMessage]:
+def _encoded(topic: str, message_at, stamps: np.ndarray, slots: Mapping[str, np.ndarray], decoder: TemplateDecoder,
+             stamped: bool = True) -> Iterator[BagMessage]:
     """The ``count`` messages ``message_at(i)`` describes, serialised a block at a time: rosbags serialises the
     block's first message, the others are copies of it with their ``slots`` values written in (the layout of
     :class:`TemplateDecoder`); the block's last message is checked against rosbags, and a block that does not match
-    is serialised message by message. Building and serialising a message object costs about 15 us, a copy 1 us."""
+    is serialised message by message. Building and serialising a message object costs about 15 us, a copy 1 us.
+    Messages are logged at their sample time; ``stamped`` ones carry it in ``header.stamp`` too."""
+    count = len(stamps)
     for low in range(0, count, ENCODE_BLOCK):
         high = min(count, low + ENCODE_BLOCK)
+        log_ns, sec, nanosec = _stamp_columns(stamps[low:high])
+        block_slots = {name: values[low:high] for name, values in slots.items()}
+        if stamped:
+            block_slots.update(sec=sec, nanosec=nanosec)
         first = message_at(low)
         msgtype = first.__msgtype__
         template = bytes(TYPESTORE.serialize_cdr(first, msgtype))
         layout, size, blob = decoder.layout_of(template), len(template), None
         if layout is not None:
             rows = np.tile(np.frombuffer(template, np.uint8), (high - low, 1))
-            for name, values in slots.items():
+            for name, values in block_slots.items():
                 offset, dtype, width = layout.slots[name]
                 if width:
-                    block = np.ascontiguousarray(values[low:high], dtype=dtype).reshape(high - low, width)
+                    block = np.ascontiguousarray(values, dtype=dtype).reshape(high - low, width)
                     rows[:, offset: offset + block.itemsize * width] = block.view(np.uint8)
             blob = rows.tobytes()
             if blob[-size:] != bytes(TYPESTORE.serialize_cdr(message_at(high - 1), msgtype)):
@@ -166,7 +172,7 @@ def _encoded(topic: str, message_at, count: int, slots: Mapping[str, np.ndarray]
         for index in range(low, high):
             data = (TYPESTORE.serialize_cdr(message_at(index), msgtype) if blob is None
                     else blob[(index - low) * size: (index - low + 1) * size])
-            yield topic, RawMessage(msgtype, data), int(log_ns[index])
+            yield topic, RawMessage(msgtype, data), int(log_ns[index - low])
 
 
 def _joint_messages(joints: JointSeries, topic: str) -> Iterator[BagMessage]:
@@ -182,12 +188,11 @@ def _joint_messages(joints: JointSeries, topic: str) -> Iterator[BagMessage]:
             effort=empty if joints.efforts is None else joints.efforts[row],
         )
 
-    ns, sec, nanosec = _stamp_columns(joints.stamps)
-    slots = {"sec": sec, "nanosec": nanosec, "position": joints.positions}
+    slots = {"position": joints.positions}
     for field, values in (("velocity", joints.velocities), ("effort", joints.efforts)):
         if values is not None:
             slots[field] = values
-    yield from _encoded(topic, message_at, len(joints), slots, _JointStateDecoder(Path(topic), topic, names), ns)
+    yield from _encoded(topic, message_at, joints.stamps, slots, _JointStateDecoder(Path(topic), topic, names))
 
 
 def _wrench_messages(side: str, stamps: np.ndarray, force_z: np.ndarray, topic: str) -> Iterator[BagMessage]:
@@ -197,17 +202,15 @@ def _wrench_messages(side: str, stamps: np.ndarray, force_z: np.ndarray, topic: 
         wrench = Wrench(force=Vector3(x=0.0, y=0.0, z=float(force_z[row])), torque=zero)
         return WrenchStamped(header=make_header(stamps[row], f"{side}_foot"), wrench=wrench)
 
-    ns, sec, nanosec = _stamp_columns(stamps)
-    slots = {"sec": sec, "nanosec": nanosec, "value": np.asarray(force_z, dtype=np.float64)}
-    yield from _encoded(topic, message_at, len(stamps), slots, _WrenchDecoder(), ns)
+    yield from _encoded(topic, message_at, stamps, {"value": np.asarray(force_z, dtype=np.float64)}, _WrenchDecoder())
 
 
 def _contact_messages(stamps: np.ndarray, contact: np.ndarray, topic: str) -> Iterator[BagMessage]:
     def message_at(row: int) -> object:
         return Bool(data=bool(contact[row]))
 
-    ns = _stamp_columns(stamps)[0]
-    yield from _encoded(topic, message_at, len(stamps), {"value": np.asarray(contact, dtype=bool)}, _BoolDecoder(), ns)
+    yield from _encoded(topic, message_at, stamps, {"value": np.asarray(contact, dtype=bool)}, _BoolDecoder(),
+                        stamped=False)
 
 
 def write_recording_bag(joints: JointSeries, bag_path: str | Path, *,
