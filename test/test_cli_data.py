@@ -116,6 +116,7 @@ def test_the_duplicate_column_check_is_linear_in_the_header(tmp_path):
     result = subprocess.run([*NCD, "import-csv", str(csv_path), str(tmp_path / "out")], cwd=REPO,
                             capture_output=True, text=True, timeout=15)
     assert result.returncode == 2 and "duplicated column extra0, extra1," in result.stderr
+    assert "and 19990 more" in result.stderr and len(result.stderr) < 1000  # one readable line
 
 
 def test_sigterm_during_import_leaves_nothing_behind(walking_dir, tmp_path):

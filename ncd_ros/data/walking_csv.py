@@ -78,7 +78,8 @@ def _optional_group(path: Path, header: list[str], names: tuple[str, ...],
 def _columns(path: Path, header: list[str]) -> dict[str, tuple[str, ...] | None]:
     duplicated = sorted(name for name, count in Counter(header).items() if count > 1)
     if duplicated:
-        raise InputDataError(f"{path}: line 1: duplicated column {', '.join(duplicated)}")
+        more = f" and {len(duplicated) - 10} more" if len(duplicated) > 10 else ""
+        raise InputDataError(f"{path}: line 1: duplicated column {', '.join(duplicated[:10])}{more}")
     required = (TIME_COLUMN, *JOINT_NAMES)
     missing = [name for name in required if name not in header]
     if missing:
