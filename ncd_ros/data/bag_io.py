@@ -428,6 +428,7 @@ REORDER_S = 1.0
 time is more than this before one already read is an error, since a chunked reader has released the samples before
 it (a whole-bag sort would have accepted it)."""
 WINDOW_MARGIN_S = 2.0
+PROBE_S = 3.0  # log time read from the start of a bag to find a topic's first sample
 """Read this much beyond a window: it covers the reordering, and contact truth computed on the margin gives the
 window's events exactly as a whole-bag read unless the force stays inside the hysteresis band for that long."""
 
@@ -523,9 +524,12 @@ def _typed_connections(path: Path, reader: Reader, topic: str, msgtype: str) -> 
 
 def _first_sample(path: Path, reader: Reader, topic: str, decoder: TemplateDecoder, stamped: bool
                   ) -> tuple[float, float]:
-    """The first sample time of ``topic`` and its log time minus sample time (s), from the start of the bag only."""
-    for _, chunk in _sorted_chunks(path, reader, {topic: (decoder, stamped, -np.inf, np.inf)}):
-        return float(chunk["t"][0]), float(np.median(chunk["log_time"] / 1e9 - chunk["t"]))
+    """The first sample time of ``topic`` and its log time minus sample time (s), from the start of the bag only
+    (its first ``PROBE_S`` of log time, the whole bag if the topic starts later)."""
+    begin = reader.start_time if reader.message_count else 0
+    for log_range in ((begin, begin + seconds_to_ns(PROBE_S)), ALL_TIMES):
+        for _, chunk in _sorted_chunks(path, reader, {topic: (decoder, stamped, -np.inf, np.inf)}, log_range):
+            return float(chunk["t"][0]), float(np.median(chunk["log_time"] / 1e9 - chunk["t"]))
     raise InputDataError(f"{path}: topic {topic} has no messages")
 
 
