@@ -23,9 +23,9 @@ def test_the_test_summary_says_what_was_skipped_and_why_one_line_per_reason(tmp_
                             cwd=REPO, capture_output=True, text=True, timeout=300, env=env)
     assert result.returncode == 0, result.stdout
     summary = result.stdout.split("not run, and why")[1].splitlines()[1:]
-    assert summary[0] == (f"2 skipped: the dev walking recordings are not in {tmp_path / 'absent'} (../shared "
+    assert summary[0] == (f"3 skipped: the dev walking recordings are not in {tmp_path / 'absent'} (../shared "
                           "beside the repository; set NCD_WALKING_DIR to their folder)")
-    assert "1 passed, 2 skipped" in result.stdout
+    assert "1 passed, 3 skipped" in result.stdout
 
 
 def test_the_activated_environment_finds_the_package_and_runs_the_ros2_run_launchers():

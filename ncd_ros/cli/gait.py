@@ -7,6 +7,7 @@ import inspect
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ncd_ros.cli.arguments import add_force, check_output, non_negative, positive
 from ncd_ros.cli.text import number
@@ -19,16 +20,26 @@ DATA_KEYS = ("joint_names", "joint_topic")
 # which a channel's events are at least as many errors as truth events: the search found nothing usable.
 USELESS_COST_PER_EVENT = 1.0
 
+if TYPE_CHECKING:
+    from ncd_ros.evaluation.evaluation import Evaluation, StreamedEvaluation
 
-def _recording(path: str, joint_names: list[str] | None, joint_topic: str):
-    """The recording, refused if its angles or times cannot be radians and seconds."""
+
+def _is_csv(path: str) -> bool:
+    return Path(path).suffix.lower() == ".csv"
+
+
+def _recording(path: str, joint_names: list[str] | None, joint_topic: str, start: float = 0.0,
+               duration: float | None = None):
+    """The recording, or only its window [start, start + duration) s (a bag then reads no more than that),
+    refused if its angles or times cannot be radians and seconds."""
     from ncd_ros.data.bag_io import load_recording
     from ncd_ros.data.units import check_units
 
-    if Path(path).suffix.lower() == ".csv":
-        recording = load_recording(path)
+    if _is_csv(path):
+        recording = load_recording(path, start=start, duration=duration)
     else:
-        recording = load_recording(path, joint_names=tuple(joint_names or JOINT_NAMES), joint_topic=joint_topic)
+        recording = load_recording(path, start=start, duration=duration,
+                                   joint_names=tuple(joint_names or JOINT_NAMES), joint_topic=joint_topic)
     check_units(recording.joints, path)
     return recording
 
@@ -67,12 +78,11 @@ def run_train(args: argparse.Namespace) -> int:
         config["preset"] = args.preset
     joint_names = args.joint_names or config.pop("joint_names", None)
     joint_topic = args.joint_topic or config.pop("joint_topic", JOINT_TOPIC)
-    recording = _recording(args.bag, joint_names, joint_topic)
-    window = recording.window(args.start, args.duration)
+    window = _recording(args.bag, joint_names, joint_topic, args.start, args.duration)
     if len(window.joints) < 3:
         end = "the end" if args.duration is None else f"{args.start + args.duration:g} s"
         raise InputDataError(f"{args.bag}: {len(window.joints)} samples in the training window "
-                             f"[{args.start:g} s, {end}) of a {recording.joints.duration:.1f} s recording")
+                             f"[{args.start:g} s, {end}) (s from the recording's first sample)")
     progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     estimator = GaitNCD(**config, progress=progress).fit(window)
     model = estimator.model_
@@ -81,6 +91,9 @@ def run_train(args: argparse.Namespace) -> int:
           f"trained on {window.joints.duration:.1f} s at {model.sample_rate_hz:.0f} Hz in "
           f"{model.training['seconds']:.1f} s ({model.training['candidates']} candidates)")
     blind = model.training["criterion"] != "contact truth"
+    if blind:
+        print("  no contact truth in the training window: decompositions chosen by the regularity of its switch "
+              "cycle, transitions unnamed")
     for chosen in model.training["chosen"]:
         print(f"  channel {chosen['channel']}: basis {chosen['basis']}, window {chosen['window_s'] * 1000:.0f} ms, "
               f"cluster fraction {chosen['cluster_fraction']}, {chosen['n_modes']} modes, "
@@ -106,9 +119,9 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from ncd_ros.data.units import rate_mismatch, sample_rate_hz
-    from ncd_ros.evaluation.evaluation import evaluate, phase_line, table_rows, write_events_csv
-    from ncd_ros.evaluation.plots import plot_segmentation
+    from ncd_ros.data.bag_io import WINDOW_MARGIN_S, BagRecordingStream
+    from ncd_ros.data.units import UnitCheckedChunks, rate_mismatch, sample_rate_hz
+    from ncd_ros.evaluation.evaluation import evaluate, evaluate_chunks, phase_line, table_rows, write_events_csv
     from ncd_ros.gait.model import GaitModel
 
     model = GaitModel.load(args.model)
@@ -118,14 +131,28 @@ def run_evaluate(args: argparse.Namespace) -> int:
                              f"({', '.join(model.joint_names)}), got {len(joint_names)}")
     check_output(args.plot, args.force)
     check_output(args.events_csv, args.force)
-    recording = _recording(args.bag, joint_names, args.joint_topic or JOINT_TOPIC)
-    mismatch = rate_mismatch(model.sample_rate_hz, sample_rate_hz(recording.joints.stamps))
-    if mismatch:
-        _warn("evaluate", f"{args.bag}: {mismatch}")
-    result = evaluate(model, recording, model_path=args.model, start=args.start, end=args.end,
-                      tolerance_s=args.tolerance_ms / 1000.0, cold_start=args.cold_start)
-    if args.plot:
-        plot_segmentation(model, result, args.plot)
+    joint_topic = args.joint_topic or JOINT_TOPIC
+    options = {"model_path": args.model, "start": args.start, "end": args.end,
+               "tolerance_s": args.tolerance_ms / 1000.0, "cold_start": args.cold_start}
+
+    def warn_rate(rate_hz: float) -> None:
+        if mismatch := rate_mismatch(model.sample_rate_hz, rate_hz):
+            _warn("evaluate", f"{args.bag}: {mismatch}")
+
+    result: Evaluation | StreamedEvaluation
+    if args.plot or _is_csv(args.bag):  # the figure needs every sample: the fed span is read into memory
+        # past --end by the stream's truth margin: the truth phase of the last stride needs the next heel strike
+        span = None if args.end is None else args.end + WINDOW_MARGIN_S
+        recording = _recording(args.bag, joint_names, joint_topic, 0.0, span)
+        warn_rate(sample_rate_hz(recording.joints.stamps))
+        result = evaluate(model, recording, **options)
+        if args.plot:
+            from ncd_ros.evaluation.plots import plot_segmentation  # matplotlib: 30 MB, only for a figure
+
+            plot_segmentation(model, result, args.plot)
+    else:  # a bag of any length in bounded memory
+        stream = BagRecordingStream(args.bag, end=args.end, joint_topic=joint_topic, joint_names=joint_names)
+        result = evaluate_chunks(model, UnitCheckedChunks(stream, on_rate=warn_rate), **options)
     events = result.scored_events
     if args.events_csv:
         write_events_csv(events, args.events_csv)

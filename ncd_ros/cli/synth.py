@@ -9,11 +9,11 @@ from ncd_ros.vocabulary import BAG_STORAGES, WALKER_PRESET_NAMES
 
 
 def run_synth_walk(args: argparse.Namespace) -> int:
-    from ncd_ros.data.bag_io import write_recording_bag
-    from ncd_ros.data.synth import synthesize_walk, walker_params
+    from ncd_ros.data.bag_io import write_recording_chunks
+    from ncd_ros.data.synth import iter_synthetic_walk, walker_params
 
-    walk = synthesize_walk(args.seconds, args.rate, args.seed, walker_params(args.preset))
-    write_recording_bag(walk.joints, args.bag, force=walk.force, storage=args.storage)
+    chunks = iter_synthetic_walk(args.seconds, args.rate, args.seed, walker_params(args.preset))
+    write_recording_chunks(((walk.joints, walk.force, None) for walk in chunks), args.bag, storage=args.storage)
     return 0
 
 

@@ -6,10 +6,27 @@ CSV, a bag or a simulation.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
+
+from ncd_ros.errors import InputDataError
+
+MAX_JOINT_VALUE = 1e6
+"""Largest joint position or velocity magnitude a reader accepts: far beyond any joint in radians or degrees, so
+only a broken sensor or export gets there, and squared or cubed by a lift such values overflow to inf."""
+
+
+def check_magnitude(where: str, stamps: np.ndarray, values: np.ndarray, joint_names: tuple[str, ...],
+                    field: str = "position") -> None:
+    """InputDataError naming the first sample whose ``field`` exceeds :data:`MAX_JOINT_VALUE` in magnitude."""
+    beyond = np.abs(values) > MAX_JOINT_VALUE
+    if beyond.any():
+        row, column = np.argwhere(beyond)[0]
+        raise InputDataError(f"{where}: {field} of {joint_names[column]} is {values[row, column]:g} at "
+                             f"t={stamps[row]:.6f} s: beyond +-{MAX_JOINT_VALUE:g}, not a joint measurement")
 
 
 def _time_mask(stamps: np.ndarray, start: float, end: float) -> np.ndarray:
@@ -109,3 +126,16 @@ class Recording:
         end = np.inf if duration is None else begin + duration
         truth = None if self.truth is None else self.truth.window(begin, end)
         return Recording(self.joints.window(begin, end), truth, self.source)
+
+
+class RecordingChunks(Protocol):
+    """A recording read in chunks (e.g. ``bag_io.BagRecordingStream``): joint chunks in time order, then ``truth``
+    (known once every chunk has been read)."""
+
+    @property
+    def source(self) -> str: ...
+
+    @property
+    def truth(self) -> ContactTruth | None: ...
+
+    def __iter__(self) -> Iterator[JointSeries]: ...

@@ -9,14 +9,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ncd_ros.data.atomic import atomic_output
-from ncd_ros.data.recording import Recording
+from ncd_ros.data.recording import ContactTruth, Recording, RecordingChunks
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.estimator import BatchOutput, StreamingEstimator, filter_lengths
 from ncd_ros.gait.features import causal_velocities, channel_columns
 from ncd_ros.gait.metrics import evaluation_report
 from ncd_ros.gait.model import GaitModel
-from ncd_ros.gait.phase import phase_error, stride_phases, truth_phase
-from ncd_ros.gait.training import ModeTrack, learn_transitions
+from ncd_ros.gait.phase import StridePhases, phase_error, stride_phases, truth_phase
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
 EVENTS_CSV_HEADER = ("name", "time_s", "stamp_s")
@@ -33,8 +32,12 @@ class Evaluation:
     def scored_events(self) -> list[Event]:
         """The emitted events whose time lies in the scored window, the ones the report counts (the estimator
         may have run from before the window's start, see ``evaluate``)."""
-        start, end = self.report["start_s"], self.report["end_s"]
-        return [event for event in self.output.events if start <= event.time < end]
+        return _in_scored_window(self.output.events, self.report)
+
+
+def _in_scored_window(events: list[Event], report: dict) -> list[Event]:
+    start, end = report["start_s"], report["end_s"]
+    return [event for event in events if start <= event.time < end]
 
 
 def write_events_csv(events: list[Event], path: str | os.PathLike) -> None:
@@ -76,12 +79,19 @@ def score_phase(phases: dict[str, np.ndarray], stamps: np.ndarray, recording: Re
     """Per side with true heel strikes: the error of ``phases`` (at ``stamps``) against the truth phase, over
     the samples of the scored window (the truth phase uses every true heel strike of ``recording``, so the
     strides that straddle the window's edges count too)."""
-    if recording.truth is None:
+    return _phase_scores(phases, stamps, recording.truth, scored.joints.stamps[0], scored.joints.stamps[-1])
+
+
+def _phase_scores(phases: dict[str, np.ndarray], stamps: np.ndarray, truth: ContactTruth | None, first: float,
+                  last: float) -> dict[str, dict]:
+    """:func:`score_phase` over the samples stamped ``first`` to ``last`` (the scored window's), ``truth`` the
+    recording's."""
+    if truth is None:
         return {}
-    window = (stamps >= scored.joints.stamps[0]) & (stamps <= scored.joints.stamps[-1])
+    window = (stamps >= first) & (stamps <= last)
     report = {}
     for side, estimate in phases.items():
-        heel_strikes = recording.truth.events.get(f"{side}_heel_strike")
+        heel_strikes = truth.events.get(f"{side}_heel_strike")
         if heel_strikes is not None and len(heel_strikes) >= 2:
             report[side] = phase_error(estimate[window], truth_phase(stamps[window], heel_strikes))
     return report
@@ -95,6 +105,72 @@ def phase_line(report: dict) -> str | None:
              f" (n = {score['samples']}, coverage {100 * score['coverage']:.0f} %)"
              for side, score in report["phase"].items()]
     return "gait phase RMSE, % of stride: " + ", ".join(cells)
+
+
+@dataclass(frozen=True)
+class StreamedEvaluation:
+    events: list[Event]
+    report: dict
+
+    @property
+    def scored_events(self) -> list[Event]:
+        """As :attr:`Evaluation.scored_events`."""
+        return _in_scored_window(self.events, self.report)
+
+
+def evaluate_chunks(model: GaitModel, recording: RecordingChunks, *, model_path: str = "", start: float = 0.0,
+                    end: float | None = None, tolerance_s: float = DEFAULT_TOLERANCE_S,
+                    min_dwell_s: float | None = None, cold_start: bool = False) -> StreamedEvaluation:
+    """:func:`evaluate` over a recording that is read chunk by chunk: the same events and report, phase included,
+    in memory that grows with the recording only by the scored samples' stamps and phases (the estimator and the
+    phase carry their state from chunk to chunk; the truth phase needs the truth, known once all is read)."""
+    estimator = StreamingEstimator(model, min_dwell_s=min_dwell_s)
+    phaser = StridePhases(model.event_names, max_gap_s=estimator.max_gap_s)
+    events: list[Event] = []
+    scored_stamps: list[np.ndarray] = []
+    scored_phases: list[np.ndarray] = []
+    origin = begin = scored_end = fed_end = None
+    count, first, last, read_until = 0, np.nan, np.nan, np.nan
+    for chunk in recording:
+        stamps = chunk.stamps
+        if not len(stamps):
+            continue
+        if origin is None:  # the same arithmetic as Recording.window
+            origin = float(stamps[0])
+            begin = origin + start
+            scored_end = np.inf if end is None else begin + (end - start)
+            fed_end = np.inf if end is None else origin + 0.0 + end
+        read_until = float(stamps[-1])
+        scored = (stamps >= begin) & (stamps < scored_end)
+        fed = scored if cold_start else stamps < fed_end
+        rows = np.flatnonzero(fed)
+        if rows.size:
+            velocities = None if chunk.velocities is None else chunk.velocities[rows]
+            emitted = estimator.feed(stamps[rows], chunk.positions[rows], velocities).events
+            events.extend(emitted)
+            phases = phaser.feed(stamps[rows], emitted)
+            scored_stamps.append(stamps[rows][scored[rows]])
+            scored_phases.append(phases[scored[rows]])
+        if scored.any():
+            first = first if count else float(stamps[scored][0])
+            last = float(stamps[scored][-1])
+            count += int(scored.sum())
+    if count < model.velocity_taps + 1:
+        window = f"[{start:g} s, {'the end' if end is None else f'{end:g} s'})"
+        read = 0.0 if origin is None else read_until - origin
+        length = f"of a {read:.1f} s recording" if end is None else f"of the {read:.1f} s read"
+        raise InputDataError(f"{recording.source}: {count} samples in {window} {length}: too few to evaluate")
+    # The scored window's truth events (ContactTruth.window would also copy the contact signals)
+    truth = {} if recording.truth is None else {name: times[(times >= begin) & (times < scored_end)]
+                                                for name, times in recording.truth.events.items()}
+    report = evaluation_report(
+        model=model_path, bag=recording.source, samples=count, duration_s=last - first, n_modes=model.n_modes,
+        emitted=events, truth=truth, start=first, end=float(np.nextafter(last, np.inf)), tolerance_s=tolerance_s,
+        model_events=model.event_names)
+    stamps_scored, phases_scored = np.concatenate(scored_stamps), np.concatenate(scored_phases)
+    report["phase"] = _phase_scores({side: phases_scored[:, column] for column, side in enumerate(phaser.sides)},
+                                    stamps_scored, recording.truth, first, last)
+    return StreamedEvaluation(events, report)
 
 
 def score_window(emitted: list[Event], scored: Recording, *, model_path: str = "", n_modes: int = 0,
@@ -114,6 +190,8 @@ def name_after_the_fact(model: GaitModel, recording: Recording, tolerance_s: flo
                         ) -> GaitModel:
     """``model`` (trained without truth) with each channel's transitions named from ``recording``'s contact
     truth exactly as training names them, so that a truth-free decomposition can be scored like any other."""
+    from ncd_ros.gait.training import ModeTrack, learn_transitions  # scikit-learn and hdbscan: only for naming
+
     if recording.truth is None:
         raise InputDataError(f"{recording.source}: no contact truth to name the transitions from")
     joints = recording.joints
