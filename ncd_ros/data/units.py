@@ -8,10 +8,11 @@ milliseconds makes "the joints barely move"), so it is refused, or for the rate 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from ncd_ros.data.recording import JointSeries
+from ncd_ros.data.recording import ContactTruth, JointSeries, RecordingChunks
 from ncd_ros.errors import InputDataError
 
 MAX_RADIANS = 2 * math.pi  # no hip or knee angle reaches a full turn: larger values are degrees
@@ -63,3 +64,28 @@ def rate_mismatch(model_rate_hz: float, data_rate_hz: float) -> str | None:
     return (f"the data is at {data_rate_hz:.0f} Hz but the model was trained at {model_rate_hz:.0f} Hz (its "
             "velocity estimate counts samples of that rate): re-train the model on data at this rate, or "
             f"resample the data to {model_rate_hz:.0f} Hz")
+
+
+class UnitCheckedChunks:
+    """A recording read in chunks (:class:`~ncd_ros.data.recording.RecordingChunks`) whose every chunk is refused as
+    :func:`check_units` refuses a whole recording; ``on_rate`` gets the sample rate of the first chunk of two
+    samples or more as soon as it is read (a long bag is warned about before it has been evaluated)."""
+
+    def __init__(self, chunks: RecordingChunks, on_rate: Callable[[float], None] | None = None) -> None:
+        self.chunks = chunks
+        self.source = chunks.source
+        self.on_rate = on_rate
+
+    @property
+    def truth(self) -> ContactTruth | None:
+        return self.chunks.truth
+
+    def __iter__(self) -> Iterator[JointSeries]:
+        rate_said = self.on_rate is None
+        for chunk in self.chunks:
+            check_units(chunk, self.source)
+            if not rate_said and len(chunk) > 1:
+                assert self.on_rate is not None
+                self.on_rate(sample_rate_hz(chunk.stamps))
+                rate_said = True
+            yield chunk

@@ -11,7 +11,7 @@ estimated causally from what the estimator commits and the forecaster expects:
   never runs backwards within a stride; past the forecast (the heel strike is overdue) it holds at 1.
 
 The phase is NaN (unknown) until the leg has had a heel strike and the forecaster has a stride estimate for it,
-and after a reset. :class:`GaitPhase` is what the node runs per sample; :func:`stride_phases` feeds the same
+and after a reset. :class:`GaitPhase` is what the node runs per sample; :class:`StridePhases` feeds the same
 classes from a batch of events exactly as the node would, for ``ncd evaluate``; :func:`truth_phase` and
 :func:`phase_error` score it against the phase computed from contact truth.
 """
@@ -95,33 +95,52 @@ class GaitPhase:
                      for name, leg in zip(self._heel_strike, self._legs, strict=True))
 
 
-def stride_phases(stamps: np.ndarray, events: Sequence[Event], event_names: Sequence[str], *,
-                  history: int = 8, max_gap_s: float = math.inf, sides: Sequence[str] = SIDES
-                  ) -> dict[str, np.ndarray]:
-    """The phase the node publishes at every sample of ``stamps``, per side, from the events it committed.
+class StridePhases:
+    """The phase the node publishes at every sample, per side, from the events it committed, fed chunk by chunk.
 
     The same classes and the same order as the node's callback: the events emitted at a sample go to the
     forecaster and to :class:`GaitPhase`, then the phase is read with that sample's forecasts. A stamp gap of
-    more than ``max_gap_s`` (where the node's estimator restarts) resets both.
+    more than ``max_gap_s`` (where the node's estimator restarts) resets both. Chunks fed in turn (each with the
+    events committed at its samples) give the phases of one :func:`stride_phases` over their concatenation.
     """
-    stamps = np.asarray(stamps, dtype=float)
-    forecaster = EventForecaster(event_names, history=history)
-    phase = GaitPhase(sides)
-    ordered = sorted(events, key=lambda event: event.stamp)
-    phases = np.full((len(stamps), len(phase.sides)), np.nan)
-    next_event, previous = 0, None
-    for row, stamp in enumerate(stamps.tolist()):
-        if previous is not None and stamp - previous > max_gap_s:
-            forecaster.reset()
-            phase.reset()
-        previous = stamp
-        while next_event < len(ordered) and ordered[next_event].stamp <= stamp:
-            event = ordered[next_event]
-            forecaster.observe(event.name, event.time)
-            phase.observe(event.name, event.time)
-            next_event += 1
-        phases[row] = phase.update(stamp, forecaster.forecast(stamp))
-    return {side: phases[:, column] for column, side in enumerate(phase.sides)}
+
+    def __init__(self, event_names: Sequence[str], *, history: int = 8, max_gap_s: float = math.inf,
+                 sides: Sequence[str] = SIDES) -> None:
+        self.max_gap_s = max_gap_s
+        self._forecaster = EventForecaster(event_names, history=history)
+        self._phase = GaitPhase(sides)
+        self._previous: float | None = None
+        self.sides = self._phase.sides
+
+    def feed(self, stamps: np.ndarray, events: Sequence[Event]) -> np.ndarray:
+        """Phases of the next ``stamps`` (one column per side, NaN where unknown); ``events`` were committed at
+        these samples (their ``stamp`` is one of them)."""
+        forecaster, phase = self._forecaster, self._phase
+        ordered = sorted(events, key=lambda event: event.stamp)
+        phases = np.full((len(stamps), len(phase.sides)), np.nan)
+        next_event, previous = 0, self._previous
+        for row, stamp in enumerate(np.asarray(stamps, dtype=float).tolist()):
+            if previous is not None and stamp - previous > self.max_gap_s:
+                forecaster.reset()
+                phase.reset()
+            previous = stamp
+            while next_event < len(ordered) and ordered[next_event].stamp <= stamp:
+                event = ordered[next_event]
+                forecaster.observe(event.name, event.time)
+                phase.observe(event.name, event.time)
+                next_event += 1
+            phases[row] = phase.update(stamp, forecaster.forecast(stamp))
+        self._previous = previous
+        return phases
+
+
+def stride_phases(stamps: np.ndarray, events: Sequence[Event], event_names: Sequence[str], *,
+                  history: int = 8, max_gap_s: float = math.inf, sides: Sequence[str] = SIDES
+                  ) -> dict[str, np.ndarray]:
+    """:class:`StridePhases` over a whole recording at once, per side."""
+    phaser = StridePhases(event_names, history=history, max_gap_s=max_gap_s, sides=sides)
+    phases = phaser.feed(stamps, events)
+    return {side: phases[:, column] for column, side in enumerate(phaser.sides)}
 
 
 def truth_phase(stamps: np.ndarray, heel_strikes: np.ndarray) -> np.ndarray:

@@ -31,6 +31,7 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -64,9 +65,11 @@ RELAY_NAME = "bench_relay"
 
 def resampled_positions(recording_path: str | Path, joint_names: Sequence[str], rate_hz: float,
                         seconds: float) -> np.ndarray:
-    """``seconds`` of the recording's joint positions at ``rate_hz`` (the resampler's spline, looped)."""
-    options = {} if Path(recording_path).suffix.lower() == ".csv" else {"joint_names": tuple(joint_names)}
-    joints = load_recording(recording_path, **options).joints
+    """``seconds`` of the recording's joint positions at ``rate_hz`` (the resampler's spline, looped). Only that much
+    of a bag is read (plus a second, so a recording longer than ``seconds`` never loops)."""
+    options: dict[str, Any] = ({} if Path(recording_path).suffix.lower() == ".csv"
+                               else {"joint_names": tuple(joint_names)})
+    joints = load_recording(recording_path, duration=seconds + 1.0, **options).joints
     columns = [joints.joint_names.index(name) for name in joint_names]
     times = (np.arange(int(np.ceil(seconds * rate_hz))) / rate_hz) % joints.duration
     return positions_at(joints, joints.stamps[0] + times)[:, columns]

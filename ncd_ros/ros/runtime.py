@@ -90,13 +90,17 @@ def create_executor(kind: str = "events", context: Context | None = None) -> Exe
 
 def create_node_or_exit(name: str, factory: Callable[[], NodeType]) -> NodeType:
     """The node ``factory`` builds on the initialised default context; a bad model or file is one line on
-    stderr and exit status 2, not a traceback."""
+    stderr and exit status 2, not a traceback; Ctrl-C while it is being built ends it quietly."""
     try:
         return factory()
     except (NcdError, OSError) as error:
         print(f"{name}: error: {error}", file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(2)
+    except Exception:
+        if not rclpy.ok():  # Ctrl-C while starting: the signal handler shut the context down under the constructor
+            sys.exit(0)
+        raise
 
 
 def freeze_startup_objects() -> None:
