@@ -164,3 +164,29 @@ def test_a_bag_write_killed_midway_leaves_no_bag(storage, dev_recordings, tmp_pa
     assert not (tmp_path / "half").exists()
     assert all(name.startswith(".half.") and name.endswith(".partial")
                for name in leftovers(tmp_path, {"source"}))
+
+
+def test_an_interrupt_right_after_the_staging_folder_or_file_appears_leaves_nothing(tmp_path, monkeypatch):
+    """Ctrl-C or SIGTERM the instant the temporary appears (before any byte is written) must still remove it."""
+    import os
+
+    from ncd_ros.data.atomic import atomic_output, staging_folder
+
+    real_mkdir, real_open = Path.mkdir, os.open
+
+    def mkdir_then_interrupt(self, *args, **kwargs):
+        real_mkdir(self, *args, **kwargs)
+        raise KeyboardInterrupt
+
+    def open_then_interrupt(*args, **kwargs):
+        os.close(real_open(*args, **kwargs))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Path, "mkdir", mkdir_then_interrupt)
+    with pytest.raises(KeyboardInterrupt), staging_folder(tmp_path / "bag"):
+        pass
+    monkeypatch.setattr(Path, "mkdir", real_mkdir)
+    monkeypatch.setattr(os, "open", open_then_interrupt)
+    with pytest.raises(KeyboardInterrupt), atomic_output(tmp_path / "model.npz"):
+        pass
+    assert list(tmp_path.iterdir()) == []

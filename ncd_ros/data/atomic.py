@@ -1,29 +1,48 @@
-"""Atomic file output: write beside the target, then rename, so an interrupted write leaves nothing half-done."""
+"""Atomic output: build beside the target, then rename, so an interrupted write leaves nothing half-done.
+
+The temporary name is chosen before anything is created and the creation happens inside the clean-up's
+``try``: a signal (Ctrl-C, SIGTERM) that lands right after the file or folder appears still removes it.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
+import shutil
 from collections.abc import Iterator
 from pathlib import Path
+
+
+def _sibling(target: Path, suffix: str) -> Path:
+    """A fresh hidden name beside ``target``, not yet created."""
+    return target.parent / f".{target.name}.{secrets.token_hex(8)}{suffix}"
 
 
 @contextlib.contextmanager
 def atomic_output(target: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; on success it replaces ``target``, on error it is removed.
 
-    The file gets the permissions a plain ``open(target, "w")`` would (mkstemp alone gives 0600).
+    The file is created with mode 0666 less the umask, the permissions a plain ``open(target, "w")`` gives.
     """
     target = Path(target)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
+    tmp = _sibling(target, ".tmp")
     try:
-        yield Path(tmp)
+        os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
+        yield tmp
         os.replace(tmp, target)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
+
+
+@contextlib.contextmanager
+def staging_folder(target: str | os.PathLike) -> Iterator[Path]:
+    """Yield a hidden folder beside ``target`` to build a multi-file output in (a bag); always removed on exit,
+    so the caller renames what it built out of it first."""
+    staging = _sibling(Path(target), ".partial")
+    try:
+        staging.mkdir()
+        yield staging
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)

@@ -18,10 +18,8 @@ from __future__ import annotations
 import errno
 import heapq
 import os
-import shutil
 import sqlite3
 import struct
-import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -34,6 +32,7 @@ from rosbags.rosbag2.errors import ReaderError
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
+from ncd_ros.data.atomic import staging_folder
 from ncd_ros.data.bag_stream import (
     ALL_TIMES,
     Layout,
@@ -104,8 +103,7 @@ def write_bag(bag_path: str | Path, messages: Iterable[BagMessage], *, storage: 
         raise NcdError(f"unknown bag storage {storage!r} (choose one of {', '.join(STORAGES)})")
     if bag_path.exists():
         raise NcdError(f"{bag_path}: already exists; bags are never overwritten, remove it or choose another name")
-    staging = Path(tempfile.mkdtemp(prefix=f".{bag_path.name}.", suffix=".partial", dir=bag_path.parent))
-    try:
+    with staging_folder(bag_path) as staging:
         # rosbag2 names the storage file after the bag folder, so stage under the final name.
         staged = staging / bag_path.name
         with Writer(staged, version=BAG_VERSION, storage_plugin=STORAGES[storage]) as writer:
@@ -118,8 +116,6 @@ def write_bag(bag_path: str | Path, messages: Iterable[BagMessage], *, storage: 
                 writer.write(connections[topic], log_time_ns,
                              message.data if raw else TYPESTORE.serialize_cdr(message, msgtype))
         os.rename(staged, bag_path)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
     return bag_path
 
 
