@@ -1,8 +1,11 @@
-"""Shared fixtures: the real walking recordings in ../shared/data (never copied into the repo)."""
+"""Shared fixtures and helpers: the real walking recordings in ../shared/data (never copied into the repo), and
+the `ncd` command line run from the source tree."""
 
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from collections import Counter
 from pathlib import Path
 
@@ -10,6 +13,21 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 WALKING_DIR = Path(os.environ.get("NCD_WALKING_DIR", REPO.parent / "shared" / "data" / "walking"))
+# The ``ncd`` console script's entry point, run from the source tree.
+NCD = (sys.executable, "-m", "ncd_ros.cli")
+
+
+def ncd(*args: object) -> subprocess.CompletedProcess:
+    """One ``ncd`` command line, run from the repository root, its output captured."""
+    return subprocess.run([*NCD, *map(str, args)], cwd=REPO, capture_output=True, text=True, timeout=300)
+
+
+def assert_one_line_exit_2(result: subprocess.CompletedProcess, *words: str) -> None:
+    """The CLI's promise for bad input: exit status 2, one line on stderr naming ``words``, no traceback."""
+    assert result.returncode == 2, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr, result.stderr
+    for word in words:
+        assert word in result.stderr, result.stderr
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:

@@ -3,22 +3,14 @@
 from __future__ import annotations
 
 import subprocess
-import sys
 
 import numpy as np
 import pytest
-from conftest import REPO
+from conftest import NCD, REPO, ncd
 
 from ncd_ros.data.bag_io import read_recording
 from ncd_ros.data.walking_csv import read_walking_csv
 from ncd_ros.vocabulary import JOINT_NAMES
-
-# The same entry point as the ``ncd`` console script, run from the source tree.
-NCD = [sys.executable, "-c", "import sys; from ncd_ros.cli import main; sys.exit(main(sys.argv[1:]))"]
-
-
-def ncd(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([*NCD, *map(str, args)], cwd=REPO, capture_output=True, text=True, timeout=120)
 
 
 def test_import_csv_writes_a_bag_that_reads_back(walking_dir, tmp_path):

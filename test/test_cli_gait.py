@@ -1,17 +1,10 @@
 """`ncd train`, `ncd evaluate --json --plot` and `ncd info` as a user runs them, and their one-line errors."""
 
 import json
-import subprocess
-import sys
 
-from conftest import REPO
+from conftest import REPO, ncd
 
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S
-
-
-def ncd(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "ncd_ros.cli", *map(str, args)], cwd=REPO,
-                          capture_output=True, text=True, timeout=120)
 
 
 def test_train_evaluate_info_end_to_end(walking_dir, tmp_path):

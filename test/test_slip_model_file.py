@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO
+from conftest import REPO, assert_one_line_exit_2, ncd
 
 from ncd_ros.data.model_file import checksum
 from ncd_ros.errors import ModelFileError
@@ -28,18 +28,6 @@ from ncd_ros.slip.model import HybridKoopmanModel
 @pytest.fixture(scope="module")
 def slip_path(tmp_path_factory) -> Path:
     return train(simulate_raibert(30.0, seed=0)).save(tmp_path_factory.mktemp("slip") / "slip.npz")
-
-
-def ncd(*args: object) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "ncd_ros.cli", *map(str, args)], cwd=REPO,
-                          capture_output=True, text=True, timeout=300)
-
-
-def assert_one_line_exit_2(result: subprocess.CompletedProcess, *words: str) -> None:
-    assert result.returncode == 2, result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr, result.stderr
-    for word in words:
-        assert word in result.stderr, result.stderr
 
 
 def parts(path: Path) -> tuple[dict, dict[str, np.ndarray]]:

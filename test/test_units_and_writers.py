@@ -9,13 +9,11 @@ from __future__ import annotations
 
 import csv
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO
+from conftest import assert_one_line_exit_2, ncd
 from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_context)
     diagnostic_values,
     joint_state,
@@ -28,18 +26,6 @@ from ncd_ros.data.units import rate_mismatch, unit_problems
 from ncd_ros.vocabulary import JOINT_NAMES
 
 JOINTS = set(JOINT_NAMES)
-
-
-def ncd(*args: object) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "ncd_ros.cli", *map(str, args)], cwd=REPO,
-                          capture_output=True, text=True, timeout=300)
-
-
-def assert_one_line_exit_2(result: subprocess.CompletedProcess, *words: str) -> None:
-    assert result.returncode == 2, result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr, result.stderr
-    for word in words:
-        assert word in result.stderr, result.stderr
 
 
 def rewrite_csv(source: Path, target: Path, seconds: float = 30.0, time_scale: float = 1.0,
