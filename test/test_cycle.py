@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from ncd_ros.gait.cycle import NO_CYCLE, cycle_cost, cycle_irregularity, largest_phase_gap
-from ncd_ros.gait.training import Group, ModeTrack, truth_free_costs
+from ncd_ros.gait.naming import ModeTrack
+from ncd_ros.gait.training import Group, truth_free_costs
 
 
 def cycle(phases: list[float], strides: int = 15, period: float = 1.2, jitter: float = 0.0, seed: int = 0

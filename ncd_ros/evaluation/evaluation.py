@@ -15,6 +15,7 @@ from ncd_ros.gait.estimator import BatchOutput, StreamingEstimator, filter_lengt
 from ncd_ros.gait.features import causal_velocities, channel_columns
 from ncd_ros.gait.metrics import evaluation_report
 from ncd_ros.gait.model import GaitModel
+from ncd_ros.gait.naming import ModeTrack, learn_transitions
 from ncd_ros.gait.phase import StridePhases, phase_error, stride_phases, truth_phase
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
@@ -190,8 +191,6 @@ def name_after_the_fact(model: GaitModel, recording: Recording, tolerance_s: flo
                         ) -> GaitModel:
     """``model`` (trained without truth) with each channel's transitions named from ``recording``'s contact
     truth exactly as training names them, so that a truth-free decomposition can be scored like any other."""
-    from ncd_ros.gait.training import ModeTrack, learn_transitions  # scikit-learn and hdbscan: only for naming
-
     if recording.truth is None:
         raise InputDataError(f"{recording.source}: no contact truth to name the transitions from")
     joints = recording.joints

@@ -24,7 +24,7 @@ from ncd_ros.gait.estimator import filter_lengths
 from ncd_ros.gait.features import causal_velocities, velocity_taps
 from ncd_ros.gait.metrics import calibrated_offset, score_event_name
 from ncd_ros.gait.model import Transition
-from ncd_ros.gait.training import ModeTrack, event_cost, learn_transitions, transition_events
+from ncd_ros.gait.naming import ModeTrack, event_cost, learn_transitions, transition_events
 from ncd_ros.vocabulary import SIDES, Event
 
 
