@@ -10,7 +10,8 @@ import pytest
 
 from ncd_ros.evaluation.evaluation import evaluate, score_phase
 from ncd_ros.evaluation.peers.oscillator import AdaptiveOscillatorPhase
-from ncd_ros.gait.phase import GaitPhase, phase_error, stride_phases, truth_phase
+from ncd_ros.gait.forecast import EventForecaster
+from ncd_ros.gait.phase import GaitPhase, PhaseError, StridePhases, phase_error, stride_phases, truth_phase
 from ncd_ros.vocabulary import Event
 
 NAMES = ("left_heel_strike", "left_toe_off", "right_heel_strike", "right_toe_off")
@@ -115,3 +116,76 @@ def test_on_real_walking_the_phase_is_within_two_percent_of_the_truth_phase_and_
         assert report[side]["coverage"] == 1.0 and report[side]["samples"] > 2500
         assert report[side]["rmse_pct"] < 2.0
         assert report[side]["rmse_pct"] < peer[side]["rmse_pct"]
+
+
+def node_phases(stamps: np.ndarray, events: list[Event], max_gap_s: float = math.inf) -> np.ndarray:
+    """The node's callback, sample by sample: reset on a gap, observe the events committed at the sample, then
+    ``GaitPhase.update`` with that sample's forecasts."""
+    forecaster, phase = EventForecaster(NAMES), GaitPhase()
+    ordered = sorted(events, key=lambda event: event.stamp)
+    rows, next_event, previous = [], 0, None
+    for stamp in stamps.tolist():
+        if previous is not None and stamp - previous > max_gap_s:
+            forecaster.reset()
+            phase.reset()
+        previous = stamp
+        while next_event < len(ordered) and ordered[next_event].stamp <= stamp:
+            forecaster.observe(ordered[next_event].name, ordered[next_event].time)
+            phase.observe(ordered[next_event].name, ordered[next_event].time)
+            next_event += 1
+        rows.append(phase.update(stamp, forecaster.forecast(stamp)))
+    return np.array(rows)
+
+
+def slowing_events(strides: int = 10, ahead_s: float = 0.02) -> list[Event]:
+    events, t = [], 0.0
+    for k in range(strides):
+        stride = 1.0 + 0.04 * k
+        events += [Event(name, t + delay * stride, t + delay * stride - ahead_s) for name, delay in DELAYS.items()]
+        t += stride
+    return events
+
+
+@pytest.mark.parametrize("case", ["late", "ahead", "slowing", "gap", "jittered"])
+@pytest.mark.parametrize("chunk", [None, 1, 37, 1000])
+def test_the_batch_phase_equals_the_nodes_sample_by_sample_phase_bit_for_bit(case: str, chunk: int | None):
+    """``StridePhases.feed`` computes the runs between changes at once: it must give exactly the floats of the
+    node's per-sample ``GaitPhase.update``, whole or fed in chunks of any size."""
+    rng = np.random.default_rng(0)
+    stamps, max_gap_s = np.arange(0.0, 12.0, 0.002), math.inf
+    events = {"late": periodic_events(strides=12, commit_delay_s=0.03),
+              "ahead": periodic_events(strides=12, commit_delay_s=-0.02),
+              "slowing": slowing_events(), "gap": periodic_events(strides=12),
+              "jittered": periodic_events(strides=12)}[case]
+    if case == "gap":
+        stamps, max_gap_s = stamps[(stamps < 4.0) | (stamps > 6.0)], 0.1
+        events = [event for event in events if not 4.0 <= event.stamp <= 6.0]
+    if case == "jittered":  # stamps off the grid, events committed at some sample's stamp
+        stamps = np.sort(stamps + rng.uniform(0.0, 0.0019, stamps.size))
+        events = [Event(e.name, e.time, float(stamps[np.searchsorted(stamps, e.stamp)])) for e in events]
+    expected = node_phases(stamps, events, max_gap_s)
+    phaser = StridePhases(NAMES, max_gap_s=max_gap_s)
+    size = len(stamps) if chunk is None else chunk
+    pieces = []
+    committed_at = np.searchsorted(stamps, [event.stamp for event in events])  # the sample that observes it
+    for begin in range(0, len(stamps), size):
+        part = stamps[begin:begin + size]
+        pieces.append(phaser.feed(part, [event for event, row in zip(events, committed_at, strict=True)
+                                         if begin <= row < begin + size]))
+    phases = np.concatenate(pieces)
+    assert np.isfinite(phases).sum() > len(stamps)  # both sides known most of the time: the test has teeth
+    np.testing.assert_array_equal(phases, expected)
+
+
+def test_the_phase_error_summed_piece_by_piece_equals_the_whole_array_score(dev_model, dev_recordings):
+    """``PhaseError`` over chunks of a real recording's phase gives the report of ``phase_error`` over it whole."""
+    pre = dev_recordings[0]
+    estimate = evaluate(dev_model, pre).phases["left"]
+    truth = truth_phase(pre.joints.stamps, pre.truth.events["left_heel_strike"])
+    whole = phase_error(estimate, truth)
+    for size in (1, 97, 5000):
+        error = PhaseError()
+        for begin in range(0, len(truth), size):
+            error.add(estimate[begin:begin + size], truth[begin:begin + size])
+        assert error.result() == whole
+    assert whole["samples"] > 2500 and whole["rmse_pct"] > 0.0

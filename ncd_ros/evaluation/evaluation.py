@@ -15,7 +15,7 @@ from ncd_ros.gait.estimator import BatchOutput, StreamingEstimator, filter_lengt
 from ncd_ros.gait.features import causal_velocities, channel_columns
 from ncd_ros.gait.metrics import evaluation_report
 from ncd_ros.gait.model import GaitModel
-from ncd_ros.gait.phase import StridePhases, phase_error, stride_phases, truth_phase
+from ncd_ros.gait.phase import PhaseError, StridePhases, phase_error, stride_phases, truth_phase
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
 EVENTS_CSV_HEADER = ("name", "time_s", "stamp_s")
@@ -167,10 +167,25 @@ def evaluate_chunks(model: GaitModel, recording: RecordingChunks, *, model_path:
         model=model_path, bag=recording.source, samples=count, duration_s=last - first, n_modes=model.n_modes,
         emitted=events, truth=truth, start=first, end=float(np.nextafter(last, np.inf)), tolerance_s=tolerance_s,
         model_events=model.event_names)
-    stamps_scored, phases_scored = np.concatenate(scored_stamps), np.concatenate(scored_phases)
-    report["phase"] = _phase_scores({side: phases_scored[:, column] for column, side in enumerate(phaser.sides)},
-                                    stamps_scored, recording.truth, first, last)
+    report["phase"] = _chunked_phase_scores(scored_phases, scored_stamps, phaser.sides, recording.truth)
     return StreamedEvaluation(events, report)
+
+
+def _chunked_phase_scores(phases: list[np.ndarray], stamps: list[np.ndarray], sides: tuple[str, ...],
+                          truth: ContactTruth | None) -> dict[str, dict]:
+    """:func:`_phase_scores` of the scored samples kept chunk by chunk (``phases`` one column per side), scored
+    chunk by chunk with :class:`PhaseError` so that neither they nor their truth phase are ever joined."""
+    if truth is None:
+        return {}
+    report = {}
+    for column, side in enumerate(sides):
+        heel_strikes = truth.events.get(f"{side}_heel_strike")
+        if heel_strikes is not None and len(heel_strikes) >= 2:
+            error = PhaseError()
+            for chunk_phases, chunk_stamps in zip(phases, stamps, strict=True):
+                error.add(chunk_phases[:, column], truth_phase(chunk_stamps, heel_strikes))
+            report[side] = error.result()
+    return report
 
 
 def score_window(emitted: list[Event], scored: Recording, *, model_path: str = "", n_modes: int = 0,

@@ -63,6 +63,18 @@ class _LegPhase:
         phase = self.anchor_phase + (1.0 - self.anchor_phase) * (now - self.anchor_time) / span
         return min(1.0, max(self.anchor_phase, phase))
 
+    def hold(self, stamps: np.ndarray, expected: float | None) -> np.ndarray:
+        """What :meth:`update` returns at each of ``stamps`` (after its last call, with the same ``expected``)
+        while no announced heel strike comes due: the same ramp, element by element, in the same arithmetic."""
+        if self.stride_start is None or expected is None or expected <= self.stride_start:
+            return np.full(len(stamps), UNKNOWN_PHASE)
+        assert expected == self.target and not (self.heel_strikes and self.heel_strikes[0] <= stamps[-1])
+        span = self.target - self.anchor_time
+        if span <= 0.0:
+            return np.full(len(stamps), self.anchor_phase if self.anchor_phase <= 1.0 else 1.0)
+        phase = self.anchor_phase + (1.0 - self.anchor_phase) * (stamps - self.anchor_time) / span
+        return np.minimum(1.0, np.maximum(self.anchor_phase, phase))
+
 
 class GaitPhase:
     """The stride phase of each side from the committed events and the forecasts of its next heel strike.
@@ -94,6 +106,17 @@ class GaitPhase:
         return tuple(leg.update(now, forecasts.get(name))
                      for name, leg in zip(self._heel_strike, self._legs, strict=True))
 
+    def hold(self, stamps: np.ndarray, forecasts: Mapping[str, float]) -> np.ndarray:
+        """:meth:`update` at each of ``stamps`` (one column per side) after a call with the same ``forecasts``,
+        for samples at which no event is observed, no forecast changes and no heel strike comes due
+        (:meth:`next_due`): there the phase is the ramp of that last call, so it is computed for all at once."""
+        return np.column_stack([leg.hold(stamps, forecasts.get(name))
+                                for name, leg in zip(self._heel_strike, self._legs, strict=True)])
+
+    def next_due(self) -> float:
+        """The earliest announced heel strike not yet passed (inf if none): where :meth:`hold` must stop."""
+        return min((leg.heel_strikes[0] for leg in self._legs if leg.heel_strikes), default=math.inf)
+
 
 class StridePhases:
     """The phase the node publishes at every sample, per side, from the events it committed, fed chunk by chunk.
@@ -114,23 +137,49 @@ class StridePhases:
 
     def feed(self, stamps: np.ndarray, events: Sequence[Event]) -> np.ndarray:
         """Phases of the next ``stamps`` (one column per side, NaN where unknown); ``events`` were committed at
-        these samples (their ``stamp`` is one of them)."""
+        these samples (their ``stamp`` is one of them).
+
+        The samples at which something changes (an event is committed, a gap resets, an announced event's time
+        or a heel strike comes due) go through :meth:`GaitPhase.update` one by one, exactly as on the node; the
+        runs between them, where the node's phase only follows the ramp its last update set, through
+        :meth:`GaitPhase.hold`, the same arithmetic over the run at once (tested equal to feeding every
+        sample through ``update``)."""
         forecaster, phase = self._forecaster, self._phase
+        stamps = np.asarray(stamps, dtype=float)
         ordered = sorted(events, key=lambda event: event.stamp)
         phases = np.full((len(stamps), len(phase.sides)), np.nan)
-        next_event, previous = 0, self._previous
-        for row, stamp in enumerate(np.asarray(stamps, dtype=float).tolist()):
-            if previous is not None and stamp - previous > self.max_gap_s:
+        # rows where the estimator restarts, and where each committed event is first observed
+        steps = np.diff(stamps, prepend=np.nan if self._previous is None else self._previous)
+        gaps = [*np.flatnonzero(steps > self.max_gap_s).tolist(), len(stamps)]
+        event_rows = np.searchsorted(stamps, [event.stamp for event in ordered], side="left").tolist()
+        event_rows.append(len(stamps))
+        in_order = bool(np.all(steps[1:] >= 0.0))
+        next_event = next_gap = 0
+        row = 0
+        while row < len(stamps):
+            stamp = float(stamps[row])
+            if row == gaps[next_gap]:
                 forecaster.reset()
                 phase.reset()
-            previous = stamp
+                next_gap += 1
             while next_event < len(ordered) and ordered[next_event].stamp <= stamp:
                 event = ordered[next_event]
                 forecaster.observe(event.name, event.time)
                 phase.observe(event.name, event.time)
                 next_event += 1
-            phases[row] = phase.update(stamp, forecaster.forecast(stamp))
-        self._previous = previous
+            forecasts = forecaster.forecast(stamp)
+            phases[row] = phase.update(stamp, forecasts)
+            # the run after this row keeps these forecasts and ramps until the next event, gap or due time
+            due = min([phase.next_due(), *(time for time in forecasts.values() if time > stamp)])
+            stop = min(event_rows[next_event], gaps[next_gap],
+                       int(np.searchsorted(stamps, due, side="left")) if math.isfinite(due) else len(stamps))
+            if not in_order:  # the runs are found by searching the stamps
+                stop = row + 1
+            if stop > row + 1:
+                phases[row + 1:stop] = phase.hold(stamps[row + 1:stop], forecasts)
+            row = max(stop, row + 1)
+        if len(stamps):
+            self._previous = float(stamps[-1])
         return phases
 
 
@@ -157,6 +206,35 @@ def truth_phase(stamps: np.ndarray, heel_strikes: np.ndarray) -> np.ndarray:
     return phase
 
 
+class PhaseError:
+    """:func:`phase_error` accumulated over pieces of a recording (e.g. stride by stride, chunk by chunk): sums of
+    squared and absolute error and counts, so the samples need not be kept. One :meth:`add` of the whole arrays
+    gives :func:`phase_error` exactly; pieces give it up to the rounding of the sums (far below the report's 0.01 %)."""
+
+    def __init__(self) -> None:
+        self.squared = self.absolute = 0.0
+        self.scored = self.defined = 0
+
+    def add(self, estimate: np.ndarray, truth: np.ndarray) -> None:
+        """Score the samples where ``truth`` is defined (NaN elsewhere) against ``estimate`` (NaN: no estimate)."""
+        defined = np.isfinite(truth)
+        scored = defined & np.isfinite(estimate)
+        difference = (estimate[scored] - truth[scored] + 0.5) % 1.0 - 0.5
+        self.squared += float(np.sum(difference ** 2))
+        self.absolute += float(np.sum(np.abs(difference)))
+        self.scored += int(scored.sum())
+        self.defined += int(defined.sum())
+
+    def result(self) -> dict:
+        """As :func:`phase_error`."""
+        if not self.scored:
+            return {"rmse_pct": None, "mae_pct": None, "samples": 0, "coverage": 0.0}
+        return {"rmse_pct": round(float(100.0 * np.sqrt(self.squared / self.scored)), 2),
+                "mae_pct": round(float(100.0 * (self.absolute / self.scored)), 2),
+                "samples": self.scored,
+                "coverage": round(self.scored / self.defined, 4)}
+
+
 def phase_error(estimate: np.ndarray, truth: np.ndarray) -> dict:
     """RMSE in percent of the stride over the samples where the truth phase is defined.
 
@@ -164,12 +242,6 @@ def phase_error(estimate: np.ndarray, truth: np.ndarray) -> dict:
     since phase 1 of one stride is phase 0 of the next. ``coverage``: the share of those samples that had an
     estimate (NaN before the first stride estimate).
     """
-    defined = np.isfinite(truth)
-    scored = defined & np.isfinite(estimate)
-    if not scored.any():
-        return {"rmse_pct": None, "mae_pct": None, "samples": 0, "coverage": 0.0}
-    difference = (estimate[scored] - truth[scored] + 0.5) % 1.0 - 0.5
-    return {"rmse_pct": round(float(100.0 * np.sqrt(np.mean(difference ** 2))), 2),
-            "mae_pct": round(float(100.0 * np.mean(np.abs(difference))), 2),
-            "samples": int(scored.sum()),
-            "coverage": round(float(scored.sum() / defined.sum()), 4)}
+    error = PhaseError()
+    error.add(estimate, truth)
+    return error.result()
