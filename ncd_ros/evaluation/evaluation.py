@@ -15,7 +15,7 @@ from ncd_ros.gait.estimator import BatchOutput, StreamingEstimator, filter_lengt
 from ncd_ros.gait.features import causal_velocities, channel_columns
 from ncd_ros.gait.metrics import evaluation_report
 from ncd_ros.gait.model import GaitModel
-from ncd_ros.gait.phase import PhaseError, StridePhases, phase_error, stride_phases, truth_phase
+from ncd_ros.gait.phase import PhaseError, PhaseRuns, StridePhases, phase_error, stride_phases, truth_phase
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
 EVENTS_CSV_HEADER = ("name", "time_s", "stamp_s")
@@ -122,13 +122,13 @@ def evaluate_chunks(model: GaitModel, recording: RecordingChunks, *, model_path:
                     end: float | None = None, tolerance_s: float = DEFAULT_TOLERANCE_S,
                     min_dwell_s: float | None = None, cold_start: bool = False) -> StreamedEvaluation:
     """:func:`evaluate` over a recording that is read chunk by chunk: the same events and report, phase included,
-    in memory that grows with the recording only by the scored samples' stamps and phases (the estimator and the
-    phase carry their state from chunk to chunk; the truth phase needs the truth, known once all is read)."""
+    in memory that grows with the recording only by the scored samples' stamps and a few numbers per stride (the
+    estimator and the phase carry their state from chunk to chunk; the phase error needs the truth, known once all
+    is read, so each chunk's phases are kept as :class:`PhaseRuns` and scored at the end)."""
     estimator = StreamingEstimator(model, min_dwell_s=min_dwell_s)
     phaser = StridePhases(model.event_names, max_gap_s=estimator.max_gap_s)
     events: list[Event] = []
-    scored_stamps: list[np.ndarray] = []
-    scored_phases: list[np.ndarray] = []
+    kept_phases: list[tuple[np.ndarray, PhaseRuns]] = []  # the fed stamps and phases of chunks with scored samples
     origin = begin = scored_end = fed_end = None
     count, first, last, read_until = 0, np.nan, np.nan, np.nan
     for chunk in recording:
@@ -148,9 +148,9 @@ def evaluate_chunks(model: GaitModel, recording: RecordingChunks, *, model_path:
             velocities = None if chunk.velocities is None else chunk.velocities[rows]
             emitted = estimator.feed(stamps[rows], chunk.positions[rows], velocities).events
             events.extend(emitted)
-            phases = phaser.feed(stamps[rows], emitted)
-            scored_stamps.append(stamps[rows][scored[rows]])
-            scored_phases.append(phases[scored[rows]])
+            runs = phaser.feed_runs(stamps[rows], emitted)
+            if scored[rows].any():
+                kept_phases.append((stamps[rows], runs))
         if scored.any():
             first = first if count else float(stamps[scored][0])
             last = float(stamps[scored][-1])
@@ -167,25 +167,25 @@ def evaluate_chunks(model: GaitModel, recording: RecordingChunks, *, model_path:
         model=model_path, bag=recording.source, samples=count, duration_s=last - first, n_modes=model.n_modes,
         emitted=events, truth=truth, start=first, end=float(np.nextafter(last, np.inf)), tolerance_s=tolerance_s,
         model_events=model.event_names)
-    report["phase"] = _chunked_phase_scores(scored_phases, scored_stamps, phaser.sides, recording.truth)
+    report["phase"] = _chunked_phase_scores(kept_phases, phaser.sides, recording.truth, first, last)
     return StreamedEvaluation(events, report)
 
 
-def _chunked_phase_scores(phases: list[np.ndarray], stamps: list[np.ndarray], sides: tuple[str, ...],
-                          truth: ContactTruth | None) -> dict[str, dict]:
-    """:func:`_phase_scores` of the scored samples kept chunk by chunk (``phases`` one column per side), scored
-    chunk by chunk with :class:`PhaseError` so that neither they nor their truth phase are ever joined."""
+def _chunked_phase_scores(kept: list[tuple[np.ndarray, PhaseRuns]], sides: tuple[str, ...],
+                          truth: ContactTruth | None, first: float, last: float) -> dict[str, dict]:
+    """:func:`_phase_scores` of phases kept chunk by chunk (stamps and :class:`PhaseRuns`), scored chunk by chunk
+    with :class:`PhaseError` so that neither the phases nor their truth phase are ever held whole."""
     if truth is None:
         return {}
-    report = {}
-    for column, side in enumerate(sides):
-        heel_strikes = truth.events.get(f"{side}_heel_strike")
-        if heel_strikes is not None and len(heel_strikes) >= 2:
-            error = PhaseError()
-            for chunk_phases, chunk_stamps in zip(phases, stamps, strict=True):
-                error.add(chunk_phases[:, column], truth_phase(chunk_stamps, heel_strikes))
-            report[side] = error.result()
-    return report
+    heel_strikes = {column: times for column, side in enumerate(sides)
+                    if (times := truth.events.get(f"{side}_heel_strike")) is not None and len(times) >= 2}
+    errors = {column: PhaseError() for column in heel_strikes}
+    for stamps, runs in kept:
+        window = (stamps >= first) & (stamps <= last)
+        phases, stamps = runs.values(stamps)[window], stamps[window]
+        for column, error in errors.items():
+            error.add(phases[:, column], truth_phase(stamps, heel_strikes[column]))
+    return {sides[column]: error.result() for column, error in errors.items()}
 
 
 def score_window(emitted: list[Event], scored: Recording, *, model_path: str = "", n_modes: int = 0,

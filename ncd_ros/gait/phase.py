@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,6 +29,21 @@ from ncd_ros.gait.forecast import EventForecaster
 from ncd_ros.vocabulary import SIDES, Event
 
 UNKNOWN_PHASE = math.nan
+
+
+class HeldRamp(NamedTuple):
+    """A leg's ramp as it stands after an update, for the samples that follow it while nothing changes."""
+
+    anchor_phase: float
+    anchor_time: float
+    span: float  # forecast heel strike minus anchor_time
+
+    def at(self, stamps: np.ndarray) -> np.ndarray:
+        """The ramp at ``stamps``: ``_LegPhase._ramp`` element by element, in the same arithmetic."""
+        if self.span <= 0.0:
+            return np.full(len(stamps), self.anchor_phase if self.anchor_phase <= 1.0 else 1.0)
+        phase = self.anchor_phase + (1.0 - self.anchor_phase) * (stamps - self.anchor_time) / self.span
+        return np.minimum(1.0, np.maximum(self.anchor_phase, phase))
 
 
 class _LegPhase:
@@ -63,17 +80,13 @@ class _LegPhase:
         phase = self.anchor_phase + (1.0 - self.anchor_phase) * (now - self.anchor_time) / span
         return min(1.0, max(self.anchor_phase, phase))
 
-    def hold(self, stamps: np.ndarray, expected: float | None) -> np.ndarray:
-        """What :meth:`update` returns at each of ``stamps`` (after its last call, with the same ``expected``)
-        while no announced heel strike comes due: the same ramp, element by element, in the same arithmetic."""
+    def hold(self, expected: float | None) -> HeldRamp | None:
+        """What :meth:`update` returns after its last call, with the same ``expected``, while no announced heel
+        strike comes due: the ramp it last read (None: unknown)."""
         if self.stride_start is None or expected is None or expected <= self.stride_start:
-            return np.full(len(stamps), UNKNOWN_PHASE)
-        assert expected == self.target and not (self.heel_strikes and self.heel_strikes[0] <= stamps[-1])
-        span = self.target - self.anchor_time
-        if span <= 0.0:
-            return np.full(len(stamps), self.anchor_phase if self.anchor_phase <= 1.0 else 1.0)
-        phase = self.anchor_phase + (1.0 - self.anchor_phase) * (stamps - self.anchor_time) / span
-        return np.minimum(1.0, np.maximum(self.anchor_phase, phase))
+            return None
+        assert expected == self.target  # update() re-anchored on it
+        return HeldRamp(self.anchor_phase, self.anchor_time, self.target - self.anchor_time)
 
 
 class GaitPhase:
@@ -106,16 +119,35 @@ class GaitPhase:
         return tuple(leg.update(now, forecasts.get(name))
                      for name, leg in zip(self._heel_strike, self._legs, strict=True))
 
-    def hold(self, stamps: np.ndarray, forecasts: Mapping[str, float]) -> np.ndarray:
-        """:meth:`update` at each of ``stamps`` (one column per side) after a call with the same ``forecasts``,
-        for samples at which no event is observed, no forecast changes and no heel strike comes due
-        (:meth:`next_due`): there the phase is the ramp of that last call, so it is computed for all at once."""
-        return np.column_stack([leg.hold(stamps, forecasts.get(name))
-                                for name, leg in zip(self._heel_strike, self._legs, strict=True)])
+    def hold(self, forecasts: Mapping[str, float]) -> tuple[HeldRamp | None, ...]:
+        """Per side, the ramp that :meth:`update` follows after a call with the same ``forecasts``, at samples at
+        which no event is observed, no forecast changes and no heel strike comes due (:meth:`next_due`)."""
+        return tuple(leg.hold(forecasts.get(name)) for name, leg in zip(self._heel_strike, self._legs, strict=True))
 
     def next_due(self) -> float:
         """The earliest announced heel strike not yet passed (inf if none): where :meth:`hold` must stop."""
         return min((leg.heel_strikes[0] for leg in self._legs if leg.heel_strikes), default=math.inf)
+
+
+@dataclass(frozen=True)
+class PhaseRuns:
+    """The phases of a chunk in a few numbers: the rows that went through :meth:`GaitPhase.update` with their
+    values, and between them runs of rows that follow one :class:`HeldRamp` per side (a few per stride instead
+    of 16 bytes a sample; :meth:`values` gives the phases at the chunk's stamps)."""
+
+    updated_rows: np.ndarray
+    updated: np.ndarray  # one row per updated row, one column per side
+    runs: tuple[tuple[int, int, tuple[HeldRamp | None, ...]], ...]  # (first row, stop row, ramp per side)
+
+    def values(self, stamps: np.ndarray) -> np.ndarray:
+        """The phases at the chunk's ``stamps`` (one column per side, NaN where unknown)."""
+        phases = np.full((len(stamps), self.updated.shape[1]), np.nan)
+        phases[self.updated_rows] = self.updated
+        for first, stop, ramps in self.runs:
+            for column, ramp in enumerate(ramps):
+                if ramp is not None:
+                    phases[first:stop, column] = ramp.at(stamps[first:stop])
+        return phases
 
 
 class StridePhases:
@@ -137,7 +169,11 @@ class StridePhases:
 
     def feed(self, stamps: np.ndarray, events: Sequence[Event]) -> np.ndarray:
         """Phases of the next ``stamps`` (one column per side, NaN where unknown); ``events`` were committed at
-        these samples (their ``stamp`` is one of them).
+        these samples (their ``stamp`` is one of them)."""
+        return self.feed_runs(stamps, events).values(np.asarray(stamps, dtype=float))
+
+    def feed_runs(self, stamps: np.ndarray, events: Sequence[Event]) -> PhaseRuns:
+        """:meth:`feed` as :class:`PhaseRuns`, to keep a chunk's phases without 16 bytes a sample.
 
         The samples at which something changes (an event is committed, a gap resets, an announced event's time
         or a heel strike comes due) go through :meth:`GaitPhase.update` one by one, exactly as on the node; the
@@ -147,7 +183,9 @@ class StridePhases:
         forecaster, phase = self._forecaster, self._phase
         stamps = np.asarray(stamps, dtype=float)
         ordered = sorted(events, key=lambda event: event.stamp)
-        phases = np.full((len(stamps), len(phase.sides)), np.nan)
+        updated_rows: list[int] = []
+        updated: list[tuple[float, ...]] = []
+        runs = []
         # rows where the estimator restarts, and where each committed event is first observed
         steps = np.diff(stamps, prepend=np.nan if self._previous is None else self._previous)
         gaps = [*np.flatnonzero(steps > self.max_gap_s).tolist(), len(stamps)]
@@ -168,7 +206,8 @@ class StridePhases:
                 phase.observe(event.name, event.time)
                 next_event += 1
             forecasts = forecaster.forecast(stamp)
-            phases[row] = phase.update(stamp, forecasts)
+            updated_rows.append(row)
+            updated.append(phase.update(stamp, forecasts))
             # the run after this row keeps these forecasts and ramps until the next event, gap or due time
             due = min([phase.next_due(), *(time for time in forecasts.values() if time > stamp)])
             stop = min(event_rows[next_event], gaps[next_gap],
@@ -176,11 +215,12 @@ class StridePhases:
             if not in_order:  # the runs are found by searching the stamps
                 stop = row + 1
             if stop > row + 1:
-                phases[row + 1:stop] = phase.hold(stamps[row + 1:stop], forecasts)
+                runs.append((row + 1, stop, phase.hold(forecasts)))
             row = max(stop, row + 1)
         if len(stamps):
             self._previous = float(stamps[-1])
-        return phases
+        return PhaseRuns(np.array(updated_rows, dtype=np.intp),
+                         np.array(updated, dtype=float).reshape(len(updated), len(phase.sides)), tuple(runs))
 
 
 def stride_phases(stamps: np.ndarray, events: Sequence[Event], event_names: Sequence[str], *,
