@@ -137,16 +137,17 @@ class PhaseRuns:
 
     updated_rows: np.ndarray
     updated: np.ndarray  # one row per updated row, one column per side
-    runs: tuple[tuple[int, int, tuple[HeldRamp | None, ...]], ...]  # (first row, stop row, ramp per side)
+    run_rows: np.ndarray  # (first row, stop row) of each run
+    ramps: np.ndarray  # run x side x HeldRamp's fields, NaN where the phase is unknown
 
     def values(self, stamps: np.ndarray) -> np.ndarray:
         """The phases at the chunk's ``stamps`` (one column per side, NaN where unknown)."""
         phases = np.full((len(stamps), self.updated.shape[1]), np.nan)
         phases[self.updated_rows] = self.updated
-        for first, stop, ramps in self.runs:
+        for (first, stop), ramps in zip(self.run_rows.tolist(), self.ramps.tolist(), strict=True):
             for column, ramp in enumerate(ramps):
-                if ramp is not None:
-                    phases[first:stop, column] = ramp.at(stamps[first:stop])
+                if not math.isnan(ramp[0]):
+                    phases[first:stop, column] = HeldRamp(*ramp).at(stamps[first:stop])
         return phases
 
 
@@ -185,7 +186,8 @@ class StridePhases:
         ordered = sorted(events, key=lambda event: event.stamp)
         updated_rows: list[int] = []
         updated: list[tuple[float, ...]] = []
-        runs = []
+        run_rows: list[tuple[int, int]] = []
+        ramps: list[list[tuple[float, float, float]]] = []
         # rows where the estimator restarts, and where each committed event is first observed
         steps = np.diff(stamps, prepend=np.nan if self._previous is None else self._previous)
         gaps = [*np.flatnonzero(steps > self.max_gap_s).tolist(), len(stamps)]
@@ -215,12 +217,15 @@ class StridePhases:
             if not in_order:  # the runs are found by searching the stamps
                 stop = row + 1
             if stop > row + 1:
-                runs.append((row + 1, stop, phase.hold(forecasts)))
+                run_rows.append((row + 1, stop))
+                ramps.append([(math.nan,) * 3 if ramp is None else ramp for ramp in phase.hold(forecasts)])
             row = max(stop, row + 1)
         if len(stamps):
             self._previous = float(stamps[-1])
-        return PhaseRuns(np.array(updated_rows, dtype=np.intp),
-                         np.array(updated, dtype=float).reshape(len(updated), len(phase.sides)), tuple(runs))
+        sides = len(phase.sides)
+        return PhaseRuns(np.array(updated_rows, dtype=np.intp), np.array(updated, dtype=float).reshape(-1, sides),
+                         np.array(run_rows, dtype=np.intp).reshape(-1, 2),
+                         np.array(ramps, dtype=float).reshape(-1, sides, len(HeldRamp._fields)))
 
 
 def stride_phases(stamps: np.ndarray, events: Sequence[Event], event_names: Sequence[str], *,
