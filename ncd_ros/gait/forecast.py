@@ -89,6 +89,11 @@ class EventForecaster:
                 forecasts[name] = time
         return forecasts
 
+    def next_change(self, now: float) -> float:
+        """Until when ``forecast(now)`` holds without a new event: the earliest announced event time after ``now``
+        (its forecast then falls back to the prediction), inf if none."""
+        return min((time for time in self._last.values() if time > now), default=float("inf"))
+
 
 def forecast_errors(emitted: Iterable[Event], truth: Mapping[str, np.ndarray], leads_s: Sequence[float],
                     **forecaster_options) -> dict[str, dict[float, np.ndarray]]:

@@ -211,7 +211,7 @@ class StridePhases:
             updated_rows.append(row)
             updated.append(phase.update(stamp, forecasts))
             # the run after this row keeps these forecasts and ramps until the next event, gap or due time
-            due = min([phase.next_due(), *(time for time in forecasts.values() if time > stamp)])
+            due = min(phase.next_due(), forecaster.next_change(stamp))
             stop = min(event_rows[next_event], gaps[next_gap],
                        int(np.searchsorted(stamps, due, side="left")) if math.isfinite(due) else len(stamps))
             if not in_order:  # the runs are found by searching the stamps
