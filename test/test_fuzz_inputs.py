@@ -169,17 +169,22 @@ def damaged(draw, data: bytes) -> bytes:
     return bytes(data)
 
 
-@fuzz(150)
-@given(data=st.data(), suffix=st.sampled_from([".mcap", ".mcap", ".db3"]))
-def test_a_damaged_bag_reads_or_fails_with_an_input_data_error(data, suffix, bag_files, scratch):
-    path = scratch / f"damaged{suffix}"
-    path.write_bytes(data.draw(damaged(bag_files[suffix].read_bytes())))
+def assert_reads_or_names_itself(path: Path) -> None:
+    """A damaged bag either reads into sane joints or fails with an InputDataError that names the file."""
     try:
         recording = read_recording(path)
     except InputDataError as error:
         assert str(path) in str(error)
         return
     assert_sane(recording.joints)
+
+
+@fuzz(150)
+@given(data=st.data(), suffix=st.sampled_from([".mcap", ".mcap", ".db3"]))
+def test_a_damaged_bag_reads_or_fails_with_an_input_data_error(data, suffix, bag_files, scratch):
+    path = scratch / f"damaged{suffix}"
+    path.write_bytes(data.draw(damaged(bag_files[suffix].read_bytes())))
+    assert_reads_or_names_itself(path)
 
 
 SQLITE_VALUES = st.one_of(st.integers(-2**63, 2**63 - 1), st.floats(allow_nan=False), st.text(max_size=8),
@@ -199,12 +204,7 @@ def test_a_sqlite3_bag_with_odd_column_types_reads_or_fails_with_an_input_data_e
         for row, column, value in changes:
             connection.execute(f"UPDATE messages SET {column} = ? WHERE id = ?", (value, row))
     connection.close()
-    try:
-        recording = read_recording(path)
-    except InputDataError as error:
-        assert str(path) in str(error)
-        return
-    assert_sane(recording.joints)
+    assert_reads_or_names_itself(path)
 
 
 NAME_LISTS = st.one_of(st.permutations(JOINT_NAMES).map(list), st.lists(st.sampled_from([*JOINT_NAMES, "ankle"]),
