@@ -9,6 +9,7 @@ import gc
 import math
 import sys
 import textwrap
+import time
 from collections.abc import Callable, Mapping, Reversible, Sequence
 from itertools import islice
 from typing import Any, TypeVar
@@ -115,6 +116,15 @@ def freeze_startup_objects() -> None:
     gc.freeze()
 
 
+def _shutting_down(grace_s: float = 1.0) -> bool:
+    """Whether the default context is shut down, or is within ``grace_s`` (rclpy shuts it down from its own
+    thread after a signal, so an error raised by the signal itself can arrive a moment before that)."""
+    deadline = time.monotonic() + grace_s
+    while rclpy.ok() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return not rclpy.ok()
+
+
 def spin(node: Node, executor_kind: str = "events") -> None:
     """Run ``node`` on the default context until SIGINT/SIGTERM, then shut down cleanly."""
     freeze_startup_objects()
@@ -128,8 +138,10 @@ def spin(node: Node, executor_kind: str = "events") -> None:
                 executor.spin_once(timeout_sec=0.5)
             except Exception:
                 # A signal shuts the context down between any two calls of a running callback, whose next
-                # publish then fails ("publisher's context is invalid"): that is the shutdown, not a fault.
-                if rclpy.ok():
+                # publish then fails ("publisher's context is invalid"), or interrupts a conversion inside the
+                # executor (a RuntimeError from pybind11) just before rclpy's signal thread shuts the context
+                # down: that is the shutdown, not a fault.
+                if not _shutting_down():
                     raise
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
