@@ -50,6 +50,11 @@ def write_events_csv(events: list[Event], path: str | os.PathLike) -> None:
         writer.writerows((event.name, repr(float(event.time)), repr(float(event.stamp))) for event in events)
 
 
+def _span(start: float, end: float | None) -> str:
+    """The evaluated window [start, end) as the error messages name it."""
+    return f"[{start:g} s, {'the end' if end is None else f'{end:g} s'})"
+
+
 def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", start: float = 0.0,
              end: float | None = None, tolerance_s: float = DEFAULT_TOLERANCE_S,
              min_dwell_s: float | None = None, cold_start: bool = False) -> Evaluation:
@@ -61,8 +66,7 @@ def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", st
     """
     scored = recording.window(start, None if end is None else end - start)
     if len(scored.joints) < model.velocity_taps + 1:
-        window = f"[{start:g} s, {'the end' if end is None else f'{end:g} s'})"
-        raise InputDataError(f"{recording.source}: {len(scored.joints)} samples in {window} of a "
+        raise InputDataError(f"{recording.source}: {len(scored.joints)} samples in {_span(start, end)} of a "
                              f"{recording.joints.duration:.1f} s recording: too few to evaluate")
     fed = scored if cold_start else recording.window(0.0, None if end is None else end)
     joints = fed.joints
@@ -157,10 +161,10 @@ def evaluate_chunks(model: GaitModel, recording: RecordingChunks, *, model_path:
             last = float(stamps[scored][-1])
             count += int(scored.sum())
     if count < model.velocity_taps + 1:
-        window = f"[{start:g} s, {'the end' if end is None else f'{end:g} s'})"
         read = 0.0 if origin is None else read_until - origin
         length = f"of a {read:.1f} s recording" if end is None else f"of the {read:.1f} s read"
-        raise InputDataError(f"{recording.source}: {count} samples in {window} {length}: too few to evaluate")
+        raise InputDataError(f"{recording.source}: {count} samples in {_span(start, end)} {length}: too few to "
+                             "evaluate")
     # The scored window's truth events (ContactTruth.window would also copy the contact signals)
     truth = {} if recording.truth is None else {name: times[(times >= begin) & (times < scored_end)]
                                                 for name, times in recording.truth.events.items()}
