@@ -97,11 +97,11 @@ def train_models(folder: Path) -> tuple[Path, Path]:
 def gait_cases(good: Path, folder: Path) -> dict[str, Path]:
     header, arrays = parts(good)
     cases = {"gait: the trained model": good}
-    huge = dict(header, joint_names=[f"j{i}" for i in range(500)], transitions=[], channels=[
+    huge = dict(header, joint_names=[f"j{i}" for i in range(500)], transitions=[], position_reference=[], channels=[
         {"name": "all", "joint_indices": list(range(500)), "basis": "constant+linear+cubic", "n_modes": 8,
          "n_features": 167_668_501}])
     cases["gait: cubic lift of 1,000 state coordinates (valid checksum)"] = signed(folder / "g_cubic.npz", huge, {})
-    wide = dict(header, joint_names=[f"j{i}" for i in range(64)], transitions=[], channels=[
+    wide = dict(header, joint_names=[f"j{i}" for i in range(64)], transitions=[], position_reference=[], channels=[
         {"name": "all", "joint_indices": list(range(64)), "basis": "constant+linear+cubic", "n_modes": 8,
          "n_features": 357_889}])
     cases["gait: cubic lift of 128 state coordinates (valid checksum)"] = signed(folder / "g_wide.npz", wide, {})

@@ -66,7 +66,21 @@ def test_a_version_1_file_from_before_stride_scaled_offsets_is_refused_with_what
         contents["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
 
     rewrite(dev_model_path, old, as_version_1)
-    with pytest.raises(ModelFileError, match=r"version 1 but this ncd_ros reads version 2.*re-train"):
+    with pytest.raises(ModelFileError, match=r"version 1 but this ncd_ros reads version 3.*re-train"):
+        GaitModel.load(old)
+
+
+def test_a_version_2_file_from_before_offset_tracking_is_refused_with_what_to_do(dev_model_path, tmp_path):
+    old = tmp_path / "v2.npz"
+
+    def as_version_2(contents):
+        header = json.loads(contents["header"].tobytes())
+        header["format_version"] = 2
+        del header["position_reference"], header["offset_time_constant_s"]
+        contents["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+
+    rewrite(dev_model_path, old, as_version_2)
+    with pytest.raises(ModelFileError, match=r"version 2 but this ncd_ros reads version 3.*re-train"):
         GaitModel.load(old)
 
 

@@ -210,6 +210,10 @@ RANGE_HEADERS = {
     "transition with a field no transition has": (_set("transitions", 0, "script", "x"), "transitions"),
     "training not an object": (_set("training", [1, 2]), "training"),
     "joint name 10 kB long": (_set("joint_names", 0, "x" * 10_000), "joint_names"),
+    "reference angle 1e300": (_set("position_reference", 0, 1e300), "position_reference"),
+    "reference for fewer joints": (_set("position_reference", [0.1, 0.2]), "position_reference"),
+    "offset time constant negative": (_set("offset_time_constant_s", -4.0), "offset_time_constant_s"),
+    "offset time constant 1e300": (_set("offset_time_constant_s", 1e300), "offset_time_constant_s"),
 }
 
 
@@ -232,6 +236,7 @@ def test_a_lift_too_large_to_build_is_refused_from_the_header_before_anything_is
         header["channels"] = [{"name": "all", "joint_indices": list(range(64)), "basis": "constant+linear+cubic",
                                "n_modes": 2, "n_features": 357_889}]
         header["transitions"] = []
+        header["position_reference"] = []  # no offset tracking: nothing else about the joints to check
     built = []
     monkeypatch.setattr("ncd_ros.method.basis._monomials", lambda *args: built.append(args) or [])
     path = crafted(dev_model_path, tmp_path / "cubic.npz", header_change=change, array_change=lambda a: a.clear())

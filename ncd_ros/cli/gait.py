@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
+import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -185,6 +186,9 @@ def run_info(args: argparse.Namespace) -> int:
         "sample_rate_hz": model.sample_rate_hz,
         "velocity": f"{model.velocity_source}, {model.velocity_taps}-sample causal slope",
         "min_dwell_s": model.min_dwell_s,
+        "offset_tracking": (f"time constant {model.offset_time_constant_s:g} s, from the training means "
+                            + " ".join(f"{math.degrees(v):.1f}" for v in model.position_reference) + " deg"
+                            if model.position_reference and model.offset_time_constant_s > 0 else "off"),
         "n_modes": model.n_modes,
         "channels": [{"name": c.name, "joints": names, "basis": c.basis, "n_modes": c.n_modes,
                       "lifted_features": c.lift.n_features}

@@ -239,13 +239,21 @@ class StreamingEstimator:
         self._last_stamp: float | None = None
         self._backward_run: tuple[float, float] | None = None  # first and last stamp of samples before the last
         self._clock = EventClock()
+        self._offsets = model.offset_tracker()  # kept across gaps and resets: it describes the sensors, not the gait
         self._previous: tuple[float, list[float]] | None = None  # stamp and state of the last sample with a state
         self._crossings: dict[int, tuple[float, float]] = {}  # channel: (candidate's first stamp, crossing time)
         self._tail = _NO_TAIL  # batch path: the last samples of the current segment, for the next chunk's velocities
         self._last_state: tuple[float, np.ndarray] | None = None  # batch path: the segment's last stamp and state
         self._fed = 0  # batch path: rows fed since the last reset, to name a bad row
 
+    @property
+    def offset_drift(self) -> list[float]:
+        """The joint-angle offset drift removed now, per joint in ``model.joint_names`` (rad)."""
+        return self._offsets.drift
+
     def reset(self) -> None:
+        """Start the gait over (a gap, a new time base): filters, velocity history and event clock; the tracked
+        joint offsets are kept (``run`` starts them over with a new recording)."""
         self._clock.reset()
         self._previous = None
         self._crossings.clear()
@@ -282,11 +290,12 @@ class StreamingEstimator:
         self._backward_run = None
         self._stamps.append(stamp)
         self._positions.append(positions)
+        corrected = self._offsets.step(positions)
         if velocities is None:
             if len(self._stamps) < self._taps:
                 return StepOutput(UNKNOWN_MODE, reset=reset)
             velocities = window_slope(self._stamps, self._positions)
-        state = positions + velocities
+        state = corrected + velocities
         previous, self._previous = self._previous, (stamp, state)
         events = []
         for index, channel, columns, mode_filter in self._channels:
@@ -342,17 +351,20 @@ class StreamingEstimator:
         A recording ``update`` would reject part of is rejected whole: ``InvalidSample`` names the row.
         """
         self.reset()
+        self._offsets.restart()
         try:
             return self.feed(stamps, positions, velocities)
         finally:
             self.reset()
+            self._offsets.restart()
 
     def feed(self, stamps: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None = None) -> BatchOutput:
         """The next chunk of a recording, vectorised: chunks fed in turn give exactly the modes and events of
         ``run`` over their concatenation, so a long recording is estimated in bounded memory. The state carried
         from one chunk to the next: the filters (a pending candidate keeps its interpolated switch time), the last
         ``velocity_taps`` samples, the segment's last state (a candidate starting at a chunk's first row is
-        interpolated from it) and the event clock (each transition's last switch, for stride-scaled offsets).
+        interpolated from it), the event clock (each transition's last switch, for stride-scaled offsets) and the
+        tracked joint offsets.
         """
         stamps = np.asarray(stamps, dtype=float)
         positions = np.asarray(positions, dtype=float)
@@ -367,6 +379,7 @@ class StreamingEstimator:
             raise InvalidSample("stamp_not_increasing",
                                 f"stamp in row {self._fed + first + int(backward[0])} is not after the previous one")
         measured = velocities is not None and self.model.velocity_source == "measured"
+        corrected = self._offsets.batch(positions)
         modes = np.full(len(stamps), UNKNOWN_MODE, dtype=np.int64)
         events: list[tuple[int, int, Event]] = []
         starts = np.flatnonzero(steps > self.max_gap_s) + first  # rows after a gap
@@ -385,7 +398,7 @@ class StreamingEstimator:
             rows = segment[finite]
             if rows.size == 0:
                 continue
-            states = state_vector(positions[rows], seg_velocities[finite])
+            states = state_vector(corrected[rows], seg_velocities[finite])
             at = stamps[rows].tolist()
             channel_modes = []
             for index, channel, columns, mode_filter in self._channels:

@@ -5,11 +5,13 @@ slope over the last ``n`` samples (a causal, low-delay differentiator that toler
 two-point difference). ``slope`` is the vectorised form (training, ``ncd evaluate``), ``window_slope`` the same
 formula on one window in plain floats (the node, one sample at a time); both take times relative to the window's
 first stamp, so epoch stamps (1.7e9 s, 0.2 us resolution) cost no precision and both give the same numbers up
-to rounding.
+to rounding. The positions the model sees have their slow offset drift removed (``OffsetTracker``); the
+velocities come from the angles as measured (a drift has no slope to speak of).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from operator import mul
 
@@ -20,6 +22,12 @@ from numpy.lib.stride_tricks import sliding_window_view
 # velocities of unfiltered 120 Hz marker angles jitter the indicator by a sample or more). Its lag is constant,
 # so the calibrated offsets absorb it.
 VELOCITY_WINDOW_S = 0.04
+
+# The joint-offset tracker's time constant (``OffsetTracker``): about three strides of walking. Its two stages
+# leave a ripple at the stride frequency f of 1 / (1 + (pi f tau)^2) of the joint's swing (1.4 % at a 1.5 s
+# stride), and it follows an offset change to 5 % within 2.4 tau = 9.5 s. Chosen against a single stage of 4 and
+# 8 s on every dev recording and the stress table (docs/results.md).
+OFFSET_TIME_CONSTANT_S = 4.0
 
 
 def velocity_taps(sample_rate_hz: float, window_s: float) -> int:
@@ -62,6 +70,64 @@ def causal_velocities(stamps: np.ndarray, positions: np.ndarray, taps: int) -> n
         position_windows = np.swapaxes(sliding_window_view(positions, taps, axis=0), -1, -2)
         velocities[taps - 1 :] = slope(stamp_windows, position_windows)
     return velocities
+
+
+class OffsetTracker:
+    """Removes a slow drift of the joint angles' offsets, causally: positions minus (running mean - reference).
+
+    Angle offsets move while a subject walks (markers slide on the skin, an exoskeleton shifts on the limb or is
+    put on again, an encoder is re-zeroed), and the indicator's guards are linear in the absolute angles: a drift
+    of a few degrees moves every switch by 10 ms or more, an offset of 10 degrees misses most events. Each joint's
+    running mean (two exponential averages in series, each with ``gain``, starting at the training window's mean
+    ``reference``) follows the drift but hardly the stride, so the corrected angles keep their training-time
+    offsets. ``step`` (one sample, plain floats) and ``batch`` (rows, vectorised, continuing where the last call
+    ended) compute each stage the same way, ``gain * input + (1 - gain) * mean``, so they give the same numbers.
+    """
+
+    def __init__(self, reference: Sequence[float], gain: float) -> None:
+        self.reference = [float(value) for value in reference]
+        self.gain = gain
+        self._keep = 1.0 - gain
+        self.restart()
+
+    @classmethod
+    def with_time_constant(cls, reference: Sequence[float], sample_rate_hz: float,
+                           time_constant_s: float) -> OffsetTracker:
+        """A tracker whose two stages together have ``time_constant_s`` (0: no tracking) at that sample rate."""
+        stage_s = time_constant_s / 2
+        return cls(reference, -math.expm1(-1.0 / (sample_rate_hz * stage_s)) if stage_s > 0 else 0.0)
+
+    def restart(self) -> None:
+        self._first = list(self.reference)
+        self._mean = list(self.reference)
+
+    @property
+    def drift(self) -> list[float]:
+        """The offset removed now, per joint (rad)."""
+        return [mean - reference for mean, reference in zip(self._mean, self.reference, strict=True)]
+
+    def step(self, positions: list[float]) -> list[float]:
+        if not self.gain:
+            return positions
+        gain, keep = self.gain, self._keep
+        self._first = [gain * value + keep * mean for value, mean in zip(positions, self._first, strict=True)]
+        self._mean = [gain * value + keep * mean for value, mean in zip(self._first, self._mean, strict=True)]
+        return [value - (mean - reference)
+                for value, mean, reference in zip(positions, self._mean, self.reference, strict=True)]
+
+    def batch(self, positions: np.ndarray) -> np.ndarray:
+        if not self.gain or len(positions) == 0:
+            return positions
+        from scipy.signal import lfilter  # 0.6 s of import that the node, which only calls ``step``, does not pay
+
+        def stage(values: np.ndarray, mean: list[float]) -> np.ndarray:
+            return lfilter([self.gain], [1.0, -self._keep], values, axis=0,
+                           zi=(self._keep * np.asarray(mean))[None, :])[0]
+
+        first = stage(positions, self._first)
+        means = stage(first, self._mean)
+        self._first, self._mean = first[-1].tolist(), means[-1].tolist()
+        return positions - (means - np.asarray(self.reference))
 
 
 def state_vector(positions: np.ndarray, velocities: np.ndarray, efforts: np.ndarray | None = None) -> np.ndarray:

@@ -31,6 +31,7 @@ from ncd_ros.data.model_file import (
     write_model_file,
 )
 from ncd_ros.errors import ModelFileError
+from ncd_ros.gait.features import OffsetTracker
 from ncd_ros.method.basis import Basis, feature_count
 from ncd_ros.method.indicator import LinearIndicator
 
@@ -46,6 +47,8 @@ MAX_NAME = 256
 MAX_VELOCITY_TAPS = 1000
 SAMPLE_RATE_RANGE_HZ = (1.0, 100_000.0)
 MAX_DURATION_S = 10.0  # dwell and event offsets
+MAX_ANGLE_RAD = 100.0  # a reference joint angle (the data layer refuses angles that cannot be radians)
+MAX_TIME_CONSTANT_S = 3600.0
 
 
 @dataclass(frozen=True)
@@ -198,7 +201,18 @@ class GaitModel:
     channels: tuple[Channel, ...]
     transitions: tuple[Transition, ...]
     velocity_source: str = "estimated"  # "measured": trained on recorded velocities, used when a sample has them
+    # The joint-offset tracker (``features.OffsetTracker``): each joint's mean angle over the training window, and
+    # the tracker's time constant (0: the angles are used as measured).
+    position_reference: tuple[float, ...] = ()
+    offset_time_constant_s: float = 0.0
     training: dict[str, Any] = field(default_factory=dict)
+
+    def offset_tracker(self) -> OffsetTracker:
+        """A tracker that starts at the training offsets (none without a reference)."""
+        if not self.position_reference:
+            return OffsetTracker((0.0,) * len(self.joint_names), 0.0)
+        return OffsetTracker.with_time_constant(self.position_reference, self.sample_rate_hz,
+                                                self.offset_time_constant_s)
 
     @property
     def channel_joint_names(self) -> list[list[str]]:
@@ -261,6 +275,8 @@ class GaitModel:
             "velocity_taps": self.velocity_taps,
             "velocity_source": self.velocity_source,
             "min_dwell_s": self.min_dwell_s,
+            "position_reference": list(self.position_reference),
+            "offset_time_constant_s": self.offset_time_constant_s,
             "channels": [
                 {"name": c.name, "joint_indices": list(c.joint_indices), "basis": c.basis,
                  "n_modes": c.n_modes, "n_features": c.lift.n_features}
@@ -308,6 +324,8 @@ class GaitModel:
             channels=channels,
             transitions=tuple(Transition(**t) for t in header["transitions"]),
             velocity_source=header["velocity_source"],
+            position_reference=tuple(float(value) for value in header["position_reference"]),
+            offset_time_constant_s=float(header["offset_time_constant_s"]),
             training=header["training"],
         )
         if joint_names is not None:
@@ -333,6 +351,13 @@ def _header_problems(header: dict[str, Any]) -> list[str]:
         problems.append(f"velocity_taps must be an integer in [2, {MAX_VELOCITY_TAPS}]")
     if not is_number(header.get("min_dwell_s"), 0.0, MAX_DURATION_S):
         problems.append(f"min_dwell_s must be a number in [0, {MAX_DURATION_S:g}]")
+    reference = header.get("position_reference")
+    if not (isinstance(reference, list) and len(reference) in {0, len(names) if isinstance(names, list) else 0}
+            and all(is_number(value, -MAX_ANGLE_RAD, MAX_ANGLE_RAD) for value in reference)):
+        problems.append(f"position_reference must be empty or one angle in [-{MAX_ANGLE_RAD:g}, "
+                        f"{MAX_ANGLE_RAD:g}] rad per joint")
+    if not is_number(header.get("offset_time_constant_s"), 0.0, MAX_TIME_CONSTANT_S):
+        problems.append(f"offset_time_constant_s must be a number in [0, {MAX_TIME_CONSTANT_S:g}]")
     if header.get("velocity_source") not in VELOCITY_SOURCES:
         problems.append(f"velocity_source must be one of {', '.join(VELOCITY_SOURCES)}")
     if not isinstance(header.get("training"), dict):

@@ -29,7 +29,14 @@ from ncd_ros.gait.estimator import (
     StreamingEstimator,
     filter_lengths,
 )
-from ncd_ros.gait.features import VELOCITY_WINDOW_S, causal_velocities, channel_columns, velocity_taps
+from ncd_ros.gait.features import (
+    OFFSET_TIME_CONSTANT_S,
+    VELOCITY_WINDOW_S,
+    OffsetTracker,
+    causal_velocities,
+    channel_columns,
+    velocity_taps,
+)
 from ncd_ros.gait.metrics import score_event_name
 from ncd_ros.gait.model import Channel, GaitModel
 from ncd_ros.gait.naming import ALL_EDGES, ModeTrack, event_cost, learn_transitions, transition_events
@@ -75,7 +82,8 @@ class TrainingData:
     source: str
     joint_names: tuple[str, ...]
     stamps: np.ndarray
-    states: np.ndarray  # [q, qdot] per sample, velocities as the estimator computes them
+    states: np.ndarray  # [q, qdot] per sample, offsets tracked and velocities estimated as the estimator does
+    position_reference: tuple[float, ...]  # each joint's mean angle over the window (the offset tracker's start)
     valid: np.ndarray  # samples with a finite state (the velocity warm-up is not)
     truth: dict[str, np.ndarray]
     sample_rate_hz: float
@@ -104,7 +112,8 @@ class GaitNCD(BaseEstimator):
     ``preset``: a decomposition from ``PRESETS``; ``bases``, ``windows_s`` and ``cluster_fractions`` span the
     search (None: the preset's; one value each means no search); ``dwell_options_s``: candidate minimum dwell times;
     ``transition_names``: names for transitions when the recording has no truth (``{"left0->left1":
-    "left_heel_strike"}``).
+    "left_heel_strike"}``); ``offset_time_constant_s``: the joint-offset tracker's time constant
+    (``features.OffsetTracker``; 0: angles as measured).
     """
 
     def __init__(
@@ -116,6 +125,7 @@ class GaitNCD(BaseEstimator):
         step_s: float = 0.02,
         ridge: float = 1e-3,
         velocity_window_s: float = VELOCITY_WINDOW_S,
+        offset_time_constant_s: float = OFFSET_TIME_CONSTANT_S,
         dwell_options_s: Sequence[float] = (0.0, 0.01, 0.02),
         validation_fraction: float = 0.3,
         tolerance_s: float = DEFAULT_TOLERANCE_S,
@@ -130,6 +140,7 @@ class GaitNCD(BaseEstimator):
         self.step_s = step_s
         self.ridge = ridge
         self.velocity_window_s = velocity_window_s
+        self.offset_time_constant_s = offset_time_constant_s
         self.dwell_options_s = dwell_options_s
         self.validation_fraction = validation_fraction
         self.tolerance_s = tolerance_s
@@ -198,9 +209,12 @@ class GaitNCD(BaseEstimator):
         velocities = (joints.velocities if joints.velocities is not None
                       else causal_velocities(stamps, joints.positions, taps))
         self._check_moving(recording, velocities)
-        states = np.hstack([joints.positions, velocities])
+        reference = tuple(joints.positions.mean(axis=0).tolist())
+        tracker = OffsetTracker.with_time_constant(reference, rate, self.offset_time_constant_s)
+        states = np.hstack([tracker.batch(joints.positions), velocities])
         return TrainingData(
             source=recording.source, joint_names=tuple(joints.joint_names), stamps=stamps, states=states,
+            position_reference=reference,
             valid=np.isfinite(states).all(axis=1), truth=self._truth_events(recording), sample_rate_hz=rate,
             velocity_taps=taps, measured=measured,
             split=stamps[0] + (1.0 - self.validation_fraction) * (stamps[-1] - stamps[0]))
@@ -349,7 +363,8 @@ class GaitNCD(BaseEstimator):
         }
         return GaitModel(data.joint_names, data.sample_rate_hz, data.velocity_taps, dwell_s,
                          tuple(f.channel for f in chosen), tuple(transitions),
-                         "measured" if data.measured else "estimated", training)
+                         "measured" if data.measured else "estimated", data.position_reference,
+                         self.offset_time_constant_s, training)
 
     # --- predict --------------------------------------------------------------------------------------------
     def predict(self, recording: Recording) -> np.ndarray:

@@ -73,6 +73,8 @@ MODEL_DEFAULT = -1.0  # min_dwell_ms / max_gap_ms: "use the model's (estimator's
 # a few suffice; beyond that the cache starts over, so a stream of ever new name tuples costs no memory.
 MAX_LAYOUTS = 16
 MIN_RATE_SAMPLES = 10  # samples in a diagnostics period before their stamps' rate is compared with the model's
+# A tracked joint-offset drift this large (the estimator compensates it) is worth a look at the sensor mounting.
+OFFSET_DRIFT_WARN_DEG = 15.0
 
 # Parameters that define the model pipeline: setting any of them builds (and validates) a new one first.
 PIPELINE_PARAMETERS = ("model_path", "joint_names", "min_dwell_ms", "max_gap_ms", "forecast_history")
@@ -416,6 +418,9 @@ class GaitPhaseNode(Node):
                       else (self._window_accepted - 1) / (self._window_stamps[1] - self._window_stamps[0]))
         self._window_stamps, self._window_accepted = [], 0
         mismatch = rate_mismatch(model.sample_rate_hz, stamp_rate)
+        drift = pipeline.estimator.offset_drift
+        drift_deg = {name: math.degrees(value) for name, value in zip(model.joint_names, drift, strict=True)}
+        worst = max(drift_deg, key=lambda name: abs(drift_deg[name]))
         if self._last_arrival is None:
             level, message = DiagnosticStatus.OK, f"waiting for the first JointState on {self._input_topic}"
         elif self._stale:
@@ -424,6 +429,10 @@ class GaitPhaseNode(Node):
             level, message = DiagnosticStatus.WARN, f"{rejected - rejected_before} samples rejected"
         elif mismatch:
             level, message = DiagnosticStatus.WARN, mismatch
+        elif abs(drift_deg[worst]) > OFFSET_DRIFT_WARN_DEG:
+            level, message = DiagnosticStatus.WARN, (
+                f"{worst} offset drifted {drift_deg[worst]:+.1f} deg since training (compensated): check the "
+                "sensor's mounting, or re-train")
         else:
             level, message = DiagnosticStatus.OK, "ok"
         values = {
@@ -444,6 +453,7 @@ class GaitPhaseNode(Node):
             "model_path": pipeline.model_path,
             "mode": self._mode,
             "mode_name": mode_name,
+            "offset_drift_deg": " ".join(f"{name}={value:+.1f}" for name, value in drift_deg.items()),
         }
         status = DiagnosticStatus(
             level=level, name=f"{self.get_name()}: gait phase", message=message, hardware_id=pipeline.model_id,
