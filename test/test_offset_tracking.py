@@ -14,22 +14,35 @@ TEN_DEGREES = np.radians(10.0)
 
 
 def test_step_and_batch_give_the_same_numbers_in_any_chunks(dev_recordings):
-    positions = dev_recordings[1].window(0, 20).joints.positions
+    """A gap and a stretch at ten times the rate inside: those samples are corrected but not learned from."""
+    joints = dev_recordings[1].window(0, 20).joints
+    stamps, positions = joints.stamps.copy(), joints.positions
+    stamps[700:] += 0.5
+    stamps[1200:1300] = stamps[1200] + np.arange(100) * 0.001
+    stamps[1300:] += stamps[1299] + 0.01 - stamps[1300]
+    steps = np.diff(stamps, prepend=np.nan)
     reference = positions[:500].mean(axis=0).tolist()
-    one_by_one = OffsetTracker.with_time_constant(reference, 100.0, 4.0)
-    chunked = OffsetTracker.with_time_constant(reference, 100.0, 4.0)
-    stepped = np.array([one_by_one.step(row) for row in positions.tolist()])
-    batched = np.concatenate([chunked.batch(part) for part in np.split(positions, [1, 333, 334, 1500])])
+    one_by_one, chunked = OffsetTracker(reference, 100.0, 4.0), OffsetTracker(reference, 100.0, 4.0)
+    stepped = np.array([one_by_one.step(row, None if i == 0 else float(steps[i]))
+                        for i, row in enumerate(positions.tolist())])
+    cuts = [1, 333, 334, 700, 1250, 1500]
+    parts = zip(np.split(positions, cuts), np.split(steps, cuts), strict=True)
+    batched = np.concatenate([chunked.batch(rows, row_steps) for rows, row_steps in parts])
     np.testing.assert_array_equal(stepped, batched)
     assert one_by_one.drift == chunked.drift
-    assert not np.array_equal(stepped, positions)  # it does change the angles
+    drift = positions - stepped
+    np.testing.assert_allclose(drift[700], drift[699], rtol=0, atol=1e-12)  # the sample after the gap: held
+    np.testing.assert_allclose(drift[1201:1300], drift[[1200] * 99], rtol=0, atol=1e-12)  # 1 kHz: held
+    assert np.abs(drift[1400] - drift[1300]).max() > 1e-6  # learning again at the model's rate
 
 
 def test_a_time_constant_of_zero_leaves_the_angles_as_measured(dev_recordings):
-    positions = dev_recordings[1].window(0, 5).joints.positions
-    tracker = OffsetTracker.with_time_constant([0.0] * 4, 100.0, 0.0)
-    np.testing.assert_array_equal(tracker.batch(positions), positions)
-    assert tracker.step(positions[0].tolist()) == positions[0].tolist() and tracker.drift == [0.0] * 4
+    joints = dev_recordings[1].window(0, 5).joints
+    tracker = OffsetTracker([0.0] * 4, 100.0, 0.0)
+    np.testing.assert_array_equal(tracker.batch(joints.positions, np.diff(joints.stamps, prepend=np.nan)),
+                                  joints.positions)
+    assert tracker.step(joints.positions[1].tolist(), 0.01) == joints.positions[1].tolist()
+    assert tracker.drift == [0.0] * 4
 
 
 def shifted(recording: Recording, radians: float) -> Recording:

@@ -215,7 +215,8 @@ def name_after_the_fact(model: GaitModel, recording: Recording, tolerance_s: flo
     joints = recording.joints
     velocities = (joints.velocities if model.velocity_source == "measured" and joints.velocities is not None
                   else causal_velocities(joints.stamps, joints.positions, model.velocity_taps))
-    states = np.hstack([model.offset_tracker().batch(joints.positions), velocities])
+    positions = model.offset_tracker().batch(joints.positions, np.diff(joints.stamps, prepend=np.nan))
+    states = np.hstack([positions, velocities])
     valid = np.isfinite(states).all(axis=1)
     lengths = filter_lengths(model.min_dwell_s, model.sample_rate_hz)
     truth = {name: times for name, times in recording.truth.events.items() if len(times)}

@@ -239,7 +239,7 @@ class StreamingEstimator:
         self._last_stamp: float | None = None
         self._backward_run: tuple[float, float] | None = None  # first and last stamp of samples before the last
         self._clock = EventClock()
-        self._offsets = model.offset_tracker()  # kept across gaps and resets: it describes the sensors, not the gait
+        self._offsets = model.offset_tracker()
         self._previous: tuple[float, list[float]] | None = None  # stamp and state of the last sample with a state
         self._crossings: dict[int, tuple[float, float]] = {}  # channel: (candidate's first stamp, crossing time)
         self._tail = _NO_TAIL  # batch path: the last samples of the current segment, for the next chunk's velocities
@@ -252,9 +252,11 @@ class StreamingEstimator:
         return self._offsets.drift
 
     def reset(self) -> None:
-        """Start the gait over (a gap, a new time base): filters, velocity history and event clock; the tracked
-        joint offsets are kept (``run`` starts them over with a new recording)."""
+        """Start over as new (a gap, a new time base): filters, velocity history, event clock and the tracked
+        joint offsets, which start again from the training window's (an offset that persists is found again
+        within about ten seconds)."""
         self._clock.reset()
+        self._offsets.restart()
         self._previous = None
         self._crossings.clear()
         self._stamps.clear()
@@ -283,14 +285,15 @@ class StreamingEstimator:
         stamp = float(stamp)  # a numpy scalar (float32, say) computes like the batch path's float64
         positions, velocities = self._validate(stamp, positions, velocities)
         # a gap, or a stamp from before the last one that _validate accepted as a new time base
-        reset = self._last_stamp is not None and not 0 < stamp - self._last_stamp <= self.max_gap_s
+        step = None if self._last_stamp is None else stamp - self._last_stamp
+        reset = step is not None and not 0 < step <= self.max_gap_s
         if reset:
             self.reset()
         self._last_stamp = stamp
         self._backward_run = None
         self._stamps.append(stamp)
         self._positions.append(positions)
-        corrected = self._offsets.step(positions)
+        corrected = self._offsets.step(positions, step)
         if velocities is None:
             if len(self._stamps) < self._taps:
                 return StepOutput(UNKNOWN_MODE, reset=reset)
@@ -351,12 +354,10 @@ class StreamingEstimator:
         A recording ``update`` would reject part of is rejected whole: ``InvalidSample`` names the row.
         """
         self.reset()
-        self._offsets.restart()
         try:
             return self.feed(stamps, positions, velocities)
         finally:
             self.reset()
-            self._offsets.restart()
 
     def feed(self, stamps: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None = None) -> BatchOutput:
         """The next chunk of a recording, vectorised: chunks fed in turn give exactly the modes and events of
@@ -379,13 +380,14 @@ class StreamingEstimator:
             raise InvalidSample("stamp_not_increasing",
                                 f"stamp in row {self._fed + first + int(backward[0])} is not after the previous one")
         measured = velocities is not None and self.model.velocity_source == "measured"
-        corrected = self._offsets.batch(positions)
         modes = np.full(len(stamps), UNKNOWN_MODE, dtype=np.int64)
         events: list[tuple[int, int, Event]] = []
         starts = np.flatnonzero(steps > self.max_gap_s) + first  # rows after a gap
+        row_steps = np.concatenate([[np.nan], steps]) if first else steps  # the step into each row (NaN: none)
         for number, segment in enumerate(np.split(np.arange(len(stamps)), starts[starts > 0])):
             if number > 0 or (starts.size and starts[0] == 0):
                 self._restart_segment()
+            corrected = self._offsets.batch(positions[segment], row_steps[segment])
             if measured:
                 seg_velocities = np.asarray(velocities, dtype=float)[segment]
             else:
@@ -398,7 +400,7 @@ class StreamingEstimator:
             rows = segment[finite]
             if rows.size == 0:
                 continue
-            states = state_vector(corrected[rows], seg_velocities[finite])
+            states = state_vector(corrected[finite], seg_velocities[finite])
             at = stamps[rows].tolist()
             channel_modes = []
             for index, channel, columns, mode_filter in self._channels:
@@ -437,9 +439,11 @@ class StreamingEstimator:
         return begin
 
     def _restart_segment(self) -> None:
-        """A gap in the batch path: velocity history, filters and event clock start over (as ``update`` does)."""
+        """A gap in the batch path: velocity history, filters, event clock and offsets start over (as ``update``
+        does)."""
         self._tail = _NO_TAIL
         self._last_state = None
         self._clock.reset()
+        self._offsets.restart()
         for mode_filter in self._filters:
             mode_filter.reset()

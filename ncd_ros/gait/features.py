@@ -78,24 +78,23 @@ class OffsetTracker:
     Angle offsets move while a subject walks (markers slide on the skin, an exoskeleton shifts on the limb or is
     put on again, an encoder is re-zeroed), and the indicator's guards are linear in the absolute angles: a drift
     of a few degrees moves every switch by 10 ms or more, an offset of 10 degrees misses most events. Each joint's
-    running mean (two exponential averages in series, each with ``gain``, starting at the training window's mean
-    ``reference``) follows the drift but hardly the stride, so the corrected angles keep their training-time
-    offsets. ``step`` (one sample, plain floats) and ``batch`` (rows, vectorised, continuing where the last call
-    ended) compute each stage the same way, ``gain * input + (1 - gain) * mean``, so they give the same numbers.
+    running mean (two exponential averages in series, starting at the training window's mean ``reference``)
+    follows the drift but hardly the stride, so the corrected angles keep their training-time offsets.
+
+    The averages count samples, like the rest of the estimator, so they learn only from a sample that follows the
+    previous one by about the model's sample period (half to twice it); the others, such as the first after a gap
+    or a stream at another rate, are corrected by the drift found so far. ``step`` (one sample, plain floats) and
+    ``batch`` (rows, vectorised, continuing where the last call ended) compute each stage the same way, ``gain *
+    input + (1 - gain) * mean``, so they give the same numbers.
     """
 
-    def __init__(self, reference: Sequence[float], gain: float) -> None:
+    def __init__(self, reference: Sequence[float], sample_rate_hz: float, time_constant_s: float) -> None:
         self.reference = [float(value) for value in reference]
-        self.gain = gain
-        self._keep = 1.0 - gain
-        self.restart()
-
-    @classmethod
-    def with_time_constant(cls, reference: Sequence[float], sample_rate_hz: float,
-                           time_constant_s: float) -> OffsetTracker:
-        """A tracker whose two stages together have ``time_constant_s`` (0: no tracking) at that sample rate."""
         stage_s = time_constant_s / 2
-        return cls(reference, -math.expm1(-1.0 / (sample_rate_hz * stage_s)) if stage_s > 0 else 0.0)
+        self.gain = -math.expm1(-1.0 / (sample_rate_hz * stage_s)) if stage_s > 0 else 0.0
+        self._keep = 1.0 - self.gain
+        self._steps = (0.5 / sample_rate_hz, 2.0 / sample_rate_hz)
+        self.restart()
 
     def restart(self) -> None:
         self._first = list(self.reference)
@@ -106,16 +105,20 @@ class OffsetTracker:
         """The offset removed now, per joint (rad)."""
         return [mean - reference for mean, reference in zip(self._mean, self.reference, strict=True)]
 
-    def step(self, positions: list[float]) -> list[float]:
+    def step(self, positions: list[float], step_s: float | None) -> list[float]:
+        """One sample, ``step_s`` after the previous one (None: the first)."""
         if not self.gain:
             return positions
-        gain, keep = self.gain, self._keep
-        self._first = [gain * value + keep * mean for value, mean in zip(positions, self._first, strict=True)]
-        self._mean = [gain * value + keep * mean for value, mean in zip(self._first, self._mean, strict=True)]
+        shortest, longest = self._steps
+        if step_s is not None and shortest <= step_s <= longest:
+            gain, keep = self.gain, self._keep
+            self._first = [gain * value + keep * mean for value, mean in zip(positions, self._first, strict=True)]
+            self._mean = [gain * value + keep * mean for value, mean in zip(self._first, self._mean, strict=True)]
         return [value - (mean - reference)
                 for value, mean, reference in zip(positions, self._mean, self.reference, strict=True)]
 
-    def batch(self, positions: np.ndarray) -> np.ndarray:
+    def batch(self, positions: np.ndarray, steps_s: np.ndarray) -> np.ndarray:
+        """Rows of samples, each ``steps_s[i]`` after the previous one (NaN: the first)."""
         if not self.gain or len(positions) == 0:
             return positions
         from scipy.signal import lfilter  # 0.6 s of import that the node, which only calls ``step``, does not pay
@@ -124,9 +127,16 @@ class OffsetTracker:
             return lfilter([self.gain], [1.0, -self._keep], values, axis=0,
                            zi=(self._keep * np.asarray(mean))[None, :])[0]
 
-        first = stage(positions, self._first)
-        means = stage(first, self._mean)
-        self._first, self._mean = first[-1].tolist(), means[-1].tolist()
+        shortest, longest = self._steps
+        learning = np.flatnonzero((steps_s >= shortest) & (steps_s <= longest))
+        means = np.repeat(np.asarray(self._mean)[None, :], len(positions), axis=0)
+        if learning.size:
+            first = stage(positions[learning], self._first)
+            learned = stage(first, self._mean)
+            self._first, self._mean = first[-1].tolist(), learned[-1].tolist()
+            last_learned = np.searchsorted(learning, np.arange(len(positions)), side="right") - 1
+            held = last_learned >= 0
+            means[held] = learned[last_learned[held]]
         return positions - (means - np.asarray(self.reference))
 
 

@@ -210,9 +210,8 @@ class GaitModel:
     def offset_tracker(self) -> OffsetTracker:
         """A tracker that starts at the training offsets (none without a reference)."""
         if not self.position_reference:
-            return OffsetTracker((0.0,) * len(self.joint_names), 0.0)
-        return OffsetTracker.with_time_constant(self.position_reference, self.sample_rate_hz,
-                                                self.offset_time_constant_s)
+            return OffsetTracker((0.0,) * len(self.joint_names), self.sample_rate_hz, 0.0)
+        return OffsetTracker(self.position_reference, self.sample_rate_hz, self.offset_time_constant_s)
 
     @property
     def channel_joint_names(self) -> list[list[str]]:

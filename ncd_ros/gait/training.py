@@ -210,8 +210,8 @@ class GaitNCD(BaseEstimator):
                       else causal_velocities(stamps, joints.positions, taps))
         self._check_moving(recording, velocities)
         reference = tuple(joints.positions.mean(axis=0).tolist())
-        tracker = OffsetTracker.with_time_constant(reference, rate, self.offset_time_constant_s)
-        states = np.hstack([tracker.batch(joints.positions), velocities])
+        tracker = OffsetTracker(reference, rate, self.offset_time_constant_s)
+        states = np.hstack([tracker.batch(joints.positions, np.diff(stamps, prepend=np.nan)), velocities])
         return TrainingData(
             source=recording.source, joint_names=tuple(joints.joint_names), stamps=stamps, states=states,
             position_reference=reference,
