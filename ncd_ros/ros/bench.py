@@ -110,17 +110,23 @@ def _publisher_process(domain_id: int, topic: str, names: list[str], commands, r
 
 @contextmanager
 def _children_ignore_ctrl_c() -> Iterator[None]:
-    """Processes started inside inherit an ignored SIGINT (Python then installs no KeyboardInterrupt handler).
+    """Processes started inside never see Ctrl-C: the bench process handles it (one line, status 130) and stops
+    them itself.
 
-    Ctrl-C reaches every process of the terminal's group. The bench process handles it (one line, status 130)
-    and stops its children; without this the publisher printed a KeyboardInterrupt traceback, and so did the
-    node when interrupted during its imports (once up, rclpy's own handler shuts it down cleanly).
+    Ctrl-C reaches every process of the terminal's group. Children inherit SIGINT ignored and blocked: ignored,
+    or the publisher printed a KeyboardInterrupt traceback, and so did the node when interrupted during its
+    imports; blocked, or the node, whose rclpy installs its own handler, exited on it before the bench noticed
+    the Ctrl-C (the bench then reported the node's exit as an error). Here SIGINT is blocked too, not only
+    ignored, so a Ctrl-C while a child starts stays pending (Linux keeps a blocked signal pending even when it is
+    ignored) and reaches this process once its handler is back, instead of being lost.
     """
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 class RelayNode(Node):
