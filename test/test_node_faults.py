@@ -72,8 +72,6 @@ def samples_to_recover(modes, undisturbed, fault_end: int) -> int:
     modes, undisturbed = np.asarray(modes[fault_end:]), np.asarray(undisturbed[fault_end:])
     switches = np.flatnonzero(undisturbed[1:] != undisturbed[:-1]) + 1
     differs = np.flatnonzero(modes != undisturbed)
-    print(f"  differing samples: {differs.size} of {len(modes)}, at {differs.tolist()[:40]}; switches "
-          f"{switches.tolist()[:40]}")
     jitter = np.isin(differs, switches) | np.isin(differs + 1, switches)
     lasting = differs[~jitter]
     return 0 if lasting.size == 0 else int(lasting[-1]) + 1
