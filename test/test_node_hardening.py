@@ -1,9 +1,11 @@
 """No parameter call or input stream can stop, hang or grow the gait-phase node; every node stops cleanly.
 
 In-process (ros_harness): each crafted or unreadable model file set through the parameter service is refused
-and the node answers the next 100 good samples exactly as before; the input layout cache stays bounded. As
-real processes (the installed executables): SIGINT and SIGTERM while input flows end every node with exit 0
-and no traceback, and a SLIP simulator given an impossible rate refuses to start in one line.
+and the node answers the next 100 good samples exactly as before; the input layout cache stays bounded; the
+spin loop hands the heap a burst left free back to the system, once per burst. As real processes (the
+installed executables): the gait node's RSS returns to its start after a flood; SIGINT and SIGTERM while input
+flows end every node with exit 0 and no traceback, and a SLIP simulator given an impossible rate refuses to
+start in one line.
 """
 
 from __future__ import annotations
@@ -35,9 +37,11 @@ from test_model_safety import crafted, npy_bytes, zip_model
 from ncd_ros.gait.estimator import StreamingEstimator
 from ncd_ros.ros.gait_phase_node import MAX_LAYOUTS, _Pipeline, build_pipeline
 from ncd_ros.ros.messages import INPUT_QOS
+from ncd_ros.ros.runtime import FreedHeapReturner
 
 NO_STALE_MS = 60000
 GOOD_SAMPLES = 100
+MB = 2**20
 BIN = Path(sys.executable).parent
 
 
@@ -160,6 +164,67 @@ def test_the_input_layout_cache_stays_bounded_under_ever_new_name_tuples(dev_mod
         assert len(pipeline.layouts) <= MAX_LAYOUTS
 
 
+class FakeHeap:
+    """RSS as the returner reads it, a malloc_trim that hands back what was freed (``freed``), and a clock
+    ticking by the returner's period."""
+
+    def __init__(self, rss_mb: float, trim: bool = True) -> None:
+        self.rss = int(rss_mb * MB)
+        self.freed = 0
+        self.trims = 0
+        self.now = 0.0
+        self.returner = FreedHeapReturner(threshold_mb=4.0, period_s=0.25, settle_s=1.0, max_wait_s=8.0,
+                                          trim=self.trim if trim else None, resident=lambda: self.rss)
+
+    def trim(self, _pad: int) -> int:
+        self.trims += 1
+        self.rss -= self.freed
+        self.freed = 0
+        return 1
+
+    def tick(self, grow_mb: float = 0.0) -> tuple[int, int, float] | None:
+        self.rss += int(grow_mb * MB)
+        self.now += 0.25
+        return self.returner.check(self.now)
+
+
+def test_a_node_at_its_steady_rate_is_never_trimmed():
+    heap = FakeHeap(70.0)
+    results = [heap.tick(3.0 / 4000) for _ in range(4000)]  # 1000 s, creeping up 3 MB (buffers filling)
+    assert results == [None] * 4000 and heap.trims == 0
+
+
+def test_the_heap_a_burst_left_free_is_returned_once_the_burst_is_over():
+    heap = FakeHeap(70.0)
+    settled = [heap.tick() for _ in range(8)]
+    flood = [heap.tick(0.75) for _ in range(40)]  # a 10 s flood: the events queue grows 3 MB/s
+    heap.freed = heap.rss - int(70.5 * MB)  # the node has caught up: the queue is free, but still resident
+    results = [heap.tick() for _ in range(40)]
+    trims = [result for result in results if result is not None]
+    assert settled + flood == [None] * 48, "trimmed before or during the burst"
+    assert len(trims) == 1 and results.index(trims[0]) <= 4  # within the settling second
+    before, after, _ = trims[0]
+    assert before - after == 30 * MB - MB // 2 and heap.rss == after
+
+
+def test_memory_in_use_is_retried_with_doubling_waits_and_returned_once_freed():
+    heap = FakeHeap(70.0)
+    for _ in range(8):
+        heap.tick()
+    heap.rss += 20 * MB  # a larger model, say: nothing of it is free
+    times = [heap.now for _ in range(240) if heap.tick() is not None]
+    gaps = np.diff(times).tolist()
+    assert len(times) >= 5 and gaps[:3] == [1.0, 2.0, 4.0] and max(gaps) == 8.0
+    heap.freed = 20 * MB  # the model replaced again: freed, still resident
+    later = [heap.tick() for _ in range(40)]
+    assert any(result is not None for result in later) and heap.rss == 70 * MB
+
+
+def test_without_malloc_trim_the_returner_does_nothing():
+    heap = FakeHeap(70.0, trim=False)
+    assert [heap.tick(10.0 if tick < 4 else 0.0) for tick in range(20)] == [None] * 20
+
+
 # --- real processes -----------------------------------------------------------------------------------------
 def node_environment() -> dict[str, str]:
     return {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID), "PYTHONUNBUFFERED": "1",
@@ -188,6 +253,45 @@ def slip_model_path(tmp_path_factory) -> Path:
     from ncd_ros.slip.learn import train
 
     return train(simulate_raibert(30.0, seed=0)).save(tmp_path_factory.mktemp("slip") / "slip.npz")
+
+
+def rss_bytes(pid: int) -> int:
+    return int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def test_the_gait_nodes_rss_returns_to_its_start_after_a_flood(dev_model_path, good):
+    """A flood far above the node's rate left the EventsExecutor's freed queue resident: +25-50 MB for good."""
+    stamps, names, positions = good
+    node = start("gait_phase_node", "-p", f"model_path:={dev_model_path}", "-p", f"stale_timeout_ms:={NO_STALE_MS}")
+    with ros_context() as context:
+        probe = rclpy.create_node("flood", context=context)
+        publisher = probe.create_publisher(JointState, "/joint_states", INPUT_QOS)
+        deadline = time.monotonic() + TIMEOUT_S * 3
+        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert publisher.get_subscription_count() > 0, "the node never subscribed"
+        messages = [joint_state(float(stamps[i]), names, positions[i]) for i in range(len(stamps))]
+        for message in messages:  # warm-up at a pace the node keeps
+            publisher.publish(message)
+            time.sleep(0.002)
+        time.sleep(1.0)
+        start_rss = peak = rss_bytes(node.pid)
+        for sent in range(150_000):
+            publisher.publish(messages[sent % len(messages)])
+            if sent % 5000 == 0:
+                peak = max(peak, rss_bytes(node.pid))
+        peak = max(peak, rss_bytes(node.pid))
+        deadline = time.monotonic() + TIMEOUT_S
+        while rss_bytes(node.pid) > start_rss + 8 * MB and time.monotonic() < deadline:
+            time.sleep(0.1)
+        end_rss = rss_bytes(node.pid)
+        code, stderr = stop(node, signal.SIGTERM)
+        probe.destroy_node()
+    assert code == 0, stderr
+    if peak < start_rss + 12 * MB:
+        pytest.skip(f"the flood did not outrun the node here (RSS +{(peak - start_rss) / MB:.1f} MB at most)")
+    assert end_rss <= start_rss + 8 * MB, (
+        f"RSS {start_rss / MB:.1f} MB at the start, {peak / MB:.1f} in the flood, {end_rss / MB:.1f} after it")
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])

@@ -1,15 +1,19 @@
 """What every node executable shares: its command line (``--help`` listing the ROS parameters), its executor,
 start-up that fails in one line, the spin loop until a signal (with the start-up garbage out of the collector's
-way), and the percentiles its diagnostics report."""
+way, and the heap a burst of input left free handed back to the system), and the percentiles its diagnostics
+report."""
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import gc
 import math
+import os
 import sys
 import textwrap
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Reversible, Sequence
 from itertools import islice
 from typing import Any, TypeVar
@@ -116,6 +120,87 @@ def freeze_startup_objects() -> None:
     gc.freeze()
 
 
+def _malloc_trim() -> Callable[[int], int] | None:
+    """glibc's ``malloc_trim``, or None where the C library has none (musl, macOS)."""
+    try:
+        function = ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError):
+        return None
+    function.argtypes, function.restype = [ctypes.c_size_t], ctypes.c_int
+    return function
+
+
+MALLOC_TRIM = _malloc_trim()
+
+
+def resident_bytes() -> int:
+    """This process's resident set size (``/proc/self/statm``; 0 where there is no /proc)."""
+    try:
+        with open("/proc/self/statm", "rb") as statm:
+            return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except OSError:
+        return 0
+
+
+class FreedHeapReturner:
+    """Hands the heap a burst of input left free back to the system (glibc ``malloc_trim(0)``), once the burst
+    is over.
+
+    Under a flood far above the expected rate rclpy's EventsExecutor queues one event per arrival (its queue is
+    unbounded and ignores the subscription's depth); once the node has caught up the queue's memory is free,
+    but glibc keeps it (small blocks spread over the arena of the middleware thread that queued them): RSS
+    stayed 25-50 MB above its start after a 10 s flood. :meth:`check`, called every ``period_s``, reads RSS
+    (one read of /proc) and trims only when RSS stands more than ``threshold_mb`` above its floor (the lowest
+    seen) and has not risen by a quarter of that over the last ``settle_s`` (the burst is over): once per
+    burst, never on a node at its steady rate. A trim that returns less than half the excess (the memory is in
+    use: a larger model, a flood still queued) moves the trigger up to the RSS it left, and back down to the
+    floor after a wait that doubles with each such trim (1 s to ``max_wait_s``), so memory freed later is still
+    returned.
+    """
+
+    def __init__(self, threshold_mb: float = 4.0, period_s: float = 0.25, settle_s: float = 1.0,
+                 max_wait_s: float = 64.0, trim: Callable[[int], int] | None = MALLOC_TRIM,
+                 resident: Callable[[], int] = resident_bytes) -> None:
+        self.threshold_bytes = int(threshold_mb * 2**20)
+        self.period_s = period_s
+        self.max_wait_s = max_wait_s
+        self._trim = trim
+        self._resident = resident
+        self._window = max(1, round(settle_s / period_s)) + 1
+        self._recent: deque[int] = deque(maxlen=self._window)
+        self._floor = 0  # 0: no reading yet
+        self._trigger = 0
+        self._retry_at = -math.inf
+        self._wait_s = 0.5
+
+    def check(self, now: float) -> tuple[int, int, float] | None:
+        """Trim if due (``now``: time.monotonic()): (RSS before, RSS after, seconds the trim took), else None."""
+        rss = self._resident()
+        self._recent.append(rss)
+        if self._trim is None or not rss:
+            return None
+        if not self._floor or rss < self._floor:
+            self._floor = self._trigger = rss
+        floor = self._floor
+        if now >= self._retry_at:
+            self._trigger = floor
+        rising = rss > self._recent[0] + self.threshold_bytes // 4
+        if rising or len(self._recent) < self._window or rss <= self._trigger + self.threshold_bytes:
+            return None
+        started = time.perf_counter()
+        self._trim(0)
+        seconds = time.perf_counter() - started
+        after = self._resident()
+        self._recent.append(after)
+        self._floor = min(floor, after)
+        if rss - after < (rss - floor) // 2:  # mostly in use: wait longer before trying at this level
+            self._wait_s = min(2 * self._wait_s, self.max_wait_s)
+            self._trigger, self._retry_at = after, now + self._wait_s
+        else:
+            self._wait_s, self._trigger = 0.5, self._floor
+        return rss, after, seconds
+
+
 def _shutting_down(grace_s: float = 1.0) -> bool:
     """Whether the default context is shut down, or is within ``grace_s`` (rclpy shuts it down from its own
     thread after a signal, so an error raised by the signal itself can arrive a moment before that)."""
@@ -126,16 +211,27 @@ def _shutting_down(grace_s: float = 1.0) -> bool:
 
 
 def spin(node: Node, executor_kind: str = "events") -> None:
-    """Run ``node`` on the default context until SIGINT/SIGTERM, then shut down cleanly."""
+    """Run ``node`` on the default context until SIGINT/SIGTERM, then shut down cleanly; between callbacks,
+    hand the heap a burst of input left free back to the system (:class:`FreedHeapReturner`)."""
     freeze_startup_objects()
     executor = create_executor(executor_kind)
     executor.add_node(node)
+    returner = FreedHeapReturner()
+    next_check = time.monotonic() + returner.period_s
     try:
         # Not executor.spin(): rclpy 7.1.6's EventsExecutor.spin() does not return when a signal shuts the
         # context down, spin_once() raises ExternalShutdownException then.
         while rclpy.ok():
             try:
                 executor.spin_once(timeout_sec=0.5)
+                now = time.monotonic()
+                if now >= next_check:
+                    next_check = now + returner.period_s
+                    trimmed = returner.check(now)
+                    if trimmed is not None:
+                        node.get_logger().info(
+                            f"returned freed heap to the system: RSS {trimmed[0] / 2**20:.1f} -> "
+                            f"{trimmed[1] / 2**20:.1f} MB ({trimmed[2] * 1000:.1f} ms)")
             except Exception:
                 # A signal shuts the context down between any two calls of a running callback, whose next
                 # publish then fails ("publisher's context is invalid"), or interrupts a conversion inside the
