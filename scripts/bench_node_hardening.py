@@ -7,9 +7,11 @@ client and listener. It measures, in order:
 1. after every refused ``model_path`` (crafted files with valid checksums, odd members, a deeply nested header,
    a FIFO, a folder), how many of 100 good samples the node answers (one at a time, each waited for);
 2. its RSS (from /proc) at the start, after 100,000 JointState messages with distinct name tuples (sent in
-   batches of 10, each batch answered before the next), and after a 10 s flood (as fast as this process
-   publishes, distinct names and good samples mixed); then 100 good samples again;
-3. its exit status and stderr on SIGTERM while a flood is running.
+   batches of 10, each batch answered before the next), and 2 s after a 10 s flood (as fast as this process
+   publishes, distinct names and good samples mixed); then 100 good samples again, and RSS 1 s after them
+   (the node has caught up: it answers a sample only once it has worked through the flood queued before it);
+3. its exit status and stderr on SIGTERM while a flood is running, and the node's log lines on the freed heap
+   it handed back to the system (when, how much, how long each trim took).
 
 The model is trained on 30 s of the simulated walker; the good samples come from another seed of it.
 
@@ -203,16 +205,21 @@ def main() -> int:
             driver.spin_until(lambda: False, 2.0)
             after_flood_mb = rss_mb(process.pid)
             answered = driver.good_samples(names, positions[1000:])
+            driver.spin_until(lambda: False, 1.0)
+            caught_up_mb = rss_mb(process.pid)
             print(f"\nRSS: start {start_mb:.1f} MB; after 100,000 distinct name tuples ({tuples_s:.0f} s) "
                   f"{after_tuples_mb:.1f} MB ({after_tuples_mb - start_mb:+.1f}); after a 10 s flood of {sent} "
-                  f"messages ({sent / 10:.0f}/s) {after_flood_mb:.1f} MB ({after_flood_mb - start_mb:+.1f}); "
-                  f"then {answered}/100 good samples answered")
+                  f"messages ({sent / 10:.0f}/s) {after_flood_mb:.1f} MB ({after_flood_mb - start_mb:+.1f}) 2 s "
+                  f"after it, {caught_up_mb:.1f} MB ({caught_up_mb - start_mb:+.1f}) 1 s after the node answered "
+                  f"the next good samples ({answered}/100)")
             flood_end = time.monotonic() + 1.0
             process.send_signal(signal.SIGTERM)
             while time.monotonic() < flood_end:
                 driver.publisher.publish(driver.message(names, positions[0]))
             _, stderr = process.communicate(timeout=30)
             print(f"SIGTERM under a flood: exit {process.returncode}, traceback: {'Traceback' in stderr}")
+            trims = [line.split("]: ", 1)[-1] for line in stderr.splitlines() if "returned freed heap" in line]
+            print(f"heap returned to the system {len(trims)} times" + "".join(f"\n  {line}" for line in trims))
         finally:
             if process.poll() is None:
                 process.kill()
