@@ -185,7 +185,8 @@ def main() -> int:
             for case, path in files.items():
                 ok, reason = driver.set_model_path(str(path))
                 answered = driver.good_samples(names, positions[1000:])
-                print(f"| {case} | {'no' if ok else 'yes'} | {reason.split(': ', 1)[-1][:50]} | {answered}/100 |")
+                cell = reason.split(": ", 1)[-1][:50].replace("|", "\\|")  # a dtype such as |V12 in a table cell
+                print(f"| {case} | {'no' if ok else 'yes'} | {cell} | {answered}/100 |")
             start_mb = rss_mb(process.pid)
             started = time.monotonic()
             for batch in range(10_000):  # 100,000 distinct name tuples, 10 at a time (within the mode QoS depth)

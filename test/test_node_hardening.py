@@ -2,7 +2,7 @@
 
 In-process (ros_harness): each crafted or unreadable model file set through the parameter service is refused
 and the node answers the next 100 good samples exactly as before; the input layout cache stays bounded; the
-spin loop hands the heap a burst left free back to the system, once per burst. As real processes (the
+spin loop hands the heap a burst left free back to the system once the burst is over. As real processes (the
 installed executables): the gait node's RSS returns to its start after a flood; SIGINT and SIGTERM while input
 flows end every node with exit 0 and no traceback, and a SLIP simulator given an impossible rate refuses to
 start in one line.
