@@ -143,19 +143,17 @@ def resident_bytes() -> int:
 
 
 class FreedHeapReturner:
-    """Hands the heap a burst of input left free back to the system (glibc ``malloc_trim(0)``), once the burst
-    is over.
+    """Hands the heap a burst of input left free back to the system (glibc ``malloc_trim(0)``), once the burst is over.
 
     Under a flood far above the expected rate rclpy's EventsExecutor queues one event per arrival (its queue is
-    unbounded and ignores the subscription's depth); once the node has caught up the queue's memory is free,
-    but glibc keeps it (small blocks spread over the arena of the middleware thread that queued them): RSS
-    stayed 25-50 MB above its start after a 10 s flood. :meth:`check`, called every ``period_s``, reads RSS
-    (one read of /proc) and trims only when RSS stands more than ``threshold_mb`` above its floor (the lowest
-    seen) and has not risen by a quarter of that over the last ``settle_s`` (the burst is over): a few
-    times after a burst (as the queue drains), never on a node at its steady rate. A trim that returns less than half the excess (the memory is in
-    use: a larger model, a flood still queued) moves the trigger up to the RSS it left, and back down to the
-    floor after a wait that doubles with each such trim (1 s to ``max_wait_s``), so memory freed later is still
-    returned.
+    unbounded and ignores the subscription's depth); once the node has caught up the queue's memory is free, but
+    glibc keeps it (small blocks spread over the arena of the middleware thread that queued them): RSS stayed 25-50
+    MB above its start after a 10 s flood. :meth:`check`, called every ``period_s``, reads RSS (one read of /proc)
+    and trims only when RSS stands more than ``threshold_mb`` above its floor (the lowest seen) and has not risen by
+    a quarter of that over the last ``settle_s`` (the burst is over): a few times after a burst (as the queue
+    drains), never on a node at its steady rate. A trim that returns less than half the excess (the memory is in
+    use: a larger model, a flood still queued) moves the trigger up to the RSS it left, and back down to the floor
+    after a wait that doubles with each such trim (1 s to ``max_wait_s``), so memory freed later is still returned.
     """
 
     def __init__(self, threshold_mb: float = 4.0, period_s: float = 0.25, settle_s: float = 1.0,
