@@ -92,3 +92,19 @@ def test_bad_options_are_refused():
         EventForecaster(("a",), history=2, min_count=3)
     with pytest.raises(ValueError):
         EventForecaster(("a",), anchors="nearest")
+
+
+def test_an_anchor_out_of_its_usual_order_does_not_forecast_the_next_stride_within_it():
+    """An unnamed transition 20 ms before every heel strike comes 6 ms after it once (as on Moore post with the
+    8-mode model): anchored on it, the next heel strike would be forecast 20 ms later, and the published phase
+    would rush to 1 and hold there for the whole stride. The forecast stays a stride ahead instead."""
+    period = 1.3
+    names = ("left_heel_strike", "all1->all2")
+    forecaster = EventForecaster(names)
+    for stride in range(6):
+        forecaster.observe("all1->all2", stride * period - 0.02)
+        forecaster.observe("left_heel_strike", stride * period)
+    heel_strike = 6 * period
+    forecaster.observe("left_heel_strike", heel_strike)
+    forecaster.observe("all1->all2", heel_strike + 0.006)
+    assert forecaster.forecast(heel_strike + 0.01)["left_heel_strike"] == pytest.approx(heel_strike + period)

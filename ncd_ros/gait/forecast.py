@@ -13,6 +13,7 @@ or a model: a forecast exists once an anchor -> target delay has been seen ``min
 
 from __future__ import annotations
 
+import math
 import statistics
 from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
@@ -71,11 +72,23 @@ class EventForecaster:
     def _predict(self, target: str) -> float | None:
         pending = self._pending[target]
         candidates = [target] if self.anchors == "same_kind" else reversed(pending)
+        earliest = self._earliest(target)
         for anchor in candidates:
             delays = self._delays.get((anchor, target))
             if anchor in pending and delays is not None and len(delays) >= self.min_count:
-                return pending[anchor] + statistics.median(delays)
+                when = pending[anchor] + statistics.median(delays)
+                if when >= earliest:
+                    return when
         return None
+
+    def _earliest(self, target: str) -> float:
+        """Half of ``target``'s median period after its last occurrence: an event recurs once a stride, so an
+        anchor that forecasts it sooner came out of its usual order (an event that precedes it by a few ms in
+        most strides came just after it in this one), and an older anchor forecasts it instead."""
+        periods = self._delays.get((target, target))
+        if target not in self._last or periods is None or len(periods) < self.min_count:
+            return -math.inf
+        return self._last[target] + 0.5 * statistics.median(periods)
 
     def forecast(self, now: float) -> dict[str, float]:
         """Expected time of the next occurrence of each event name that has a forecast, as of ``now``.
