@@ -10,6 +10,7 @@ preset: auto                      # auto | 2-mode | 4-mode | 6-mode (each with i
 step_s: 0.02                      # window spacing (s)
 ridge: 0.001                      # ridge of the per-window fits
 velocity_window_s: 0.04           # causal velocity estimate: least-squares slope over this much history
+offset_time_constant_s: 4.0       # joint-offset tracker: drifts slower than this are removed (0: angles as measured)
 dwell_options_s: [0.0, 0.01, 0.02]   # minimum dwell before a switch commits (chosen by the search)
 validation_fraction: 0.3
 tolerance_s: 0.15                 # event matching tolerance used for naming and scoring
