@@ -153,6 +153,29 @@ def test_diagnostics_report_the_estimators_compute_time_within_the_callback_time
         assert 0 < float(values["compute_p99_us"]) <= float(values["callback_p99_us"])
 
 
+def test_a_joint_offset_after_training_is_reported_in_the_diagnostics_and_warned_of(
+        start_node, dev_model_path, dev_recordings):
+    """A left knee reading 30 degrees more than in training (an exoskeleton shifted on the leg): the diagnostics
+    show the drift the estimator removes, and WARN once it passes 15 degrees, naming the joint."""
+    joints = dev_recordings[1].window(20, 8).joints
+    knee = joints.joint_names.index("left_knee")
+    positions = joints.positions.copy()
+    positions[:, knee] += math.radians(30.0)
+    harness = start_node(model_path=str(dev_model_path), diagnostics_period_s=DIAGNOSTICS_PERIOD_S,
+                         stale_timeout_ms=NO_STALE_MS)
+    for stamp, row in zip(joints.stamps, positions, strict=True):
+        harness.send(joint_state(stamp, list(joints.joint_names), row))
+
+    def warned() -> DiagnosticStatus | None:
+        return next((s for s in reversed(harness.probe.diagnostics) if "left_knee offset drifted" in s.message), None)
+
+    assert harness.spin_until(lambda: warned() is not None)
+    drift = dict(item.split("=") for item in diagnostic_values(warned())["offset_drift_deg"].split())
+    assert set(drift) == set(joints.joint_names)
+    assert 15.0 < float(drift["left_knee"]) <= 31.0
+    assert all(abs(float(value)) < 5.0 for name, value in drift.items() if name != "left_knee")
+
+
 def test_a_gap_restarts_the_estimator_and_the_node_answers_like_a_fresh_estimator(
         start_node, dev_model_path, dev_model, stream):
     stamps, names, positions = stream
