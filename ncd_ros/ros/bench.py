@@ -113,19 +113,18 @@ def _children_ignore_ctrl_c() -> Iterator[None]:
     """Processes started inside never see Ctrl-C: the bench process handles it (one line, status 130) and stops
     them itself.
 
-    Ctrl-C reaches every process of the terminal's group. Children inherit SIGINT ignored and blocked: ignored,
-    or the publisher printed a KeyboardInterrupt traceback, and so did the node when interrupted during its
-    imports; blocked, or the node, whose rclpy installs its own handler, exited on it before the bench noticed
-    the Ctrl-C (the bench then reported the node's exit as an error). Here SIGINT is blocked too, not only
-    ignored, so a Ctrl-C while a child starts stays pending (Linux keeps a blocked signal pending even when it is
-    ignored) and reaches this process once its handler is back, instead of being lost.
+    Ctrl-C reaches every process of the terminal's group. Children started here inherit SIGINT blocked (a signal
+    mask survives ``exec``), so it never reaches them: not the publisher, which printed a KeyboardInterrupt
+    traceback, nor the node, which printed one when interrupted during its imports, or, once its rclpy handler
+    was up, exited on it before the bench noticed the Ctrl-C (the bench then reported the node's exit as an
+    error). Only this thread blocks it, and only meanwhile: a Ctrl-C then is caught by another thread of this
+    process or stays pending until the unblock, never lost (ignoring it here instead lost it for the whole start
+    of a child).
     """
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
@@ -236,6 +235,10 @@ class NodeBench:
         self.context: Context | None = None
         self.executor: Executor | None = None
         self.probe_node: Node | None = None
+        # Ctrl-C sets a flag that the bench's waits check, so it stops the bench wherever the signal lands (in a
+        # probe callback that rclpy's executor runs, in another thread): a lost one let the bench run to its end.
+        self.interrupted = False
+        self._previous_sigint = signal.signal(signal.SIGINT, self._on_ctrl_c)
         with _children_ignore_ctrl_c():
             self.node_process = subprocess.Popen(
                 [sys.executable, "-m", module, "--executor", executor, "--ros-args",
@@ -247,9 +250,13 @@ class NodeBench:
             self.close()
             raise
 
+    def _on_ctrl_c(self, _signum: int, _frame: object) -> None:
+        self.interrupted = True
+
     def _start_probe_and_publisher(self, namespace: str, source: str) -> None:
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=self.domain_id)
+        # no rclpy signal handler: Ctrl-C is this bench's (_on_ctrl_c), and it shuts the probe down in close()
+        rclpy.init(context=self.context, domain_id=self.domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.probe = _Probe(source)
         self.probe_node = probe_node = Node("bench_probe", context=self.context)
         probe_node.create_subscription(UInt8, f"{namespace}/mode", self.probe.on_mode, PROBE_QOS)
@@ -272,6 +279,8 @@ class NodeBench:
         assert executor is not None, "the probe runs once started"
         deadline = time.monotonic() + timeout_s
         while not condition() and time.monotonic() < deadline:
+            if self.interrupted:
+                raise KeyboardInterrupt
             if self.node_process.poll() is not None:
                 raise InputDataError(f"the gait-phase node exited with status {self.node_process.returncode}")
             executor.spin_once(timeout_sec=0.01)
@@ -346,6 +355,7 @@ class NodeBench:
             self.probe_node.destroy_node()
         if self.context is not None:
             rclpy.try_shutdown(context=self.context)
+        signal.signal(signal.SIGINT, self._previous_sigint)
 
 
 def run_bench(model_path: str, recording_path: str, rate_hz: float, seconds: float, *, ramp: bool,
