@@ -19,14 +19,15 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 # The differentiator's history: 40 ms, the best of 20, 30 and 40 ms over all dev recordings (at 20 ms the
-# velocities of unfiltered 120 Hz marker angles jitter the indicator by a sample or more). Its lag is constant,
-# so the calibrated offsets absorb it.
+# velocities of unfiltered 120 Hz marker angles jitter the indicator by a sample or more; 60 ms, and a choice
+# among 40-80 ms by the search, helped some cases and hurt others, docs/results.md). Its lag is constant, so the
+# calibrated offsets absorb it.
 VELOCITY_WINDOW_S = 0.04
 
 # The joint-offset tracker's time constant (``OffsetTracker``): about three strides of walking. Its two stages
 # leave a ripple at the stride frequency f of 1 / (1 + (pi f tau)^2) of the joint's swing (1.4 % at a 1.5 s
-# stride), and it follows an offset change to 5 % within 2.4 tau = 9.5 s. Chosen against a single stage of 4 and
-# 8 s on every dev recording and the stress table (docs/results.md).
+# stride), and it follows an offset change to 5 % within 2.4 tau = 9.5 s. Chosen against one stage of 4 or 8 s
+# and two stages of 4 s each, on every dev recording and the stress table (docs/results.md).
 OFFSET_TIME_CONSTANT_S = 4.0
 
 
