@@ -55,32 +55,21 @@ def test_other_format_version_is_reported_with_what_to_do(dev_model_path, tmp_pa
         GaitModel.load(other)
 
 
-def test_a_version_1_file_from_before_stride_scaled_offsets_is_refused_with_what_to_do(dev_model_path, tmp_path):
-    old = tmp_path / "v1.npz"
+@pytest.mark.parametrize("version", [1, 2], ids=["v1 before stride-scaled offsets", "v2 before offset tracking"])
+def test_a_file_of_an_earlier_format_version_is_refused_with_what_to_do(version, dev_model_path, tmp_path):
+    old = tmp_path / f"v{version}.npz"
 
-    def as_version_1(contents):
+    def as_earlier_version(contents):
         header = json.loads(contents["header"].tobytes())
-        header["format_version"] = 1
-        for transition in header["transitions"]:
-            del transition["period_s"]
+        header["format_version"] = version
+        del header["position_reference"], header["offset_time_constant_s"]  # from version 3 on
+        if version == 1:
+            for transition in header["transitions"]:
+                del transition["period_s"]  # from version 2 on
         contents["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
 
-    rewrite(dev_model_path, old, as_version_1)
-    with pytest.raises(ModelFileError, match=r"version 1 but this ncd_ros reads version 3.*re-train"):
-        GaitModel.load(old)
-
-
-def test_a_version_2_file_from_before_offset_tracking_is_refused_with_what_to_do(dev_model_path, tmp_path):
-    old = tmp_path / "v2.npz"
-
-    def as_version_2(contents):
-        header = json.loads(contents["header"].tobytes())
-        header["format_version"] = 2
-        del header["position_reference"], header["offset_time_constant_s"]
-        contents["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-
-    rewrite(dev_model_path, old, as_version_2)
-    with pytest.raises(ModelFileError, match=r"version 2 but this ncd_ros reads version 3.*re-train"):
+    rewrite(dev_model_path, old, as_earlier_version)
+    with pytest.raises(ModelFileError, match=rf"version {version} but this ncd_ros reads version 3.*re-train"):
         GaitModel.load(old)
 
 

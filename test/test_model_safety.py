@@ -170,14 +170,6 @@ CRAFTED_HEADERS = {
 }
 
 
-@pytest.mark.parametrize("case", sorted(CRAFTED_HEADERS))
-def test_a_crafted_header_with_a_valid_checksum_is_refused_naming_the_field(case, dev_model_path, tmp_path):
-    change, field = CRAFTED_HEADERS[case]
-    path = crafted(dev_model_path, tmp_path / "crafted.npz", header_change=change)
-    with pytest.raises(ModelFileError, match=field):
-        GaitModel.load(path)
-
-
 def test_a_header_that_is_not_a_json_object_is_refused(tmp_path):
     path = tmp_path / "list.npz"
     header = b"[1, 2]"
@@ -217,10 +209,10 @@ RANGE_HEADERS = {
 }
 
 
-@pytest.mark.parametrize("case", sorted(RANGE_HEADERS))
-def test_every_header_field_has_a_range(case, dev_model_path, tmp_path):
-    change, field = RANGE_HEADERS[case]
-    path = crafted(dev_model_path, tmp_path / "range.npz", header_change=change)
+@pytest.mark.parametrize("case", sorted({**CRAFTED_HEADERS, **RANGE_HEADERS}))
+def test_a_crafted_header_with_a_valid_checksum_is_refused_naming_the_field(case, dev_model_path, tmp_path):
+    change, field = {**CRAFTED_HEADERS, **RANGE_HEADERS}[case]
+    path = crafted(dev_model_path, tmp_path / "crafted.npz", header_change=change)
     with pytest.raises(ModelFileError, match=field):
         GaitModel.load(path)
 
