@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
+from rclpy.node import Node
+from rclpy.publisher import Publisher
 from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_context)
     DOMAIN_ID,
     TIMEOUT_S,
@@ -259,17 +261,23 @@ def rss_bytes(pid: int) -> int:
     return int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
+def subscribed_publisher(context) -> tuple[Node, Publisher]:
+    """A probe node and its JointState publisher, once the node under test has subscribed to it."""
+    probe = rclpy.create_node("flood", context=context)
+    publisher = probe.create_publisher(JointState, "/joint_states", INPUT_QOS)
+    deadline = time.monotonic() + TIMEOUT_S * 3
+    while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert publisher.get_subscription_count() > 0, "the node never subscribed"
+    return probe, publisher
+
+
 def test_the_gait_nodes_rss_returns_to_its_start_after_a_flood(dev_model_path, good):
     """A flood far above the node's rate left the EventsExecutor's freed queue resident: +25-50 MB for good."""
     stamps, names, positions = good
     node = start("gait_phase_node", "-p", f"model_path:={dev_model_path}", "-p", f"stale_timeout_ms:={NO_STALE_MS}")
     with ros_context() as context:
-        probe = rclpy.create_node("flood", context=context)
-        publisher = probe.create_publisher(JointState, "/joint_states", INPUT_QOS)
-        deadline = time.monotonic() + TIMEOUT_S * 3
-        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert publisher.get_subscription_count() > 0, "the node never subscribed"
+        probe, publisher = subscribed_publisher(context)
         messages = [joint_state(float(stamps[i]), names, positions[i]) for i in range(len(stamps))]
         for message in messages:  # warm-up at a pace the node keeps
             publisher.publish(message)
@@ -299,12 +307,7 @@ def test_the_gait_node_stops_with_exit_0_on_a_signal_while_input_floods_in(signu
     stamps, names, positions = good
     node = start("gait_phase_node", "-p", f"model_path:={dev_model_path}", "-p", f"stale_timeout_ms:={NO_STALE_MS}")
     with ros_context() as context:
-        probe = rclpy.create_node("flood", context=context)
-        publisher = probe.create_publisher(JointState, "/joint_states", INPUT_QOS)
-        deadline = time.monotonic() + TIMEOUT_S * 3
-        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert publisher.get_subscription_count() > 0, "the node never subscribed"
+        probe, publisher = subscribed_publisher(context)
         sent, stop_at = 0, None
         while stop_at is None or time.monotonic() < stop_at:
             index = sent % len(stamps)
