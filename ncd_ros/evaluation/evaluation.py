@@ -12,7 +12,7 @@ from ncd_ros.data.atomic import atomic_output
 from ncd_ros.data.recording import ContactTruth, Recording, RecordingChunks
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.estimator import BatchOutput, StreamingEstimator, filter_lengths
-from ncd_ros.gait.features import causal_velocities, channel_columns
+from ncd_ros.gait.features import causal_velocities, channel_columns, tracked_state
 from ncd_ros.gait.metrics import evaluation_report
 from ncd_ros.gait.model import GaitModel
 from ncd_ros.gait.naming import ModeTrack, learn_transitions
@@ -215,8 +215,7 @@ def name_after_the_fact(model: GaitModel, recording: Recording, tolerance_s: flo
     joints = recording.joints
     velocities = (joints.velocities if model.velocity_source == "measured" and joints.velocities is not None
                   else causal_velocities(joints.stamps, joints.positions, model.velocity_taps))
-    positions = model.offset_tracker().batch(joints.positions, np.diff(joints.stamps, prepend=np.nan))
-    states = np.hstack([positions, velocities])
+    states = tracked_state(model.offset_tracker(), joints.stamps, joints.positions, velocities)
     valid = np.isfinite(states).all(axis=1)
     lengths = filter_lengths(model.min_dwell_s, model.sample_rate_hz)
     truth = {name: times for name, times in recording.truth.events.items() if len(times)}

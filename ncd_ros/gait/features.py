@@ -141,6 +141,13 @@ class OffsetTracker:
         return positions - (means - np.asarray(self.reference))
 
 
+def tracked_state(tracker: OffsetTracker, stamps: np.ndarray, positions: np.ndarray,
+                  velocities: np.ndarray) -> np.ndarray:
+    """[q, qdot] per sample of a whole recording, as the estimator sees it: the positions offset-tracked from its
+    first sample (training, and naming a model's transitions after the fact)."""
+    return state_vector(tracker.batch(positions, np.diff(stamps, prepend=np.nan)), velocities)
+
+
 def state_vector(positions: np.ndarray, velocities: np.ndarray, efforts: np.ndarray | None = None) -> np.ndarray:
     """[q, qdot(, effort)] per sample: the state the per-window dynamics are fitted on."""
     parts = [positions, velocities] if efforts is None else [positions, velocities, efforts]

@@ -35,6 +35,7 @@ from ncd_ros.gait.features import (
     OffsetTracker,
     causal_velocities,
     channel_columns,
+    tracked_state,
     velocity_taps,
 )
 from ncd_ros.gait.metrics import score_event_name
@@ -211,7 +212,7 @@ class GaitNCD(BaseEstimator):
         self._check_moving(recording, velocities)
         reference = tuple(joints.positions.mean(axis=0).tolist())
         tracker = OffsetTracker(reference, rate, self.offset_time_constant_s)
-        states = np.hstack([tracker.batch(joints.positions, np.diff(stamps, prepend=np.nan)), velocities])
+        states = tracked_state(tracker, stamps, joints.positions, velocities)
         return TrainingData(
             source=recording.source, joint_names=tuple(joints.joint_names), stamps=stamps, states=states,
             position_reference=reference,
