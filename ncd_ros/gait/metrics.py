@@ -44,6 +44,9 @@ def match_events(emitted: np.ndarray, truth: np.ndarray, tolerance_s: float) -> 
         cols_in = block[block >= emitted.size] - emitted.size
         if rows_in.size == 0 or cols_in.size == 0:
             continue
+        if rows_in.size == 1 and cols_in.size == 1:  # the usual block: one event near one truth event
+            pairs.append((int(rows_in[0]), int(cols_in[0])))  # within the tolerance, else the block would break
+            continue
         distance = np.abs(emitted[rows_in, None] - truth[None, cols_in])
         feasible = distance <= tolerance_s
         bonus = (min(rows_in.size, cols_in.size) + 1) * (tolerance_s + 1.0)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -58,7 +58,8 @@ class ModeTrack:
 
     With the ``channel`` and its ``states`` (one row per stamp), a switch is timed where the indicator's margin
     crosses zero between samples, as the estimator times it (``estimator.crossing_time``); without them (a
-    peer's mode sequence), at the first sample of the new mode.
+    peer's mode sequence), at the first sample of the new mode. A track and the tracks ``between`` and
+    ``outside`` make of it share ``crossings``: the search times the same switches for every fold and dwell.
     """
 
     stamps: np.ndarray
@@ -66,24 +67,36 @@ class ModeTrack:
     mask: np.ndarray
     channel: Channel | None = None
     states: np.ndarray | None = None
+    crossings: dict[tuple[int, int, int], float] = field(default_factory=dict, repr=False, compare=False)
 
     def between(self, start: float, end: float) -> ModeTrack:
         return replace(self, mask=self.mask & (self.stamps >= start) & (self.stamps < end))
 
+    def outside(self, start: float, end: float) -> ModeTrack:
+        return replace(self, mask=self.mask & ((self.stamps < start) | (self.stamps >= end)))
+
     def switches(self, mode_filter: ModeFilter) -> list[Switch]:
-        """The switches ``mode_filter`` commits on ``raw[mask]``, with stamps for ``switch`` and ``commit``."""
+        """The switches ``mode_filter`` commits on ``raw[mask]``, with stamps for ``switch`` and ``commit``; each
+        run of consecutive samples in the mask is filtered on its own (no switch spans a masked-out stretch)."""
         rows = np.flatnonzero(self.mask)
-        _, switches = mode_filter.run(self.raw[rows])
-        return [Switch(s.source, s.target, self._switch_time(s, rows), float(self.stamps[rows[int(s.commit)]]))
-                for s in switches]
+        switches: list[Switch] = []
+        for segment in np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1):
+            _, found = mode_filter.run(self.raw[segment])
+            switches.extend(Switch(s.source, s.target, self._switch_time(s, segment),
+                                   float(self.stamps[segment[int(s.commit)]])) for s in found)
+        return switches
 
     def _switch_time(self, switch: Switch, rows: np.ndarray) -> float:
         first = int(switch.switch)
         if self.channel is None or self.states is None or first == 0:
             return float(self.stamps[rows[first]])
         before, at = rows[first - 1], rows[first]
-        return crossing_time(self.channel, switch.source, switch.target, float(self.stamps[before]),
-                             self.states[before].tolist(), float(self.stamps[at]), self.states[at].tolist())
+        key = (int(at), switch.source, switch.target)
+        if key not in self.crossings:
+            self.crossings[key] = crossing_time(self.channel, switch.source, switch.target, float(self.stamps[before]),
+                                                self.states[before].tolist(), float(self.stamps[at]),
+                                                self.states[at].tolist())
+        return self.crossings[key]
 
 
 def graph_filter(transitions: Sequence[Transition], lengths: tuple[int, int]) -> ModeFilter:

@@ -2,8 +2,8 @@
 
 The method fixes no window, basis or clustering setting, so ``GaitNCD`` chooses them from the training window
 alone: it fits each candidate's NCD on the first part of the window (``1 - validation_fraction``) and scores
-the causal estimator's events with the same scorer as ``ncd evaluate`` by two folds in time: names and offsets
-learned on one half of the window, events scored on the other. The best candidate per channel wins; its names
+the causal estimator's events with the same scorer as ``ncd evaluate`` by three folds in time: each third of
+the window scored with names and offsets learned on the other two. The best candidate per channel wins; its names
 and offsets are then learned on the whole training window, each offset re-centred on the switches the
 estimator's own filter commits so that the emitted events have a median error of zero there. Per-leg channels
 (``scope="legs"``, the paper's stance/swing decomposition for each leg) and one channel over all joints
@@ -44,6 +44,8 @@ from ncd_ros.gait.naming import ALL_EDGES, ModeTrack, event_cost, learn_transiti
 from ncd_ros.gait.presets import PRESETS
 from ncd_ros.method.ncd import NCD
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, EVENT_KINDS, SIDES
+
+SEARCH_FOLDS = 3
 
 
 @dataclass(frozen=True)
@@ -96,15 +98,16 @@ class TrainingData:
     def fit_mask(self) -> np.ndarray:
         return self.valid & (self.stamps < self.split)
 
-    def folds(self) -> list[tuple[tuple[float, float], tuple[float, float]]]:
-        """Two folds in time, ((naming start, end), (scoring start, end)) stamps: name on one half, score the other.
+    def folds(self) -> list[tuple[float, float]]:
+        """``SEARCH_FOLDS`` folds in time, each a scoring block [start, end) of stamps; a candidate's names and
+        offsets are learned on the rest of the window.
 
-        Each candidate is scored on every event of the window, its names and offsets always learned elsewhere:
-        one 30 % hold-out holds four or five strides per event, too few to rank candidates by a few ms.
+        Every stride is scored once, always against names learned elsewhere. Three folds name on two thirds of
+        the window: with two halves a ten-stride window names each edge from five strides, and the search picked
+        candidates whose names did not hold (van der Zee, ten strides: 16.5 ms worst MAE, 8.9 with three).
         """
-        first, last = float(self.stamps[0]), float(np.nextafter(self.stamps[-1], np.inf))
-        middle = 0.5 * (first + last)
-        return [((first, middle), (middle, last)), ((middle, last), (first, middle))]
+        edges = np.linspace(float(self.stamps[0]), float(np.nextafter(self.stamps[-1], np.inf)), SEARCH_FOLDS + 1)
+        return list(zip(edges[:-1].tolist(), edges[1:].tolist(), strict=True))
 
 
 class GaitNCD(BaseEstimator):
@@ -304,19 +307,22 @@ class GaitNCD(BaseEstimator):
         return Fitted(group, candidate, channel, track, costs, ncd.n_modes_)
 
     def _fold_costs(self, track: ModeTrack, truth: dict[str, np.ndarray], data: TrainingData) -> dict[float, float]:
-        """A channel's event cost per dwell, summed over the folds in time (names on one half, scored on the other)."""
+        """A channel's event cost per dwell, the mean over the folds in time (each scored with names learned on
+        the rest of the window)."""
         costs = {}
         for dwell_s in self.dwell_options_s:
             lengths = filter_lengths(dwell_s, data.sample_rate_hz)
-            costs[dwell_s] = 0.0
-            for (name_lo, name_hi), (score_lo, score_hi) in data.folds():
-                transitions = learn_transitions(0, track.between(name_lo, name_hi), truth, lengths, self.tolerance_s)
+            fold_costs = []
+            for score_lo, score_hi in data.folds():
+                transitions = learn_transitions(0, track.outside(score_lo, score_hi), truth, lengths,
+                                                self.tolerance_s)
                 events = transition_events(track, transitions, lengths)
-                costs[dwell_s] += sum(
+                fold_costs.append(sum(
                     event_cost(score_event_name([e for e in events if e.name == name], truth[name], start=score_lo,
                                                 end=score_hi, tolerance_s=self.tolerance_s))
                     for name in truth
-                )
+                ))
+            costs[dwell_s] = float(np.mean(fold_costs))
         return costs
 
     def _choose(self, results: list[Fitted], groups: dict[str, list[Group]]) -> tuple[list[Fitted], float]:
