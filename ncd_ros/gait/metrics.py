@@ -45,7 +45,8 @@ def match_events(emitted: np.ndarray, truth: np.ndarray, tolerance_s: float) -> 
         if rows_in.size == 0 or cols_in.size == 0:
             continue
         if rows_in.size == 1 and cols_in.size == 1:  # the usual block: one event near one truth event
-            pairs.append((int(rows_in[0]), int(cols_in[0])))  # within the tolerance, else the block would break
+            if abs(emitted[rows_in[0]] - truth[cols_in[0]]) <= tolerance_s:
+                pairs.append((int(rows_in[0]), int(cols_in[0])))
             continue
         distance = np.abs(emitted[rows_in, None] - truth[None, cols_in])
         feasible = distance <= tolerance_s

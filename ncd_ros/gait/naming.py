@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ncd_ros.gait.estimator import EventClock, ModeFilter, Switch, crossing_time
+from ncd_ros.gait.estimator import DEFAULT_MAX_GAP_S, EventClock, ModeFilter, Switch, crossing_time
 from ncd_ros.gait.metrics import calibrated_offset, score_event_name
 from ncd_ros.gait.model import Channel, Transition
 from ncd_ros.vocabulary import Event
@@ -58,8 +58,9 @@ class ModeTrack:
 
     With the ``channel`` and its ``states`` (one row per stamp), a switch is timed where the indicator's margin
     crosses zero between samples, as the estimator times it (``estimator.crossing_time``); without them (a
-    peer's mode sequence), at the first sample of the new mode. A track and the tracks ``between`` and
-    ``outside`` make of it share ``crossings``: the search times the same switches for every fold and dwell.
+    peer's mode sequence), at the first sample of the new mode. A track and the tracks ``outside`` makes of it
+    (same channel and states, another mask) share ``crossings``, the switch times found so far: the search times
+    the same switches for every fold and dwell.
     """
 
     stamps: np.ndarray
@@ -67,20 +68,20 @@ class ModeTrack:
     mask: np.ndarray
     channel: Channel | None = None
     states: np.ndarray | None = None
-    crossings: dict[tuple[int, int, int], float] = field(default_factory=dict, repr=False, compare=False)
-
-    def between(self, start: float, end: float) -> ModeTrack:
-        return replace(self, mask=self.mask & (self.stamps >= start) & (self.stamps < end))
+    crossings: dict[tuple[int, int, int, int], float] = field(default_factory=dict, repr=False, compare=False)
 
     def outside(self, start: float, end: float) -> ModeTrack:
         return replace(self, mask=self.mask & ((self.stamps < start) | (self.stamps >= end)))
 
     def switches(self, mode_filter: ModeFilter) -> list[Switch]:
-        """The switches ``mode_filter`` commits on ``raw[mask]``, with stamps for ``switch`` and ``commit``; each
-        run of consecutive samples in the mask is filtered on its own (no switch spans a masked-out stretch)."""
+        """The switches ``mode_filter`` commits on ``raw[mask]``, with stamps for ``switch`` and ``commit``.
+
+        Like the estimator, the filter starts over after more than ``DEFAULT_MAX_GAP_S`` without a sample in the
+        mask (a fold held out of the window), so no switch spans it; it runs on across a shorter hole.
+        """
         rows = np.flatnonzero(self.mask)
         switches: list[Switch] = []
-        for segment in np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1):
+        for segment in np.split(rows, np.flatnonzero(np.diff(self.stamps[rows]) > DEFAULT_MAX_GAP_S) + 1):
             _, found = mode_filter.run(self.raw[segment])
             switches.extend(Switch(s.source, s.target, self._switch_time(s, segment),
                                    float(self.stamps[segment[int(s.commit)]])) for s in found)
@@ -90,8 +91,8 @@ class ModeTrack:
         first = int(switch.switch)
         if self.channel is None or self.states is None or first == 0:
             return float(self.stamps[rows[first]])
-        before, at = rows[first - 1], rows[first]
-        key = (int(at), switch.source, switch.target)
+        before, at = int(rows[first - 1]), int(rows[first])
+        key = (before, at, switch.source, switch.target)
         if key not in self.crossings:
             self.crossings[key] = crossing_time(self.channel, switch.source, switch.target, float(self.stamps[before]),
                                                 self.states[before].tolist(), float(self.stamps[at]),

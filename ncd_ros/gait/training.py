@@ -45,7 +45,7 @@ from ncd_ros.gait.presets import PRESETS
 from ncd_ros.method.ncd import NCD
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, EVENT_KINDS, SIDES
 
-SEARCH_FOLDS = 3
+SEARCH_FOLDS = 3  # folds in time of the truth-guided search (TrainingData.folds)
 
 
 @dataclass(frozen=True)
@@ -102,9 +102,8 @@ class TrainingData:
         """``SEARCH_FOLDS`` folds in time, each a scoring block [start, end) of stamps; a candidate's names and
         offsets are learned on the rest of the window.
 
-        Every stride is scored once, always against names learned elsewhere. Three folds name on two thirds of
-        the window: with two halves a ten-stride window names each edge from five strides, and the search picked
-        candidates whose names did not hold (van der Zee, ten strides: 16.5 ms worst MAE, 8.9 with three).
+        Every stride is scored once, always against names learned elsewhere; three folds name on two thirds of
+        the window, where two halves leave a ten-stride window five strides to name each edge from.
         """
         edges = np.linspace(float(self.stamps[0]), float(np.nextafter(self.stamps[-1], np.inf)), SEARCH_FOLDS + 1)
         return list(zip(edges[:-1].tolist(), edges[1:].tolist(), strict=True))
@@ -312,7 +311,7 @@ class GaitNCD(BaseEstimator):
         costs = {}
         for dwell_s in self.dwell_options_s:
             lengths = filter_lengths(dwell_s, data.sample_rate_hz)
-            fold_costs = []
+            fold_costs: list[float] = []
             for score_lo, score_hi in data.folds():
                 transitions = learn_transitions(0, track.outside(score_lo, score_hi), truth, lengths,
                                                 self.tolerance_s)
@@ -326,7 +325,7 @@ class GaitNCD(BaseEstimator):
         return costs
 
     def _choose(self, results: list[Fitted], groups: dict[str, list[Group]]) -> tuple[list[Fitted], float]:
-        """Best candidate per group, best scope and dwell by total fold cost."""
+        """Best candidate per group, best scope and dwell by the sum over the groups of their mean fold costs."""
         best: tuple[float, list[Fitted], float] | None = None
         for dwell in self.dwell_options_s:
             for scope_groups in groups.values():
