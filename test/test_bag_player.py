@@ -125,17 +125,21 @@ def _ncd_replay(bag: Path, *args: str) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)
 
 
-def test_ncd_replay_waits_for_discovery_so_a_subscriber_that_comes_later_loses_no_sample(short_bag, tmp_path):
+@pytest.mark.parametrize(("rate", "depth"), [("1", 100), ("inf", 1000)])
+def test_ncd_replay_waits_for_discovery_and_delivery_so_a_subscriber_that_comes_later_loses_no_sample(
+        short_bag, tmp_path, rate, depth):
     """A best-effort subscriber in another process that starts after the replay, like a node started second,
-    gets every sample: the replay waits for it, and then for it to have discovered the publisher in turn."""
+    gets every sample: the replay waits for it, then for it to have discovered the publisher in turn, and at
+    the end for it to take the last samples before the publisher leaves (at ``--rate inf`` the whole bag is
+    published within milliseconds, so the subscriber's queue holds all of it)."""
     bag, topics = _unique_topic_bag(short_bag[1], tmp_path)
-    replay = _ncd_replay(bag, "--wait", "20", "--topics", topics[0])
+    replay = _ncd_replay(bag, "--wait", "20", "--rate", rate, "--topics", topics[0])
     time.sleep(1.0)
     received: list[JointState] = []
     with ros_context() as context:
         node = Node("replay_listener", context=context)
         node.create_subscription(JointState, topics[0], received.append,
-                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+                                 QoSProfile(depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT))
         executor = create_executor("events", context)
         executor.add_node(node)
         deadline = time.monotonic() + 60

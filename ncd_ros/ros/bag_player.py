@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -31,6 +32,7 @@ from ncd_ros.vocabulary import NS_PER_S
 # both reliable and best-effort subscribers.
 REPLAY_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 DISCOVERY_SETTLE_S = 0.5  # after the publisher has matched the subscribers, for them to match it in turn
+DELIVERY_TIMEOUT_S = 5.0  # at the end, for reliable subscribers to acknowledge the last messages
 
 
 def message_class(msgtype: str) -> type:
@@ -112,6 +114,20 @@ class BagPlayer:
                 after_publish(message.topic)
         return sent
 
+    def wait_for_delivery(self, timeout_s: float = DELIVERY_TIMEOUT_S, settle_s: float = DISCOVERY_SETTLE_S) -> bool:
+        """Before the publishers leave: wait (up to ``timeout_s``) until every reliable subscriber has
+        acknowledged every message, then ``settle_s`` more for best-effort ones, which cannot acknowledge;
+        whether all acknowledged.
+
+        A subscriber drops the messages it has received but not yet taken when their publisher leaves: a
+        replay that exited right after its last publish lost the tail of the bag (up to all of it at
+        ``--rate inf``).
+        """
+        timeout = Duration(nanoseconds=int(timeout_s * NS_PER_S))
+        acknowledged = all([publisher.wait_for_all_acked(timeout) for publisher in self.publishers.values()])
+        time.sleep(settle_s)
+        return acknowledged
+
     def _passes(self, passes: int | None) -> Iterator[tuple[int, BagMessage]]:
         for index in itertools.count() if passes is None else range(passes):
             for message in self.messages:
@@ -140,6 +156,9 @@ def replay(bag: str | Path, topics: Iterable[str] | None, *, wait_s: float, rate
             node.get_logger().warning(f"no subscriber after {wait_s:g} s on {', '.join(player.unsubscribed())}; "
                                       "playing anyway")
         sent = player.play(rate, passes=None if loop else 1)
+        if not player.wait_for_delivery():
+            node.get_logger().warning(f"a reliable subscriber did not acknowledge the last messages within "
+                                      f"{DELIVERY_TIMEOUT_S:g} s")
         return sent, sorted(player.publishers)
     finally:
         rclpy.try_shutdown()
