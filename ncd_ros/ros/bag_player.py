@@ -119,14 +119,14 @@ class BagPlayer:
         acknowledged every message, then ``settle_s`` more for best-effort ones, which cannot acknowledge;
         whether all acknowledged.
 
-        A subscriber drops the messages it has received but not yet taken when their publisher leaves: a
-        replay that exited right after its last publish lost the tail of the bag (up to all of it at
-        ``--rate inf``).
+        Messages a subscriber has not taken yet when their publisher leaves can be lost: a replay that exited
+        right after its last publish lost the tail of the bag to a best-effort subscriber in 3 of 25 runs at
+        ``--rate inf`` (up to all of it), and its last sample once at real time.
         """
         timeout = Duration(nanoseconds=int(timeout_s * NS_PER_S))
-        acknowledged = all([publisher.wait_for_all_acked(timeout) for publisher in self.publishers.values()])
+        each_acknowledged = [publisher.wait_for_all_acked(timeout) for publisher in self.publishers.values()]
         time.sleep(settle_s)
-        return acknowledged
+        return all(each_acknowledged)
 
     def _passes(self, passes: int | None) -> Iterator[tuple[int, BagMessage]]:
         for index in itertools.count() if passes is None else range(passes):
