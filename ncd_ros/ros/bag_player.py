@@ -121,7 +121,7 @@ class BagPlayer:
 
         Messages a subscriber has not taken yet when their publisher leaves can be lost: a replay that exited
         right after its last publish lost the tail of the bag to a best-effort subscriber in 3 of 25 runs at
-        ``--rate inf`` (up to all of it), and its last sample once at real time.
+        ``--rate inf`` (up to all of it); at real time, one run in CI missed one sample of 200.
         """
         timeout = Duration(nanoseconds=int(timeout_s * NS_PER_S))
         each_acknowledged = [publisher.wait_for_all_acked(timeout) for publisher in self.publishers.values()]
