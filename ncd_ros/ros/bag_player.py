@@ -83,8 +83,7 @@ class BagPlayer:
         deadline = time.monotonic() + timeout_s
         while self.unsubscribed() and time.monotonic() < deadline:
             time.sleep(0.01)
-        if len(self.unsubscribed()) < len(self.publishers):
-            time.sleep(settle_s)
+        self._settle(settle_s)
         return not self.unsubscribed()
 
     def unsubscribed(self) -> list[str]:
@@ -125,8 +124,13 @@ class BagPlayer:
         """
         timeout = Duration(nanoseconds=int(timeout_s * NS_PER_S))
         each_acknowledged = [publisher.wait_for_all_acked(timeout) for publisher in self.publishers.values()]
-        time.sleep(settle_s)
+        self._settle(settle_s)
         return all(each_acknowledged)
+
+    def _settle(self, settle_s: float) -> None:
+        """Sleep ``settle_s`` for the subscribers to catch up, unless there is none to wait for."""
+        if len(self.unsubscribed()) < len(self.publishers):
+            time.sleep(settle_s)
 
     def _passes(self, passes: int | None) -> Iterator[tuple[int, BagMessage]]:
         for index in itertools.count() if passes is None else range(passes):
