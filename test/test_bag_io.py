@@ -37,12 +37,6 @@ def joint_bag(path, states, topic="/joint_states", storage="mcap"):
                      storage=storage)
 
 
-def plain_threshold_events(stamps, force):
-    contact = force > 50.0
-    edges = np.flatnonzero(np.diff(contact.astype(int))) + 1
-    return stamps[edges[contact[edges]]], stamps[edges[~contact[edges]]]
-
-
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 @pytest.mark.parametrize("name", DEV_FILES)
 def test_dev_csv_round_trip(walking_dir, tmp_path, name, storage):
@@ -52,11 +46,15 @@ def test_dev_csv_round_trip(walking_dir, tmp_path, name, storage):
     np.testing.assert_array_equal(recording.joints.positions, table.joints.positions)
     np.testing.assert_allclose(recording.joints.stamps, table.joints.stamps, rtol=0, atol=1e-9)
     assert recording.joints.velocities is None
-    for side, force in table.force.items():
-        heel_strikes, toe_offs = plain_threshold_events(table.joints.stamps, force)
-        assert heel_strikes.size > 30 and toe_offs.size > 30
-        np.testing.assert_allclose(recording.truth.events[f"{side}_heel_strike"], heel_strikes, atol=1e-9)
-        np.testing.assert_allclose(recording.truth.events[f"{side}_toe_off"], toe_offs, atol=1e-9)
+    # The CSV's truth is the plain 50 N rule (test_truth); the bag's, from WrenchStamped, must be the same events,
+    # timed between samples from the force as well.
+    expected = table.truth().events
+    for side in table.force:
+        for name in (f"{side}_heel_strike", f"{side}_toe_off"):
+            assert expected[name].size > 30
+            np.testing.assert_allclose(recording.truth.events[name], expected[name], rtol=0, atol=1e-9)
+        off_grid = np.abs(expected[f"{side}_heel_strike"] - np.round(expected[f"{side}_heel_strike"], 2)) > 1e-4
+        assert np.any(off_grid)  # Moore is on a 10 ms grid; the crossings are not
 
 
 def test_bare_storage_files_and_csv_dispatch(walking_dir, tmp_path):

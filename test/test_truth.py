@@ -18,10 +18,12 @@ RATE_HZ = 100.0
 
 
 def plain_threshold_events(stamps, force, threshold=FORCE_THRESHOLD_N):
-    """The paper's rule without any guard: edges of force > threshold, timed at the first sample past them."""
+    """The paper's rule without any guard: edges of force > threshold, timed where the force crosses it."""
     contact = force > threshold
     change = np.flatnonzero(np.diff(contact.astype(int)))
-    return stamps[change + 1][contact[change + 1]], stamps[change + 1][~contact[change + 1]]
+    times = np.array([np.interp(threshold, sorted(force[[i, i + 1]]), stamps[[i, i + 1]] if force[i] < force[i + 1]
+                                else stamps[[i + 1, i]]) for i in change])
+    return times[contact[change + 1]], times[~contact[change + 1]]
 
 
 def stance_force(n_strides=6, stride_s=1.2, stance_fraction=0.6, peak=800.0):
@@ -44,8 +46,8 @@ def test_clean_signal_gives_exactly_the_plain_threshold_events():
     stamps, force = stance_force()
     truth = truth_from_force({"left": (stamps, force)})
     heel_strikes, toe_offs = plain_threshold_events(stamps, force)
-    np.testing.assert_array_equal(truth.events["left_heel_strike"], heel_strikes)
-    np.testing.assert_array_equal(truth.events["left_toe_off"], toe_offs)
+    np.testing.assert_allclose(truth.events["left_heel_strike"], heel_strikes, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(truth.events["left_toe_off"], toe_offs, rtol=0, atol=1e-9)
     assert heel_strikes.size == toe_offs.size == 6  # one stance per stride
 
 
@@ -65,8 +67,25 @@ def test_chatter_inside_the_hysteresis_band_invents_no_event():
 def test_a_change_is_dated_at_the_threshold_crossing_not_at_the_band():
     stamps = np.arange(10) / RATE_HZ
     force = np.array([0, 10, 55, 60, 65, 200, 400, 400, 400, 400], dtype=float)
-    heel_strikes, _ = contact_events(stamps, contact_from_force(stamps, force))
+    contact = contact_from_force(stamps, force)
+    heel_strikes, _ = contact_events(stamps, contact)
     np.testing.assert_array_equal(heel_strikes, [0.02])  # 55 N passes 50 N; the 70 N band only confirms it
+    # With the force, between the samples: 10 -> 55 N crosses 50 N at 40/45 of the step after 0.01 s.
+    heel_strikes, _ = contact_events(stamps, contact, force)
+    np.testing.assert_allclose(heel_strikes, [0.01 + 0.01 * 40 / 45])
+
+
+def test_force_events_are_timed_between_samples_at_the_threshold_crossing():
+    """A linear load and unload with known 50 N crossings: the events land on them, not on the next sample."""
+    stamps = np.arange(0.0, 2.0, 1 / RATE_HZ)
+    rise, fall = 0.5034, 1.4567  # crossings off the 10 ms grid
+    force = np.clip(np.minimum(50.0 + 4000.0 * (stamps - rise), 50.0 - 4000.0 * (stamps - fall)), 0.0, 800.0)
+    truth = truth_from_force({"left": (stamps, force)})
+    np.testing.assert_allclose(truth.events["left_heel_strike"], [rise], atol=1e-9)
+    np.testing.assert_allclose(truth.events["left_toe_off"], [fall], atol=1e-9)
+    contact_only = truth_from_contact({"left": (stamps, force > FORCE_THRESHOLD_N)})
+    np.testing.assert_allclose(contact_only.events["left_heel_strike"], [0.51])  # a Bool says nothing in between
+    np.testing.assert_allclose(contact_only.events["left_toe_off"], [1.46])
 
 
 def test_phases_shorter_than_min_duration_are_merged():
@@ -100,8 +119,8 @@ def test_dev_recordings_give_the_plain_50N_events(walking_dir, name):
     stamps = table.joints.stamps
     for side, force in table.force.items():
         heel_strikes, toe_offs = plain_threshold_events(stamps, force)
-        np.testing.assert_array_equal(truth.events[f"{side}_heel_strike"], heel_strikes)
-        np.testing.assert_array_equal(truth.events[f"{side}_toe_off"], toe_offs)
+        np.testing.assert_allclose(truth.events[f"{side}_heel_strike"], heel_strikes, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(truth.events[f"{side}_toe_off"], toe_offs, rtol=0, atol=1e-9)
         duration = stamps[-1] - stamps[0]
         assert 0.8 < heel_strikes.size * 1.3 / duration < 1.2  # one per ~1.3 s stride (data README)
 

@@ -15,8 +15,15 @@ stance), so a 20 N half-band (about 4 sigma; 30-70 N around the 50 N threshold) 
 alone yet far inside the 0 -> ~800 N loading swing. Real stance and swing phases last 0.2 s or more even in
 running, chatter lasts a few samples, so 0.1 s separates them at any sampling rate.
 
-Event time = the stamp of the first sample past the edge (the first contact sample for a heel strike, the
-first no-contact sample for a toe-off).
+Event time: from a force signal, where the force crosses ``threshold`` between the last sample before the edge
+and the first past it (linear interpolation, a sub-sample time); from a binary contact signal, which says nothing
+between samples, the stamp of the first sample past the edge (the first contact sample for a heel strike, the
+first no-contact sample for a toe-off). A sample is 7-10 ms at 100-150 Hz, the size of the timing errors being
+scored: with the first-sample time every truth event lies on the sample grid, 0-1 sample after the crossing, so a
+detector that fires on samples too scores exact hits by construction, and one that times its events between
+samples is charged the truth's own quantisation (docs/decisions.md). On the dev recordings decimated by two, the
+interpolated events stay within 0.6-1.9 ms (mean absolute) of the full-rate ones; first-sample events move by
+half a sample (4.2-5 ms).
 """
 
 from __future__ import annotations
@@ -86,19 +93,40 @@ def contact_from_force(stamps: np.ndarray, force: np.ndarray, threshold: float =
     return debounce(stamps, _schmitt(force, threshold, hysteresis), min_duration)
 
 
-def contact_events(stamps: np.ndarray, contact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Heel strikes (rising edges) and toe-offs (falling edges): stamps of the first sample past each edge."""
+def contact_events(stamps: np.ndarray, contact: np.ndarray, force: np.ndarray | None = None,
+                   threshold: float = FORCE_THRESHOLD_N) -> tuple[np.ndarray, np.ndarray]:
+    """Heel strikes (rising edges) and toe-offs (falling edges) of ``contact``.
+
+    Without ``force``: the stamps of the first sample past each edge. With the force the contact came from: where
+    it crosses ``threshold`` between the samples either side of each edge (the first sample past it where those
+    two do not straddle the threshold: an edge the debouncing moved, a non-finite force).
+    """
     stamps = np.asarray(stamps, dtype=np.float64)
     contact = np.asarray(contact, dtype=bool)
     change = np.flatnonzero(contact[1:] != contact[:-1]) + 1
-    rising = change[contact[change]]
-    falling = change[~contact[change]]
-    return stamps[rising], stamps[falling]
+    times = stamps[change] if force is None else _threshold_crossings(stamps, np.asarray(force, np.float64), change,
+                                                                      threshold)
+    rising = contact[change]
+    return times[rising], times[~rising]
 
 
-def truth_from_contact(contact: Mapping[str, tuple[np.ndarray, np.ndarray]],
-                       min_duration: float = MIN_DURATION_S) -> ContactTruth:
-    """Contact truth from per-side binary contact signals (e.g. ``std_msgs/Bool`` topics), debounced."""
+def _threshold_crossings(stamps: np.ndarray, force: np.ndarray, edges: np.ndarray, threshold: float) -> np.ndarray:
+    """Where ``force`` crosses ``threshold`` between rows ``edges - 1`` and ``edges``, linearly."""
+    before, after = force[edges - 1], force[edges]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fraction = (threshold - before) / (after - before)
+    fraction = np.where(np.isfinite(fraction) & (fraction >= 0.0) & (fraction <= 1.0), fraction, 1.0)
+    return stamps[edges - 1] + fraction * (stamps[edges] - stamps[edges - 1])
+
+
+def truth_from_contact(contact: Mapping[str, tuple[np.ndarray, np.ndarray]], min_duration: float = MIN_DURATION_S,
+                       force: Mapping[str, np.ndarray] | None = None,
+                       threshold: float = FORCE_THRESHOLD_N) -> ContactTruth:
+    """Contact truth from per-side binary contact signals (e.g. ``std_msgs/Bool`` topics), debounced.
+
+    ``force[side]``, when given, is the force at that side's contact stamps that the contact was thresholded from
+    (at ``threshold``): its events are then timed between samples (``contact_events``).
+    """
     cleaned = {}
     events = {}
     for side in SIDES:
@@ -108,7 +136,8 @@ def truth_from_contact(contact: Mapping[str, tuple[np.ndarray, np.ndarray]],
         stamps = np.asarray(stamps, dtype=np.float64)
         in_contact = debounce(stamps, in_contact, min_duration)
         cleaned[side] = (stamps, in_contact)
-        events[f"{side}_heel_strike"], events[f"{side}_toe_off"] = contact_events(stamps, in_contact)
+        events[f"{side}_heel_strike"], events[f"{side}_toe_off"] = contact_events(
+            stamps, in_contact, None if force is None else force.get(side), threshold)
     return ContactTruth(cleaned, events)
 
 
@@ -118,4 +147,5 @@ def truth_from_force(force: Mapping[str, tuple[np.ndarray, np.ndarray]], thresho
     contact = {side: (np.asarray(stamps, dtype=np.float64),
                       contact_from_force(stamps, values, threshold, hysteresis, min_duration=0.0))
                for side, (stamps, values) in force.items()}
-    return truth_from_contact(contact, min_duration)
+    return truth_from_contact(contact, min_duration, {side: values for side, (_, values) in force.items()},
+                              threshold)
