@@ -55,21 +55,24 @@ def test_other_format_version_is_reported_with_what_to_do(dev_model_path, tmp_pa
         GaitModel.load(other)
 
 
-@pytest.mark.parametrize("version", [1, 2], ids=["v1 before stride-scaled offsets", "v2 before offset tracking"])
+@pytest.mark.parametrize("version", [1, 2, 3], ids=["v1 before stride-scaled offsets", "v2 before offset tracking",
+                                                  "v3 before voters"])
 def test_a_file_of_an_earlier_format_version_is_refused_with_what_to_do(version, dev_model_path, tmp_path):
     old = tmp_path / f"v{version}.npz"
 
     def as_earlier_version(contents):
         header = json.loads(contents["header"].tobytes())
         header["format_version"] = version
-        del header["position_reference"], header["offset_time_constant_s"]  # from version 3 on
+        del header["voters"], header["voter_transitions"]  # from version 4 on
+        if version <= 2:
+            del header["position_reference"], header["offset_time_constant_s"]  # from version 3 on
         if version == 1:
             for transition in header["transitions"]:
                 del transition["period_s"]  # from version 2 on
         contents["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
 
     rewrite(dev_model_path, old, as_earlier_version)
-    with pytest.raises(ModelFileError, match=rf"version {version} but this ncd_ros reads version 3.*re-train"):
+    with pytest.raises(ModelFileError, match=rf"version {version} but this ncd_ros reads version 4.*re-train"):
         GaitModel.load(old)
 
 

@@ -47,8 +47,8 @@ class ModelKind:
 
 
 # Gait model version 2: transitions carry period_s (offsets that follow the stride); version 3: the joint-offset
-# tracker's reference angles and time constant.
-GAIT_MODEL = ModelKind("ncd_ros.gait_model", 3, "gait model", "`ncd train`",
+# tracker's reference angles and time constant; version 4: voter channels (events decided by a majority).
+GAIT_MODEL = ModelKind("ncd_ros.gait_model", 4, "gait model", "`ncd train`",
                        "`ncd evaluate`, `ncd info` and gait_phase_node")
 SLIP_MODEL = ModelKind("ncd_ros.slip_model", 2, "SLIP model", "`ncd slip train`",
                        "`ncd slip control`, `ncd slip evaluate` and slip_mpc_node")

@@ -3,18 +3,19 @@
 This is the code the node runs and ``ncd evaluate`` scores, so offline numbers are what the robot gets. Each
 channel's indicator gives a raw mode per sample; a ``ModeFilter`` commits a switch only after it has held for
 the dwell time and only along the learned transition graph (a switch the graph does not know is taken silently
-after a longer hold, so the estimator cannot lock up). The batch path ``run`` vectorises velocities and
-indicators and feeds the same filters, so it gives the same modes and events as ``update`` sample by sample;
-``update`` itself computes in plain floats (``window_slope``, ``Channel.mode``): at one sample that costs a
-fraction of numpy's per-call overhead.
+after a longer hold, so the estimator cannot lock up). An event that several transitions name (the model's
+voters, ``GaitModel.voters``) is emitted once a majority of them agree on it (``Ballot``). The batch path
+``run`` vectorises velocities and indicators and feeds the same filters, so it gives the same modes and events
+as ``update`` sample by sample; ``update`` itself computes in plain floats (``window_slope``, ``Channel.mode``):
+at one sample that costs a fraction of numpy's per-call overhead.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Container, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Container, Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple, cast
 
 import numpy as np
@@ -22,10 +23,14 @@ import numpy as np
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.features import causal_velocities, channel_columns, state_vector, window_slope
 from ncd_ros.gait.model import Channel, GaitModel, Transition
-from ncd_ros.vocabulary import Event
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
 UNKNOWN_MODE = 255
 DEFAULT_MAX_GAP_S = 0.1
+# Votes on one event lie within this of each other: half the scoring tolerance, so two true events never share a
+# group. A group whose first estimate is this far behind the newest vote can no longer be joined.
+VOTE_WINDOW_S = DEFAULT_TOLERANCE_S / 2
+VOTE_MEMORY_S = 1.0
 _NO_TAIL = (np.zeros(0), np.zeros(0))
 
 
@@ -183,6 +188,49 @@ class EventClock:
         return transition.event_time(switch_s, None if previous is None else switch_s - previous)
 
 
+@dataclass
+class _VoteGroup:
+    first: float  # the first vote's estimated event time
+    voters: set[tuple[int, int, int]] = field(default_factory=set)
+    times: list[float] = field(default_factory=list)
+
+
+class Ballot:
+    """One event per majority of the transitions that name it (``GaitModel.votes_needed``).
+
+    A vote (one transition's estimate of an event) joins the group of that event whose first estimate is within
+    ``VOTE_WINDOW_S`` of its own and that has no vote of the same transition yet, or opens one; the vote that makes
+    the group a majority emits the event, at the mean of the group's estimates, at that vote's stamp; later votes
+    of the group are absorbed. Averaging candidates that the training window cannot tell apart cancels part of
+    each one's timing error; the majority keeps a stray switch of one voter from becoming an event. An event that
+    one transition names passes straight through.
+    """
+
+    def __init__(self, needed: Mapping[str, int]):
+        self.needed = needed
+        self._groups: dict[str, list[_VoteGroup]] = {}
+
+    def reset(self) -> None:
+        self._groups.clear()
+
+    def vote(self, voter: tuple[int, int, int], event: Event) -> Event | None:
+        needed = self.needed.get(event.name, 1)
+        if needed <= 1:
+            return event
+        groups = [g for g in self._groups.get(event.name, []) if event.time - g.first < VOTE_MEMORY_S]
+        group = next((g for g in groups if voter not in g.voters and abs(event.time - g.first) < VOTE_WINDOW_S),
+                     None)
+        if group is None:
+            group = _VoteGroup(event.time)
+            groups.append(group)
+        self._groups[event.name] = groups
+        group.voters.add(voter)
+        group.times.append(event.time)
+        if len(group.times) != needed:
+            return None
+        return Event(event.name, sum(group.times) / needed, event.stamp)
+
+
 def crossing_time(channel: Channel, source: int, target: int, before: float, before_state: list[float], at: float,
                   state: list[float]) -> float:
     """Where the indicator's ``target``-over-``source`` score margin crosses zero between two samples, linearly.
@@ -227,12 +275,20 @@ class StreamingEstimator:
         self.min_dwell_s = model.min_dwell_s if min_dwell_s is None else min_dwell_s
         self.max_gap_s = DEFAULT_MAX_GAP_S if max_gap_s is None else max_gap_s
         dwell, resync = filter_lengths(self.min_dwell_s, model.sample_rate_hz)
-        self._transitions = {(t.channel, t.source, t.target): t for t in model.transitions}
-        self._filters = [ModeFilter(dwell, resync, {(t.source, t.target) for t in model.transitions if t.channel == c})
-                         for c in range(len(model.channels))]
-        self._columns = [channel_columns(c.joint_indices, len(model.joint_names)) for c in model.channels]
-        self._channels = tuple(zip(range(len(model.channels)), model.channels, self._columns, self._filters,
-                                   strict=True))
+        # The channels that give the mode, then the voters; a voter's transitions index all of them, and only
+        # its named ones announce anything.
+        n_modal = len(model.channels)
+        channels = (*model.channels, *model.voters)
+        transitions = (*model.transitions, *(replace(t, channel=t.channel + n_modal)
+                                             for t in model.voter_transitions))
+        self._transitions = {(t.channel, t.source, t.target): t for t in transitions
+                             if t.event or t.channel < n_modal}
+        self._filters = [ModeFilter(dwell, resync, {(t.source, t.target) for t in transitions if t.channel == c})
+                         for c in range(len(channels))]
+        self._columns = [channel_columns(c.joint_indices, len(model.joint_names)) for c in channels]
+        self._channels = tuple(zip(range(len(channels)), channels, self._columns, self._filters, strict=True))
+        self._n_modal = n_modal
+        self._ballot = Ballot(model.votes_needed)
         self._taps = model.velocity_taps
         self._stamps: deque[float] = deque(maxlen=self._taps)  # the last `taps` samples, oldest first
         self._positions: deque[list[float]] = deque(maxlen=self._taps)
@@ -256,6 +312,7 @@ class StreamingEstimator:
         joint offsets, which start again from the training window's (an offset that persists is found again
         within about ten seconds)."""
         self._clock.reset()
+        self._ballot.reset()
         self._offsets.restart()
         self._previous = None
         self._crossings.clear()
@@ -270,11 +327,14 @@ class StreamingEstimator:
             mode_filter.reset()
 
     def _event(self, channel: int, switch: Switch, switch_stamp: float, commit_stamp: float) -> Event | None:
-        """The event a committed switch announces: none when it is off the learned graph."""
-        transition = self._transitions.get((channel, switch.source, switch.target))
+        """The event a committed switch announces (through the ``Ballot``): none when it is off the learned graph,
+        on a voter's unnamed transition, or a vote short of a majority."""
+        key = (channel, switch.source, switch.target)
+        transition = self._transitions.get(key)
         if transition is None:
             return None
-        return Event(self.model.transition_name(transition), self._clock.time(transition, switch_stamp), commit_stamp)
+        name = transition.event or self.model.transition_name(transition)
+        return self._ballot.vote(key, Event(name, self._clock.time(transition, switch_stamp), commit_stamp))
 
     # --- one sample -----------------------------------------------------------------------------------------
     def update(
@@ -316,7 +376,8 @@ class StreamingEstimator:
             if (event := self._event(index, switch, crossing if first == switch.switch else switch.switch,
                                      stamp)) is not None:
                 events.append(event)
-        modes = cast(list[int], [f.mode for f in self._filters])  # every filter has a mode after its first step
+        # every filter has a mode after its first step
+        modes = cast(list[int], [f.mode for f in self._filters[:self._n_modal]])
         return StepOutput(self.model.mode_id(modes), tuple(events), reset)
 
     def _validate(
@@ -381,7 +442,7 @@ class StreamingEstimator:
                                 f"stamp in row {self._fed + first + int(backward[0])} is not after the previous one")
         measured = velocities is not None and self.model.velocity_source == "measured"
         modes = np.full(len(stamps), UNKNOWN_MODE, dtype=np.int64)
-        events: list[tuple[int, int, Event]] = []
+        events: list[Event] = []
         starts = np.flatnonzero(steps > self.max_gap_s) + first  # rows after a gap
         row_steps = np.concatenate([[np.nan], steps]) if first else steps  # the step into each row (NaN: none)
         for number, segment in enumerate(np.split(np.arange(len(stamps)), starts[starts > 0])):
@@ -402,23 +463,23 @@ class StreamingEstimator:
                 continue
             states = state_vector(corrected[finite], seg_velocities[finite])
             at = stamps[rows].tolist()
-            channel_modes = []
+            channel_modes, switches = [], []
             for index, channel, columns, mode_filter in self._channels:
                 channel_states = states[:, columns]
-                committed, switches = mode_filter.feed(
+                committed, found = mode_filter.feed(
                     channel.modes(channel_states), at, self._crossing(channel, columns, at, channel_states))
                 channel_modes.append(committed)
-                for switch in switches:
-                    commit_row = rows[int(switch.commit)]
-                    event = self._event(index, switch, switch.switch, at[int(switch.commit)])
-                    if event is not None:
-                        events.append((int(commit_row), index, event))
-            modes[rows] = self.model.mode_ids(np.stack(channel_modes, axis=1))
+                switches.extend((int(switch.commit), index, switch) for switch in found)
+            # in the order update() meets them: by commit sample, then channel (the Ballot counts in that order)
+            for commit, index, switch in sorted(switches, key=lambda s: (s[0], s[1])):
+                if (event := self._event(index, switch, switch.switch, at[commit])) is not None:
+                    events.append(event)
+            modes[rows] = self.model.mode_ids(np.stack(channel_modes[:self._n_modal], axis=1))
             self._last_state = at[-1], states[-1]
         if stamps.size:
             self._last_stamp = float(stamps[-1])
         self._fed += len(stamps)
-        return BatchOutput(modes, [event for _, _, event in sorted(events, key=lambda e: (e[0], e[1]))])
+        return BatchOutput(modes, events)
 
     def _crossing(self, channel: Channel, columns: list[int], at: list[float],
                   channel_states: np.ndarray) -> Callable[[int, int, int], float]:
@@ -444,6 +505,7 @@ class StreamingEstimator:
         self._tail = _NO_TAIL
         self._last_state = None
         self._clock.reset()
+        self._ballot.reset()
         self._offsets.restart()
         for mode_filter in self._filters:
             mode_filter.reset()

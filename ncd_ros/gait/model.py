@@ -2,10 +2,12 @@
 
 A model is one or more *channels* (an NCD segmentation of a subset of joints: each leg, or all joints), the
 learned guard of each (a linear indicator on the lifted standardised state), and the transitions learned
-between their modes, each optionally named after a gait event with its calibrated time offset.
+between their modes, each optionally named after a gait event with its calibrated time offset. The channels give
+the published mode; *voters* are further channels whose named transitions only vote on the time of an event:
+an event named by several transitions is emitted once a majority of them agree (``estimator.Ballot``).
 
 File format: the package's model file (:mod:`ncd_ros.data.model_file`, no pickle, bounded reading) with a header
-of joint names, channels, transitions and training record, and four float arrays per channel.
+of joint names, channels, voters, transitions and training record, and four float arrays per channel.
 """
 
 from __future__ import annotations
@@ -206,6 +208,15 @@ class GaitModel:
     position_reference: tuple[float, ...] = ()
     offset_time_constant_s: float = 0.0
     training: dict[str, Any] = field(default_factory=dict)
+    # Channels that only vote on event times, and their transitions (``channel`` indexes ``voters``).
+    voters: tuple[Channel, ...] = ()
+    voter_transitions: tuple[Transition, ...] = ()
+
+    @cached_property
+    def votes_needed(self) -> dict[str, int]:
+        """Per event name, the majority of the transitions (channels and voters) that name it."""
+        named = [t.event for t in (*self.transitions, *self.voter_transitions) if t.event]
+        return {name: named.count(name) // 2 + 1 for name in dict.fromkeys(named)}
 
     def offset_tracker(self) -> OffsetTracker:
         """A tracker that starts at the training offsets (none without a reference)."""
@@ -276,17 +287,16 @@ class GaitModel:
             "min_dwell_s": self.min_dwell_s,
             "position_reference": list(self.position_reference),
             "offset_time_constant_s": self.offset_time_constant_s,
-            "channels": [
-                {"name": c.name, "joint_indices": list(c.joint_indices), "basis": c.basis,
-                 "n_modes": c.n_modes, "n_features": c.lift.n_features}
-                for c in self.channels
-            ],
+            "channels": [_channel_spec(c) for c in self.channels],
             "transitions": [asdict(t) for t in self.transitions],
+            "voters": [_channel_spec(c) for c in self.voters],
+            "voter_transitions": [asdict(t) for t in self.voter_transitions],
             "training": self.training,
         }
         arrays = {
-            f"channel{i}_{name}": np.asarray(getattr(channel, name), dtype=np.float64)
-            for i, channel in enumerate(self.channels)
+            f"{kind}{i}_{name}": np.asarray(getattr(channel, name), dtype=np.float64)
+            for kind, channels in (("channel", self.channels), ("voter", self.voters))
+            for i, channel in enumerate(channels)
             for name in CHANNEL_ARRAYS
         }
         return header, arrays
@@ -305,16 +315,16 @@ class GaitModel:
         header, arrays = read_model_file(path, GAIT_MODEL)
         problems = _header_problems(header)
         if not problems:
-            problems = [f"channel {i}: {problem}" for i, spec in enumerate(header["channels"])
-                        for problem in _channel_problems(i, spec, arrays)]
+            problems = [f"{kind} {i}: {problem}" for kind in ("channel", "voter")
+                        for i, spec in enumerate(header[f"{kind}s"])
+                        for problem in _channel_problems(f"{kind}{i}", spec, arrays)]
         if problems:
             raise ModelFileError(f"{path}: inconsistent model file ({', '.join(problems)}); "
                                  "re-train it with `ncd train`")
-        channels = tuple(
-            Channel(c["name"], tuple(c["joint_indices"]), c["basis"],
-                    *(arrays[f"channel{i}_{name}"] for name in CHANNEL_ARRAYS))
-            for i, c in enumerate(header["channels"])
-        )
+        channels, voters = (tuple(Channel(c["name"], tuple(c["joint_indices"]), c["basis"],
+                                          *(arrays[f"{kind}{i}_{name}"] for name in CHANNEL_ARRAYS))
+                                  for i, c in enumerate(header[f"{kind}s"]))
+                            for kind in ("channel", "voter"))
         model = cls(
             joint_names=tuple(header["joint_names"]),
             sample_rate_hz=float(header["sample_rate_hz"]),
@@ -326,6 +336,8 @@ class GaitModel:
             position_reference=tuple(float(value) for value in header["position_reference"]),
             offset_time_constant_s=float(header["offset_time_constant_s"]),
             training=header["training"],
+            voters=voters,
+            voter_transitions=tuple(Transition(**t) for t in header["voter_transitions"]),
         )
         if joint_names is not None:
             missing = [name for name in model.joint_names if name not in joint_names]
@@ -337,9 +349,14 @@ class GaitModel:
         return model
 
 
+def _channel_spec(channel: Channel) -> dict[str, Any]:
+    return {"name": channel.name, "joint_indices": list(channel.joint_indices), "basis": channel.basis,
+            "n_modes": channel.n_modes, "n_features": channel.lift.n_features}
+
+
 def _header_problems(header: dict[str, Any]) -> list[str]:
     """Types and ranges of every header field (the checksum proves a file intact, not sensible)."""
-    names, channels, transitions = (header.get(key) for key in ("joint_names", "channels", "transitions"))
+    names, channels, voters = (header.get(key) for key in ("joint_names", "channels", "voters"))
     problems = []
     if not (isinstance(names, list) and 0 < len(names) <= MAX_JOINTS and all(is_text(n, MAX_NAME) for n in names)
             and len(set(names)) == len(names)):
@@ -364,20 +381,26 @@ def _header_problems(header: dict[str, Any]) -> list[str]:
     if not (isinstance(channels, list) and 0 < len(channels) <= MAX_CHANNELS
             and all(isinstance(spec, dict) for spec in channels)):
         return [*problems, f"channels must be a list of 1 to {MAX_CHANNELS} objects"]
-    for index, spec in enumerate(channels):
-        joints = spec.get("joint_indices")
-        if not (is_text(spec.get("name"), MAX_NAME) and is_text(spec.get("basis"), MAX_NAME)
-                and is_int(spec.get("n_modes"), 1, MAX_MODES) and isinstance(joints, list) and joints
-                and isinstance(names, list) and all(is_int(joint, 0, len(names) - 1) for joint in joints)
-                and len(set(joints)) == len(joints)):
-            problems.append(f"channel {index}: name, basis, n_modes or joint_indices")
+    if not (isinstance(voters, list) and len(voters) <= MAX_CHANNELS
+            and all(isinstance(spec, dict) for spec in voters)):
+        return [*problems, f"voters must be a list of at most {MAX_CHANNELS} objects"]
+    for kind, specs in (("channel", channels), ("voter", voters)):
+        for index, spec in enumerate(specs):
+            joints = spec.get("joint_indices")
+            if not (is_text(spec.get("name"), MAX_NAME) and is_text(spec.get("basis"), MAX_NAME)
+                    and is_int(spec.get("n_modes"), 1, MAX_MODES) and isinstance(joints, list) and joints
+                    and isinstance(names, list) and all(is_int(joint, 0, len(names) - 1) for joint in joints)
+                    and len(set(joints)) == len(joints)):
+                problems.append(f"{kind} {index}: name, basis, n_modes or joint_indices")
     if problems:
         return problems
     if math.prod(spec["n_modes"] for spec in channels) > MAX_MODES:
         problems.append(f"more than {MAX_MODES} combined modes")
-    if not (isinstance(transitions, list) and all(_is_transition(t, channels) for t in transitions)):
-        problems.append("transitions must name a channel and two of its modes, an event name, an offset within "
-                        f"{MAX_DURATION_S:g} s, a period in [0, {MAX_DURATION_S:g}] s and a count")
+    for key, owners in (("transitions", channels), ("voter_transitions", voters)):
+        listed = header.get(key)
+        if not (isinstance(listed, list) and all(_is_transition(t, owners) for t in listed)):
+            problems.append(f"{key} must name a channel and two of its modes, an event name, an offset within "
+                            f"{MAX_DURATION_S:g} s, a period in [0, {MAX_DURATION_S:g}] s and a count")
     return problems
 
 
@@ -393,7 +416,7 @@ def _is_transition(transition: Any, channels: list[dict[str, Any]]) -> bool:
             and is_int(transition.get("count", 0), 0, 2**62))
 
 
-def _channel_problems(index: int, spec: dict[str, Any], arrays: dict[str, np.ndarray]) -> list[str]:
+def _channel_problems(prefix: str, spec: dict[str, Any], arrays: dict[str, np.ndarray]) -> list[str]:
     """Shapes from the header alone (the lift's size in closed form), then the arrays against them."""
     n_state = 2 * len(spec["joint_indices"])  # [positions, velocities] of the channel's joints
     try:
@@ -409,9 +432,9 @@ def _channel_problems(index: int, spec: dict[str, Any], arrays: dict[str, np.nda
     n_modes = spec["n_modes"]
     shapes = {"state_mean": (n_state,), "state_scale": (n_state,), "weights": (n_modes, n_features),
               "bias": (n_modes,)}
-    problems = array_problems(arrays, {f"channel{index}_{name}": shape for name, shape in shapes.items()})
+    problems = array_problems(arrays, {f"{prefix}_{name}": shape for name, shape in shapes.items()})
     if problems:
         return problems
-    if not np.all(arrays[f"channel{index}_state_scale"] > 0):
+    if not np.all(arrays[f"{prefix}_state_scale"] > 0):
         problems.append("state scale must be > 0")
     return problems

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from sklearn.base import BaseEstimator
@@ -46,6 +46,9 @@ from ncd_ros.method.ncd import NCD
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, EVENT_KINDS, SIDES
 
 SEARCH_FOLDS = 3  # folds in time of the truth-guided search (TrainingData.folds)
+# Transitions that vote on each event: the chosen channel's and those of the next best candidates for that event
+# (``estimator.Ballot``; an odd number, so a majority is more than half).
+VOTERS_PER_EVENT = 5
 
 
 @dataclass(frozen=True)
@@ -68,7 +71,8 @@ class Group:
 
 @dataclass(frozen=True)
 class Fitted:
-    """A candidate fitted on one group: its indicator's output over the whole window, its fold cost per dwell."""
+    """A candidate fitted on one group: its indicator's output over the whole window, its fold cost per dwell (and
+    per dwell and event: none without truth)."""
 
     group: Group
     candidate: Candidate
@@ -76,6 +80,7 @@ class Fitted:
     track: ModeTrack
     costs: dict[float, float]
     n_modes: int
+    event_costs: dict[float, dict[str, float]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -190,7 +195,8 @@ class GaitNCD(BaseEstimator):
         chosen, dwell = self._choose(results, groups)
         self.search_results_ = results
         self.sample_rate_hz_ = data.sample_rate_hz
-        self.model_ = self._build_model(chosen, dwell, data, len(results), time.perf_counter() - started)
+        self.model_ = self._build_model(chosen, self._voters(results, chosen, dwell), dwell, data, len(results),
+                                        time.perf_counter() - started)
         return self
 
     def _report(self, line: str) -> None:
@@ -296,32 +302,34 @@ class GaitNCD(BaseEstimator):
         raw[data.valid] = channel.modes(data.states[data.valid][:, columns])
         track = ModeTrack(data.stamps, raw, data.valid, channel, data.states[:, columns])
         truth = {e: data.truth[e] for e in group.events}
-        if group.events:
-            costs = self._fold_costs(track, truth, data)
-        else:  # no truth to score against: the decomposition's own regularity decides
-            costs = truth_free_costs(group, track, self.dwell_options_s, rate)
         wanted = PRESETS[self.preset]["n_modes"]
-        if wanted is not None:  # a preset's decomposition first, the best events among those second
-            costs = {d: c + 10.0 * abs(ncd.n_modes_ - wanted) for d, c in costs.items()}
-        return Fitted(group, candidate, channel, track, costs, ncd.n_modes_)
+        # a preset's decomposition first, the best events among those second
+        penalty = 0.0 if wanted is None else 10.0 * abs(ncd.n_modes_ - wanted)
+        if not group.events:  # no truth to score against: the decomposition's own regularity decides
+            costs = truth_free_costs(group, track, self.dwell_options_s, rate)
+            return Fitted(group, candidate, channel, track, {d: c + penalty for d, c in costs.items()}, ncd.n_modes_)
+        event_costs = self._fold_costs(track, truth, data)
+        return Fitted(group, candidate, channel, track,
+                      {d: sum(per_event.values()) + penalty for d, per_event in event_costs.items()}, ncd.n_modes_,
+                      {d: {e: c + penalty for e, c in per_event.items()} for d, per_event in event_costs.items()})
 
-    def _fold_costs(self, track: ModeTrack, truth: dict[str, np.ndarray], data: TrainingData) -> dict[float, float]:
-        """A channel's event cost per dwell, the mean over the folds in time (each scored with names learned on
-        the rest of the window)."""
+    def _fold_costs(self, track: ModeTrack, truth: dict[str, np.ndarray],
+                    data: TrainingData) -> dict[float, dict[str, float]]:
+        """A channel's cost per dwell and event, the mean over the folds in time (each scored with names learned
+        on the rest of the window)."""
         costs = {}
         for dwell_s in self.dwell_options_s:
             lengths = filter_lengths(dwell_s, data.sample_rate_hz)
-            fold_costs: list[float] = []
+            fold_costs: dict[str, list[float]] = {name: [] for name in truth}
             for score_lo, score_hi in data.folds():
                 transitions = learn_transitions(0, track.outside(score_lo, score_hi), truth, lengths,
                                                 self.tolerance_s)
                 events = transition_events(track, transitions, lengths)
-                fold_costs.append(sum(
-                    event_cost(score_event_name([e for e in events if e.name == name], truth[name], start=score_lo,
-                                                end=score_hi, tolerance_s=self.tolerance_s))
-                    for name in truth
-                ))
-            costs[dwell_s] = float(np.mean(fold_costs))
+                for name in truth:
+                    fold_costs[name].append(event_cost(score_event_name(
+                        [e for e in events if e.name == name], truth[name], start=score_lo, end=score_hi,
+                        tolerance_s=self.tolerance_s)))
+            costs[dwell_s] = {name: float(np.mean(values)) for name, values in fold_costs.items()}
         return costs
 
     def _choose(self, results: list[Fitted], groups: dict[str, list[Group]]) -> tuple[list[Fitted], float]:
@@ -343,14 +351,34 @@ class GaitNCD(BaseEstimator):
             raise InputDataError("no channel grouping produced modes for every channel")
         return best[1], best[2]
 
-    def _build_model(self, chosen: list[Fitted], dwell_s: float, data: TrainingData, n_candidates: int,
-                     seconds: float) -> GaitModel:
-        """The chosen channels, their transitions named and calibrated on the whole training window."""
+    @staticmethod
+    def _voters(results: list[Fitted], chosen: list[Fitted], dwell_s: float) -> list[tuple[Fitted, tuple[str, ...]]]:
+        """Per event, the ``VOTERS_PER_EVENT - 1`` candidates after the chosen ones with the lowest fold cost for
+        it at the chosen dwell; each with the events it votes on. The folds rank candidates that differ by a few ms
+        of timing, less than the error after the window differs between them: averaging them holds better there
+        than choosing one (docs/results.md, "What each change did")."""
+        picked: dict[int, tuple[Fitted, list[str]]] = {}
+        others = [r for r in results if all(r is not c for c in chosen)]
+        for event in sorted({e for fitted in chosen for e in fitted.group.events}):
+            ranked = sorted((r for r in others if event in r.event_costs.get(dwell_s, {})),
+                            key=lambda r: r.event_costs[dwell_s][event])
+            for fitted in ranked[:VOTERS_PER_EVENT - 1]:
+                picked.setdefault(id(fitted), (fitted, []))[1].append(event)
+        return [(fitted, tuple(events)) for fitted, events in picked.values()]
+
+    def _build_model(self, chosen: list[Fitted], voters: list[tuple[Fitted, tuple[str, ...]]], dwell_s: float,
+                     data: TrainingData, n_candidates: int, seconds: float) -> GaitModel:
+        """The chosen channels and the voters, their transitions named and calibrated on the whole training
+        window."""
         lengths = filter_lengths(dwell_s, data.sample_rate_hz)
         transitions = []
         for index, fitted in enumerate(chosen):
             transitions.extend(learn_transitions(index, fitted.track, {e: data.truth[e] for e in fitted.group.events},
                                                  lengths, self.tolerance_s, self.transition_names, fitted.channel))
+        voter_transitions = []
+        for index, (fitted, events) in enumerate(voters):
+            voter_transitions.extend(learn_transitions(index, fitted.track, {e: data.truth[e] for e in events},
+                                                       lengths, self.tolerance_s))
         training = {
             "source": data.source,
             "start_s": float(data.stamps[0]), "end_s": float(data.stamps[-1]),
@@ -370,7 +398,8 @@ class GaitNCD(BaseEstimator):
         return GaitModel(data.joint_names, data.sample_rate_hz, data.velocity_taps, dwell_s,
                          tuple(f.channel for f in chosen), tuple(transitions),
                          "measured" if data.measured else "estimated", data.position_reference,
-                         self.offset_time_constant_s, training)
+                         self.offset_time_constant_s, training, tuple(f.channel for f, _ in voters),
+                         tuple(voter_transitions))
 
     # --- predict --------------------------------------------------------------------------------------------
     def predict(self, recording: Recording) -> np.ndarray:
