@@ -11,11 +11,20 @@ from hypothesis import strategies as st
 from ncd_ros.data.resample import stretch_table
 from ncd_ros.data.walking_csv import read_walking_table
 from ncd_ros.evaluation.evaluation import evaluate
-from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, ModeFilter, StreamingEstimator, crossing_time
+from ncd_ros.gait.estimator import (
+    UNKNOWN_MODE,
+    VOTE_WINDOW_S,
+    Ballot,
+    InvalidSample,
+    ModeFilter,
+    StreamingEstimator,
+    crossing_time,
+)
 from ncd_ros.gait.features import causal_velocities, state_vector, window_slope
 from ncd_ros.gait.model import Channel, PowerIndicator, Transition
 from ncd_ros.gait.training import GaitNCD
 from ncd_ros.method.basis import Basis
+from ncd_ros.vocabulary import Event
 
 
 def stream(estimator: StreamingEstimator, stamps, positions):
@@ -133,7 +142,8 @@ def test_stride_scaled_offsets_keep_the_timing_when_the_cadence_changes(walking_
     table = read_walking_table(walking_dir / "vanderzee2022_p10_t3.csv")
     model = GaitNCD().fit(table.recording().window(5, 20)).model_
     slow = stretch_table(table, 1.25).recording()
-    constant = replace(model, transitions=tuple(replace(t, period_s=0.0) for t in model.transitions))
+    constant = replace(model, transitions=tuple(replace(t, period_s=0.0) for t in model.transitions),
+                       voter_transitions=tuple(replace(t, period_s=0.0) for t in model.voter_transitions))
     maes = []
     for candidate in (model, constant):
         report = evaluate(candidate, slow, start=25.0 * 1.25).report
@@ -233,3 +243,48 @@ def test_a_switch_is_timed_where_the_indicator_margin_crosses_zero():
     assert channel.mode([-1.0, 0.0]) == 0 and channel.mode([3.0, 0.0]) == 1
     assert crossing_time(channel, 0, 1, 1.0, [-1.0, 0.0], 1.01, [3.0, 0.0]) == pytest.approx(1.0025)
     assert crossing_time(channel, 0, 1, 1.0, [1.0, 0.0], 1.01, [3.0, 0.0]) == 1.01  # no crossing in between
+
+
+def test_a_majority_of_votes_emits_one_event_at_the_mean_of_its_votes():
+    ballot = Ballot({"left_heel_strike": 3})
+    votes = [((0, 0, 1), 1.000, 1.01), ((1, 0, 1), 1.020, 1.02), ((2, 2, 0), 0.990, 1.03), ((3, 0, 1), 1.010, 1.04),
+             ((4, 1, 2), 1.005, 1.05)]
+    out = [ballot.vote(voter, Event("left_heel_strike", time, stamp)) for voter, time, stamp in votes]
+    assert [event is None for event in out] == [True, True, False, True, True]  # the third decides, the rest join
+    assert out[2].name == "left_heel_strike" and out[2].stamp == 1.03  # emitted at the deciding vote
+    assert out[2].time == pytest.approx((1.000 + 1.020 + 0.990) / 3)
+
+
+def test_votes_apart_or_from_the_same_transition_do_not_make_a_majority():
+    ballot = Ballot({"left_toe_off": 2})
+    first = ballot.vote((0, 0, 1), Event("left_toe_off", 2.0, 2.0))
+    repeated = ballot.vote((0, 0, 1), Event("left_toe_off", 2.01, 2.01))  # one transition counts once per event
+    apart = ballot.vote((1, 0, 1), Event("left_toe_off", 2.0 + 1.5 * VOTE_WINDOW_S, 2.1))  # another event's time
+    assert first is None and repeated is None and apart is None
+    decided = ballot.vote((1, 0, 1), Event("left_toe_off", 2.005, 2.2))
+    assert decided is not None and decided.time == pytest.approx(2.0025)
+    ballot.reset()
+    assert ballot.vote((2, 0, 1), Event("left_toe_off", 2.006, 2.3)) is None  # reset: the group is gone
+
+
+def test_an_event_one_transition_names_passes_straight_through():
+    ballot = Ballot({"left_heel_strike": 3})
+    event = Event("left1->left2", 1.0, 1.0)
+    assert ballot.vote((0, 1, 2), event) is event
+    assert Ballot({"left_heel_strike": 1}).vote((0, 0, 1), Event("left_heel_strike", 1.0, 1.0)) is not None
+
+
+def test_the_default_model_votes_on_each_event_and_the_node_path_agrees(dev_model, dev_recordings):
+    """Trained with truth, each event is named by five transitions (the chosen channel's and four voters'), and a
+    majority decides; streaming and batch emit the same events (the Ballot counts in the same order)."""
+    assert dev_model.voters and set(dev_model.votes_needed.values()) == {3}
+    joints = dev_recordings[1].joints  # Moore post
+    stamps, positions = joints.stamps[:2000], joints.positions[:2000]
+    _, streamed = stream(StreamingEstimator(dev_model), stamps, positions)
+    batch = StreamingEstimator(dev_model).run(stamps, positions)
+    assert_same_events(streamed, batch.events)
+    named = [e for e in batch.events if e.name in dev_model.votes_needed]
+    assert len(named) > 40  # about 15 strides of four events
+    lone = replace(dev_model, voters=(), voter_transitions=())
+    assert {e.name for e in named} == {e.name for e in StreamingEstimator(lone).run(stamps, positions).events
+                                       if e.name in dev_model.votes_needed}

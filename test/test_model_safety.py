@@ -228,6 +228,7 @@ def test_a_lift_too_large_to_build_is_refused_from_the_header_before_anything_is
         header["channels"] = [{"name": "all", "joint_indices": list(range(64)), "basis": "constant+linear+cubic",
                                "n_modes": 2, "n_features": 357_889}]
         header["transitions"] = []
+        header["voters"], header["voter_transitions"] = [], []
         header["position_reference"] = []  # no offset tracking: nothing else about the joints to check
     built = []
     monkeypatch.setattr("ncd_ros.method.basis._monomials", lambda *args: built.append(args) or [])

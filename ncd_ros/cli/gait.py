@@ -101,6 +101,10 @@ def run_train(args: argparse.Namespace) -> int:
             channel = model.channels[transition.channel]
             print(f"  {transition.event:18s} = {channel.mode_name(transition.source)}->"
                   f"{channel.mode_name(transition.target)}, offset {transition.offset_s * 1000:+.1f} ms")
+    if model.voters:
+        print(f"  {len(model.voters)} more channel(s) vote on the event times; an event is emitted once "
+              + ", ".join(f"{needed} ({name})" for name, needed in model.votes_needed.items())
+              + " of its transitions agree")
     if blind:
         _warn("train", f"{args.bag}: no contact truth in the training window: the decomposition was chosen by the "
                        "regularity of its switch cycle, not by event scores, and no transition is named after a gait "
@@ -197,6 +201,10 @@ def run_info(args: argparse.Namespace) -> int:
                          "from": model.channels[t.channel].mode_name(t.source),
                          "to": model.channels[t.channel].mode_name(t.target),
                          "offset_ms": round(t.offset_s * 1000, 2), "count": t.count} for t in model.transitions],
+        "voters": [{"name": c.name, "joints": [model.joint_names[i] for i in c.joint_indices], "basis": c.basis,
+                    "n_modes": c.n_modes, "lifted_features": c.lift.n_features} for c in model.voters],
+        "votes": [{"event": t.event, "voter": t.channel, "offset_ms": round(t.offset_s * 1000, 2), "count": t.count}
+                  for t in model.voter_transitions if t.event],
         "training": model.training,
     }
     if args.json:

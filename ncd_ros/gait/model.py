@@ -269,7 +269,9 @@ class GaitModel:
 
     @property
     def event_names(self) -> tuple[str, ...]:
-        return tuple(self.transition_name(t) for t in self.transitions)
+        """The names the estimator can emit: every transition of the channels, and the events voters name."""
+        return tuple(dict.fromkeys([*(self.transition_name(t) for t in self.transitions),
+                                    *(t.event for t in self.voter_transitions if t.event)]))
 
     @property
     def model_id(self) -> str:
