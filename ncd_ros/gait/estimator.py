@@ -463,7 +463,8 @@ class StreamingEstimator:
                 continue
             states = state_vector(corrected[finite], seg_velocities[finite])
             at = stamps[rows].tolist()
-            channel_modes, switches = [], []
+            channel_modes: list[np.ndarray] = []
+            switches: list[tuple[int, int, Switch]] = []
             for index, channel, columns, mode_filter in self._channels:
                 channel_states = states[:, columns]
                 committed, found = mode_filter.feed(
