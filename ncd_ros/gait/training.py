@@ -195,8 +195,9 @@ class GaitNCD(BaseEstimator):
         chosen, dwell = self._choose(results, groups)
         self.search_results_ = results
         self.sample_rate_hz_ = data.sample_rate_hz
-        self.model_ = self._build_model(chosen, self._voters(results, chosen, dwell), dwell, data, len(results),
-                                        time.perf_counter() - started)
+        # A preset fixes the kind of decomposition (the paper's); voting would mix in others.
+        voters = self._voters(results, chosen, dwell) if PRESETS[self.preset]["n_modes"] is None else []
+        self.model_ = self._build_model(chosen, voters, dwell, data, len(results), time.perf_counter() - started)
         return self
 
     def _report(self, line: str) -> None:
