@@ -27,9 +27,10 @@ from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
 
 UNKNOWN_MODE = 255
 DEFAULT_MAX_GAP_S = 0.1
-# Votes on one event lie within this of each other: half the scoring tolerance, so two true events never share a
-# group. A group whose first estimate is this far behind the newest vote can no longer be joined.
+# Votes on one event lie within this of the group's first: half the scoring tolerance (two true events of one
+# kind are a stride apart, so they never share a group).
 VOTE_WINDOW_S = DEFAULT_TOLERANCE_S / 2
+# A group whose first estimate is this far behind a new vote's is forgotten (its votes have all come by then).
 VOTE_MEMORY_S = 1.0
 _NO_TAIL = (np.zeros(0), np.zeros(0))
 

@@ -7,7 +7,9 @@ the window scored with names and offsets learned on the other two. The best cand
 and offsets are then learned on the whole training window, each offset re-centred on the switches the
 estimator's own filter commits so that the emitted events have a median error of zero there. Per-leg channels
 (``scope="legs"``, the paper's stance/swing decomposition for each leg) and one channel over all joints
-(``scope="joint"``) compete in the same search.
+(``scope="joint"``) compete in the same search. With truth and no preset, the four other candidates with the
+lowest fold cost for each event become the model's voters: the estimator emits an event once three of its five
+transitions agree (``estimator.Ballot``).
 """
 
 from __future__ import annotations
