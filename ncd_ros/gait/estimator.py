@@ -470,13 +470,14 @@ class StreamingEstimator:
                 channel_states = states[:, columns]
                 committed, found = mode_filter.feed(
                     channel.modes(channel_states), at, self._crossing(channel, columns, at, channel_states))
-                channel_modes.append(committed)
+                if index < self._n_modal:  # a voter's modes are not published
+                    channel_modes.append(committed)
                 switches.extend((int(switch.commit), index, switch) for switch in found)
             # in the order update() meets them: by commit sample, then channel (the Ballot counts in that order)
             for commit, index, switch in sorted(switches, key=lambda s: (s[0], s[1])):
                 if (event := self._event(index, switch, switch.switch, at[commit])) is not None:
                     events.append(event)
-            modes[rows] = self.model.mode_ids(np.stack(channel_modes[:self._n_modal], axis=1))
+            modes[rows] = self.model.mode_ids(np.stack(channel_modes, axis=1))
             self._last_state = at[-1], states[-1]
         if stamps.size:
             self._last_stamp = float(stamps[-1])
