@@ -592,18 +592,21 @@ def _truth_topics(reader: Reader, wrench_topics: Sequence[str], contact_topics: 
 
 def _truth(path: Path, chosen: Mapping[str, tuple[str, str]], signals: Mapping[str, list[dict[str, np.ndarray]]],
            force_threshold: float, hysteresis: float, min_duration: float) -> ContactTruth | None:
-    contact, force = {}, {}
+    sides = []
     for side, (topic, msgtype) in chosen.items():
         if not signals[side]:
             raise InputDataError(f"{path}: topic {topic} has no messages")
         samples = _concat(signals[side])
         signals[side].clear()  # one side's chunks and its joined copy at a time
         stamps, values = samples["t"], samples["value"]
-        if msgtype == WRENCH_STAMPED:
-            force[side] = values
-            values = contact_from_force(stamps, values, force_threshold, hysteresis, 0.0)
-        contact[side] = (stamps, values)
-    return truth_from_contact(contact, min_duration, force, force_threshold) if contact else None
+        force = None
+        if msgtype == WRENCH_STAMPED:  # the force times the edges between samples, then it is let go
+            force, values = {side: values}, contact_from_force(stamps, values, force_threshold, hysteresis, 0.0)
+        sides.append(truth_from_contact({side: (stamps, values)}, min_duration, force, force_threshold))
+    if not sides:
+        return None
+    return ContactTruth({side: signal for truth in sides for side, signal in truth.contact.items()},
+                        {name: times for truth in sides for name, times in truth.events.items()})
 
 
 class BagRecordingStream:
