@@ -23,6 +23,7 @@ USELESS_COST_PER_EVENT = 1.0
 
 if TYPE_CHECKING:
     from ncd_ros.evaluation.evaluation import Evaluation, StreamedEvaluation
+    from ncd_ros.gait.model import Channel
 
 
 def _is_csv(path: str) -> bool:
@@ -184,6 +185,11 @@ def run_info(args: argparse.Namespace) -> int:
     from ncd_ros.gait.model import GaitModel
 
     model = GaitModel.load(args.model)
+
+    def describe(channel: Channel) -> dict:
+        return {"name": channel.name, "joints": [model.joint_names[i] for i in channel.joint_indices],
+                "basis": channel.basis, "n_modes": channel.n_modes, "lifted_features": channel.lift.n_features}
+
     summary = {
         "model_id": model.model_id,
         "joint_names": list(model.joint_names),
@@ -194,15 +200,12 @@ def run_info(args: argparse.Namespace) -> int:
                             + " ".join(f"{math.degrees(v):.1f}" for v in model.position_reference) + " deg"
                             if model.position_reference and model.offset_time_constant_s > 0 else "off"),
         "n_modes": model.n_modes,
-        "channels": [{"name": c.name, "joints": names, "basis": c.basis, "n_modes": c.n_modes,
-                      "lifted_features": c.lift.n_features}
-                     for c, names in zip(model.channels, model.channel_joint_names, strict=True)],
+        "channels": [describe(c) for c in model.channels],
         "transitions": [{"name": model.transition_name(t), "channel": model.channels[t.channel].name,
                          "from": model.channels[t.channel].mode_name(t.source),
                          "to": model.channels[t.channel].mode_name(t.target),
                          "offset_ms": round(t.offset_s * 1000, 2), "count": t.count} for t in model.transitions],
-        "voters": [{"name": c.name, "joints": [model.joint_names[i] for i in c.joint_indices], "basis": c.basis,
-                    "n_modes": c.n_modes, "lifted_features": c.lift.n_features} for c in model.voters],
+        "voters": [describe(c) for c in model.voters],
         "votes": [{"event": t.event, "voter": t.channel, "offset_ms": round(t.offset_s * 1000, 2), "count": t.count}
                   for t in model.voter_transitions if t.event],
         "training": model.training,
