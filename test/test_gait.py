@@ -58,8 +58,10 @@ def test_training_names_every_event_once_with_its_offset(dev_model, dev_recordin
 
 @pytest.mark.parametrize("name", ["moore2015_s15_pre", "moore2015_s15_post", "vanderzee2022_p10_t3"])
 def test_offsets_leave_no_bias_on_the_training_window(walking_dir, name):
-    """Scored on its own training window, every named event's median emitted error is within one sample of zero,
-    also for a transition that anticipates its event by more than the scoring tolerance."""
+    """Scored on its own training window, every named event's median emitted error is within a quarter of a sample
+    of zero, also for a transition that anticipates its event by more than the scoring tolerance and for an event
+    fused from the first votes to arrive (their mean leaned up to 2.6 ms early before the fused events were
+    re-centred; the rest is the warm start here against training's cold one)."""
     recording = load_recording(walking_dir / f"{name}.csv")
     model = GaitNCD().fit(recording.window(5, 20)).model_
     emitted = evaluate(model, recording, start=5.0, end=25.0).output.events
@@ -71,7 +73,7 @@ def test_offsets_leave_no_bias_on_the_training_window(walking_dir, name):
         pairs = match_events(times, truth[event], DEFAULT_TOLERANCE_S)
         assert len(pairs) >= 0.9 * len(truth[event]), (event, len(pairs))
         median = np.median([times[e] - truth[event][t] for e, t in pairs])
-        assert abs(median) <= 1.0 / model.sample_rate_hz + 1e-9, (event, median)
+        assert abs(median) <= 0.25 / model.sample_rate_hz, (event, median)
 
 
 def test_calibrated_offset_is_not_clipped_by_the_tolerance():

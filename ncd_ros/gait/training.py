@@ -9,14 +9,15 @@ estimator's own filter commits so that the emitted events have a median error of
 (``scope="legs"``, the paper's stance/swing decomposition for each leg) and one channel over all joints
 (``scope="joint"``) compete in the same search. With truth and no preset, the four other candidates with the
 lowest fold cost for each event become the model's voters: the estimator emits an event once three of its five
-transitions agree (``estimator.Ballot``).
+transitions agree (``estimator.Ballot``). Last, each event's offsets are shifted together until the estimator's own
+events on the training window have a median error of zero (``GaitNCD._recentred``).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from sklearn.base import BaseEstimator
@@ -40,8 +41,8 @@ from ncd_ros.gait.features import (
     tracked_state,
     velocity_taps,
 )
-from ncd_ros.gait.metrics import score_event_name
-from ncd_ros.gait.model import Channel, GaitModel
+from ncd_ros.gait.metrics import calibrated_offset, score_event_name
+from ncd_ros.gait.model import Channel, GaitModel, Transition
 from ncd_ros.gait.naming import ALL_EDGES, ModeTrack, event_cost, learn_transitions, transition_events
 from ncd_ros.gait.presets import PRESETS
 from ncd_ros.method.ncd import NCD
@@ -199,7 +200,8 @@ class GaitNCD(BaseEstimator):
         self.sample_rate_hz_ = data.sample_rate_hz
         # A preset fixes the kind of decomposition (the paper's); voting would mix in others.
         voters = self._voters(results, chosen, dwell) if PRESETS[self.preset]["n_modes"] is None else []
-        self.model_ = self._build_model(chosen, voters, dwell, data, len(results), time.perf_counter() - started)
+        model = self._build_model(chosen, voters, dwell, data, len(results), time.perf_counter() - started)
+        self.model_ = self._recentred(model, recording, data.truth)
         return self
 
     def _report(self, line: str) -> None:
@@ -403,6 +405,30 @@ class GaitNCD(BaseEstimator):
                          "measured" if data.measured else "estimated", data.position_reference,
                          self.offset_time_constant_s, training, tuple(f.channel for f, _ in voters),
                          tuple(voter_transitions))
+
+    def _recentred(self, model: GaitModel, recording: Recording, truth: dict[str, np.ndarray]) -> GaitModel:
+        """``model`` with each named event's offsets shifted alike, so that the events the estimator itself emits
+        on the training window have a median error of zero there.
+
+        Each transition's offset is already centred on its own switches, but a voted event is the mean of the
+        first majority of votes to arrive, not of all votes (a vote whose switch came early arrives early): centred
+        one by one, the fused events were off by up to 2.6 ms there. The same shift on every transition of an event
+        moves the mean by as much and leaves the order of the votes alone, so one round suffices.
+        """
+        joints = recording.joints
+        emitted = StreamingEstimator(model).run(joints.stamps, joints.positions, joints.velocities).events
+        shifts = {}
+        for event in model.event_names:
+            times = np.array([e.time for e in emitted if e.name == event])
+            if event in truth and (shift := calibrated_offset(times, truth[event], self.tolerance_s)):
+                shifts[event] = shift
+
+        def shifted(transitions: tuple[Transition, ...]) -> tuple[Transition, ...]:
+            return tuple(replace(t, offset_s=t.offset_s + shifts[t.event]) if t.event in shifts else t
+                         for t in transitions)
+
+        return replace(model, transitions=shifted(model.transitions),
+                       voter_transitions=shifted(model.voter_transitions))
 
     # --- predict --------------------------------------------------------------------------------------------
     def predict(self, recording: Recording) -> np.ndarray:
