@@ -173,7 +173,7 @@ class Transition:
     source: int
     target: int
     event: str = ""
-    offset_s: float = 0.0  # median (event time - switch time) in training, added to emitted times
+    offset_s: float = 0.0  # event time - switch time in training (median, then re-centred), added to emitted times
     count: int = 0  # occurrences in the training window
     period_s: float = 0.0  # median interval between its switches in training (the stride); 0: a constant offset
 
