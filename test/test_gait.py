@@ -60,8 +60,8 @@ def test_training_names_every_event_once_with_its_offset(dev_model, dev_recordin
 def test_offsets_leave_no_bias_on_the_training_window(walking_dir, name):
     """Scored on its own training window, every named event's median emitted error is within a quarter of a sample
     of zero, also for a transition that anticipates its event by more than the scoring tolerance and for an event
-    fused from the first votes to arrive (their mean leaned up to 2.6 ms early before the fused events were
-    re-centred; the rest is the warm start here against training's cold one)."""
+    fused from the first votes to arrive (their mean was off by up to 2.6 ms before the fused events were
+    re-centred; what is left is the warm start here against training's cold one)."""
     recording = load_recording(walking_dir / f"{name}.csv")
     model = GaitNCD().fit(recording.window(5, 20)).model_
     emitted = evaluate(model, recording, start=5.0, end=25.0).output.events

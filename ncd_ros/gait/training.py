@@ -200,8 +200,8 @@ class GaitNCD(BaseEstimator):
         self.sample_rate_hz_ = data.sample_rate_hz
         # A preset fixes the kind of decomposition (the paper's); voting would mix in others.
         voters = self._voters(results, chosen, dwell) if PRESETS[self.preset]["n_modes"] is None else []
-        model = self._build_model(chosen, voters, dwell, data, len(results), time.perf_counter() - started)
-        self.model_ = self._recentred(model, recording, data.truth)
+        model = self._recentred(self._build_model(chosen, voters, dwell, data, len(results)), recording, data.truth)
+        self.model_ = replace(model, training={**model.training, "seconds": round(time.perf_counter() - started, 3)})
         return self
 
     def _report(self, line: str) -> None:
@@ -372,7 +372,7 @@ class GaitNCD(BaseEstimator):
         return [(fitted, tuple(events)) for fitted, events in picked.values()]
 
     def _build_model(self, chosen: list[Fitted], voters: list[tuple[Fitted, tuple[str, ...]]], dwell_s: float,
-                     data: TrainingData, n_candidates: int, seconds: float) -> GaitModel:
+                     data: TrainingData, n_candidates: int) -> GaitModel:
         """The chosen channels and the voters, their transitions named and calibrated on the whole training
         window."""
         lengths = filter_lengths(dwell_s, data.sample_rate_hz)
@@ -397,7 +397,6 @@ class GaitNCD(BaseEstimator):
             "min_dwell_s": dwell_s,
             "criterion": "contact truth" if data.truth else "cycle regularity (no contact truth)",
             "candidates": n_candidates,
-            "seconds": round(seconds, 3),
             "random_state": self.random_state,
         }
         return GaitModel(data.joint_names, data.sample_rate_hz, data.velocity_taps, dwell_s,
@@ -413,14 +412,15 @@ class GaitNCD(BaseEstimator):
         Each transition's offset is already centred on its own switches, but a voted event is the mean of the
         first majority of votes to arrive, not of all votes (a vote whose switch came early arrives early): centred
         one by one, the fused events were off by up to 2.6 ms there. The same shift on every transition of an event
-        moves the mean by as much and leaves the order of the votes alone, so one round suffices.
+        moves the mean by as much (times the stride ratio, about 1 on the window) and changes neither the order of
+        the votes nor any mode, so one round is enough. The shifts go into the training record (``recentred_ms``).
         """
         joints = recording.joints
         emitted = StreamingEstimator(model).run(joints.stamps, joints.positions, joints.velocities).events
         shifts = {}
         for event in model.event_names:
             times = np.array([e.time for e in emitted if e.name == event])
-            if event in truth and (shift := calibrated_offset(times, truth[event], self.tolerance_s)):
+            if event in truth and (shift := calibrated_offset(times, truth[event], self.tolerance_s)) is not None:
                 shifts[event] = shift
 
         def shifted(transitions: tuple[Transition, ...]) -> tuple[Transition, ...]:
@@ -428,7 +428,9 @@ class GaitNCD(BaseEstimator):
                          for t in transitions)
 
         return replace(model, transitions=shifted(model.transitions),
-                       voter_transitions=shifted(model.voter_transitions))
+                       voter_transitions=shifted(model.voter_transitions),
+                       training={**model.training,
+                                 "recentred_ms": {event: round(1000 * s, 3) for event, s in shifts.items()}})
 
     # --- predict --------------------------------------------------------------------------------------------
     def predict(self, recording: Recording) -> np.ndarray:
