@@ -66,6 +66,7 @@ def test_offsets_leave_no_bias_on_the_training_window(walking_dir, name):
     model = GaitNCD().fit(recording.window(5, 20)).model_
     emitted = evaluate(model, recording, start=5.0, end=25.0).output.events
     truth = recording.window(5, 20).truth.events
+    assert set(model.training["recentred_ms"]) == {event for event in model.event_names if event in truth}
     for event in model.event_names:
         if event not in truth:
             continue
@@ -130,6 +131,7 @@ def test_without_truth_the_cycle_chooses_a_decomposition_that_marks_every_event(
     window = recording.window(5, 20)
     model = GaitNCD().fit(Recording(window.joints, None, "blind")).model_
     assert model.training["criterion"] == "cycle regularity (no contact truth)"
+    assert "recentred_ms" not in model.training  # nothing to centre on
     assert [c.name for c in model.channels] == ["left", "right"]  # a leg's own channel names its events
     report = evaluate(name_after_the_fact(model, window), recording, start=25.0).report
     for event, score in report["events"].items():

@@ -413,8 +413,11 @@ class GaitNCD(BaseEstimator):
         first majority of votes to arrive, not of all votes (a vote whose switch came early arrives early): centred
         one by one, the fused events were off by up to 2.6 ms there. The same shift on every transition of an event
         moves the mean by as much (times the stride ratio, about 1 on the window) and changes neither the order of
-        the votes nor any mode, so one round is enough. The shifts go into the training record (``recentred_ms``).
+        the votes nor any mode, so one round is enough. The shifts go into the training record (``recentred_ms``);
+        without truth there is nothing to centre on, and the model is returned as it is.
         """
+        if not truth:
+            return model
         joints = recording.joints
         emitted = StreamingEstimator(model).run(joints.stamps, joints.positions, joints.velocities).events
         shifts = {}
