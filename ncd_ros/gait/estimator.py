@@ -334,8 +334,8 @@ class StreamingEstimator:
         transition = self._transitions.get(key)
         if transition is None:
             return None
-        name = transition.event or self.model.transition_name(transition)
-        return self._ballot.vote(key, Event(name, self._clock.time(transition, switch_stamp), commit_stamp))
+        return self._ballot.vote(key, Event(self.model.transition_name(transition),
+                                            self._clock.time(transition, switch_stamp), commit_stamp))
 
     # --- one sample -----------------------------------------------------------------------------------------
     def update(

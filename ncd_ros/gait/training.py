@@ -421,9 +421,9 @@ class GaitNCD(BaseEstimator):
         joints = recording.joints
         emitted = StreamingEstimator(model).run(joints.stamps, joints.positions, joints.velocities).events
         shifts = {}
-        for event in model.event_names:
+        for event, truth_times in truth.items():
             times = np.array([e.time for e in emitted if e.name == event])
-            if event in truth and (shift := calibrated_offset(times, truth[event], self.tolerance_s)) is not None:
+            if (shift := calibrated_offset(times, truth_times, self.tolerance_s)) is not None:
                 shifts[event] = shift
 
         def shifted(transitions: tuple[Transition, ...]) -> tuple[Transition, ...]:
