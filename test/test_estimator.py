@@ -90,6 +90,7 @@ def test_no_look_ahead_output_up_to_t_ignores_the_future(dev_model, dev_recordin
     ((0.0, "nan"), "non_finite"),
     ((0.0, "inf"), "non_finite"),
     ((0.0, "short"), "wrong_length"),
+    ((0.0, "glitch"), "out_of_range"),
     ((-0.005, "ok"), "stamp_not_increasing"),
 ])
 def test_bad_samples_are_rejected_with_a_reason_and_leave_the_estimator_untouched(
@@ -103,7 +104,7 @@ def test_bad_samples_are_rejected_with_a_reason_and_leave_the_estimator_untouche
     stamp_shift, kind = bad
     row = joints.positions[half].copy()
     row = {"nan": np.where(np.arange(4) == 1, np.nan, row), "inf": np.where(np.arange(4) == 2, np.inf, row),
-           "short": row[:3], "ok": row}[kind]
+           "short": row[:3], "glitch": np.where(np.arange(4) == 0, 1e300, row), "ok": row}[kind]
     with pytest.raises(InvalidSample) as raised:
         estimator.update(float(joints.stamps[half - 1] + stamp_shift), row)
     assert raised.value.reason == reason
@@ -211,6 +212,22 @@ def test_values_that_are_not_joint_numbers_are_rejected_as_wrong_length(dev_mode
     with pytest.raises(InvalidSample) as raised:
         StreamingEstimator(dev_model).update(1.0, positions)
     assert raised.value.reason == "wrong_length"
+
+
+@pytest.mark.parametrize("stamp", [None, "abc", 1j, np.array([1.0, 2.0])])
+def test_a_stamp_that_is_not_a_number_is_rejected_as_non_finite(dev_model, stamp):
+    with pytest.raises(InvalidSample) as raised:
+        StreamingEstimator(dev_model).update(stamp, [0.1, 0.2, 0.3, 0.4])
+    assert raised.value.reason == "non_finite"
+
+
+def test_the_batch_path_rejects_a_position_no_joint_reaches_naming_its_row(dev_model, dev_recordings):
+    joints = dev_recordings[0].window(0, 5).joints
+    positions = joints.positions.copy()
+    positions[120, 2] = 7.0  # beyond a full turn
+    with pytest.raises(InvalidSample, match="row 120:") as raised:
+        StreamingEstimator(dev_model).run(joints.stamps, positions)
+    assert raised.value.reason == "out_of_range"
 
 
 def test_window_slope_equals_the_vectorised_slope_even_on_epoch_stamps(dev_recordings):

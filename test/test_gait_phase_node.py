@@ -95,6 +95,11 @@ def _inf(stamp, names, row):
     return joint_state(stamp, names, [*row[:-1], math.inf])
 
 
+def _glitch(stamp, names, row):
+    """A finite value no joint reaches: let through, it would shift the tracked joint offsets for minutes."""
+    return joint_state(stamp, names, [1e300, *row[1:]])
+
+
 def _missing_joint(stamp, names, row):
     return joint_state(stamp, names[1:], row[1:])
 
@@ -112,7 +117,7 @@ def _stamp_backwards(stamp, names, row):
 
 
 @pytest.mark.parametrize(("bad_message", "reason"), [
-    (_nan, "non_finite"), (_inf, "non_finite"), (_missing_joint, "missing_joint"),
+    (_nan, "non_finite"), (_inf, "non_finite"), (_glitch, "out_of_range"), (_missing_joint, "missing_joint"),
     (_wrong_length, "wrong_length"), (_velocity_wrong_length, "wrong_length"),
     (_stamp_backwards, "stamp_not_increasing"),
 ])

@@ -20,6 +20,8 @@ from typing import NamedTuple, cast
 
 import numpy as np
 
+from ncd_ros.data.recording import MAX_JOINT_VALUE
+from ncd_ros.data.units import MAX_RADIANS
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.features import causal_velocities, channel_columns, state_vector, window_slope
 from ncd_ros.gait.model import Channel, GaitModel, Transition
@@ -246,26 +248,47 @@ def crossing_time(channel: Channel, source: int, target: int, before: float, bef
     return before + (at - before) * (-margin_before / (margin - margin_before))
 
 
-def _sample_values(values: Sequence[float], n: int, what: str) -> list[float]:
-    """One sample's ``n`` joint values as a list; InvalidSample("wrong_length") for anything but n numbers."""
+def _sample_values(values: Sequence[float], n: int, what: str, empty_ok: bool = False) -> list[float]:
+    """One sample's ``n`` joint values as a list (or an empty one, if ``empty_ok``: none given);
+    InvalidSample("wrong_length") for anything but n numbers."""
     if isinstance(values, np.ndarray):
-        if values.shape != (n,):
+        if values.shape != (n,) and not (empty_ok and values.size == 0):
             raise InvalidSample("wrong_length", f"expected {n} joint {what}, got shape {values.shape}")
         return values.tolist()
     try:
         values = list(values)
     except TypeError:
         raise InvalidSample("wrong_length", f"expected {n} joint {what}, got {type(values).__name__}") from None
-    if len(values) != n:
+    if len(values) != n and not (empty_ok and not values):
         raise InvalidSample("wrong_length", f"expected {n} joint {what}, got {len(values)}")
     return values
 
 
-def _all_finite(values: list[float], what: str) -> bool:
+def _check_values(values: list[float], what: str, limit: float, stamp: float) -> None:
+    """InvalidSample unless every value is a finite number within ``limit`` in magnitude: one glitch of 1e300
+    would otherwise pass and poison the tracked joint offsets for minutes."""
     try:
-        return all(map(math.isfinite, values))
+        finite = all(map(math.isfinite, values))
+        beyond = finite and max(map(abs, values)) > limit
     except TypeError:
         raise InvalidSample("wrong_length", f"joint {what} must be numbers, got {values!r:.120}") from None
+    except OverflowError:  # an integer too large for a float
+        finite, beyond = True, True
+    if not finite:
+        raise InvalidSample("non_finite", f"non-finite {what} at t={stamp}")
+    if beyond:
+        raise InvalidSample("out_of_range", f"joint {what} at t={stamp} beyond +-{limit:g}: not a joint measurement")
+
+
+def _stamp(stamp: object) -> float:
+    """The stamp as a finite float (a numpy scalar computes like the batch path's float64); InvalidSample if not."""
+    try:
+        value = float(stamp)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidSample("non_finite", f"stamp {stamp!r:.60} is not a number") from None
+    if not math.isfinite(value):
+        raise InvalidSample("non_finite", f"non-finite stamp {value}")
+    return value
 
 
 class StreamingEstimator:
@@ -343,7 +366,7 @@ class StreamingEstimator:
         efforts: Sequence[float] | None = None,
     ) -> StepOutput:
         """One sample (``efforts`` are accepted for interface symmetry; the current models do not use them)."""
-        stamp = float(stamp)  # a numpy scalar (float32, say) computes like the batch path's float64
+        stamp = _stamp(stamp)
         positions, velocities = self._validate(stamp, positions, velocities)
         # a gap, or a stamp from before the last one that _validate accepted as a new time base
         step = None if self._last_stamp is None else stamp - self._last_stamp
@@ -386,15 +409,15 @@ class StreamingEstimator:
     ) -> tuple[list[float], list[float] | None]:
         n = len(self.model.joint_names)
         positions = _sample_values(positions, n, "positions")
-        if not (math.isfinite(stamp) and _all_finite(positions, "positions")):
-            raise InvalidSample("non_finite", f"non-finite stamp or position at t={stamp}")
+        _check_values(positions, "positions", MAX_RADIANS, stamp)
         if self._last_stamp is not None and stamp <= self._last_stamp and not self._new_time_base(stamp):
             raise InvalidSample("stamp_not_increasing", f"stamp {stamp} is not after the previous {self._last_stamp}")
-        if velocities is None or self.model.velocity_source != "measured" or len(velocities) == 0:
+        if velocities is None or self.model.velocity_source != "measured":
             return positions, None
-        velocities = _sample_values(velocities, n, "velocities")
-        if not _all_finite(velocities, "velocities"):
-            raise InvalidSample("non_finite", f"non-finite velocity at t={stamp}")
+        velocities = _sample_values(velocities, n, "velocities", empty_ok=True)
+        if not velocities:
+            return positions, None
+        _check_values(velocities, "velocities", MAX_JOINT_VALUE, stamp)
         return positions, velocities
 
     def _new_time_base(self, stamp: float) -> bool:
@@ -434,6 +457,15 @@ class StreamingEstimator:
         bad = np.flatnonzero(~np.isfinite(positions).all(axis=1) | ~np.isfinite(stamps))
         if bad.size:
             raise InvalidSample("non_finite", f"non-finite stamp or position in row {self._fed + bad[0]}")
+        measured = velocities is not None and self.model.velocity_source == "measured"
+        limits = [("position", positions, MAX_RADIANS)]
+        if measured:
+            limits.append(("velocity", np.asarray(velocities, dtype=float), MAX_JOINT_VALUE))
+        for what, values, limit in limits:
+            beyond = np.flatnonzero((np.abs(values) > limit).any(axis=1))
+            if beyond.size:
+                raise InvalidSample("out_of_range", f"joint {what} beyond +-{limit:g} in row "
+                                                    f"{self._fed + beyond[0]}: not a joint measurement")
         # steps[k] is the step into row k + first (the first row of a continued recording steps from the last chunk)
         first = 1 if self._last_stamp is None else 0
         steps = np.diff(stamps if first else np.concatenate([[self._last_stamp], stamps]))
@@ -441,7 +473,6 @@ class StreamingEstimator:
         if backward.size:
             raise InvalidSample("stamp_not_increasing",
                                 f"stamp in row {self._fed + first + int(backward[0])} is not after the previous one")
-        measured = velocities is not None and self.model.velocity_source == "measured"
         modes = np.full(len(stamps), UNKNOWN_MODE, dtype=np.int64)
         events: list[Event] = []
         starts = np.flatnonzero(steps > self.max_gap_s) + first  # rows after a gap
