@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -22,6 +23,7 @@ from std_msgs.msg import Bool
 from ncd_ros.data.bag_io import write_recording_bag
 from ncd_ros.errors import InputDataError
 from ncd_ros.ros.bag_player import BagPlayer, message_class
+from ncd_ros.ros.bench import resampled_positions
 from ncd_ros.ros.messages import stamp_seconds
 from ncd_ros.ros.runtime import create_executor
 
@@ -109,6 +111,30 @@ def test_ncd_replay_of_a_missing_bag_is_one_line_and_status_2(tmp_path):
                             cwd=REPO, capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and str(missing) in result.stderr
+
+
+@pytest.mark.parametrize("rate", ["1e-300", "2e3", "nan"])
+def test_ncd_replay_refuses_a_rate_out_of_range_at_parse_time(rate, short_bag, capsys):
+    """1e-300 made the first sleep overflow (OverflowError); the range is 0.001 to 1000, or inf."""
+    from ncd_ros.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["replay", str(short_bag[0]), "--wait", "0", "--rate", rate])
+    assert exit_.value.code == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "argument --rate: must be" in error and rate in error
+
+
+def test_bench_refuses_a_recording_too_short_to_replay(dev_model, tmp_path):
+    """A one-sample recording gave scipy's "x must contain at least 2 elements" after the node had started."""
+    recording = tmp_path / "one_row.csv"
+    recording.write_text("time,left_hip,left_knee,right_hip,right_knee\n0.0,0.49,0.22,0.01,0.22\n")
+    with pytest.raises(InputDataError, match=re.escape(f"{recording}: 1 sample(s) of joint positions; bench-node "
+                                                        "replays a recording of at least 2")):
+        resampled_positions(recording, dev_model.joint_names, 500.0, 1.0)
+    recording.write_text("time,left_hip,left_knee,right_hip,right_knee\n0.0,0.49,0.22,0.01,0.22\n"
+                         "0.01,0.48,0.18,0.01,0.23\n")
+    assert resampled_positions(recording, dev_model.joint_names, 500.0, 1.0).shape == (500, 4)
 
 
 def _unique_topic_bag(recording, folder: Path) -> tuple[Path, list[str]]:

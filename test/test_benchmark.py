@@ -11,7 +11,7 @@ import pytest
 from conftest import REPO
 
 from ncd_ros.data.bag_io import load_recording
-from ncd_ros.data.recording import Recording
+from ncd_ros.data.recording import ContactTruth, Recording
 from ncd_ros.errors import InputDataError
 from ncd_ros.evaluation.benchmark import (
     METHODS,
@@ -64,11 +64,14 @@ def test_the_dev_pair_gives_protocol_a_on_each_file_and_b_from_pre_to_post(dev_p
 
 
 def test_recordings_without_truth_or_too_short_are_skipped_with_a_reason(dev_pair):
+    truth = dev_pair[POST].truth
+    late = ContactTruth(truth.contact, {name: times[times >= 26.0] for name, times in truth.events.items()})
     recordings = {"short": dev_pair[PRE].window(0.0, 30.0),
-                  "blind": Recording(dev_pair[POST].joints, None, "blind.csv")}
+                  "blind": Recording(dev_pair[POST].joints, None, "blind.csv"),
+                  "late": Recording(dev_pair[POST].joints, late, "late.csv")}  # no event in [5, 25) s
     protocols, skipped = plan_protocols(recordings)
     assert protocols == []
-    assert sorted(skipped) == ["blind: no contact truth",
+    assert sorted(skipped) == ["blind: no contact truth", "late: no contact event in the training window [5, 25) s",
                                "short: 30.0 s is shorter than the 25 s of training window plus 10 s of test"]
 
 

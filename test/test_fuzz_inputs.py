@@ -422,7 +422,7 @@ def test_an_odd_archive_with_valid_checksums_is_usable_or_one_model_file_error(d
 # --- the estimator's sample handler ---------------------------------------------------------------------------
 SAMPLE_KINDS = ("ok", "ok", "ok", "ok", "repeat_stamp", "backwards", "gap", "nan", "inf", "huge", "short", "long",
                 "nan_velocity", "short_velocity")
-REASONS = {"wrong_length", "non_finite", "stamp_not_increasing"}
+REASONS = {"wrong_length", "non_finite", "out_of_range", "stamp_not_increasing"}
 
 
 @fuzz(80)
@@ -592,3 +592,89 @@ def test_synth_walk_refuses_sizes_it_cannot_hold_with_one_line(option, scratch, 
     assert capsys.readouterr().err.count("\n") == 1
     assert not (scratch / "never").exists()
 
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4"])
+@pytest.mark.parametrize("indexed", [True, False])
+def test_a_damaged_compressed_mcap_chunk_is_an_input_data_error(compression, indexed, bag_files, scratch):
+    """zstandard's ZstdError and lz4's RuntimeError escaped from a chunk whose compressed bytes were damaged,
+    both where the chunk index is read and where rosbags reads the file from the start."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    path = scratch / f"compressed_{compression}_{indexed}.mcap"
+    with bag_files[".mcap"].open("rb") as handle, path.open("wb") as out:
+        writer = Writer(out, compression=CompressionType[compression.upper()],
+                        index_types=IndexType.ALL if indexed else IndexType.NONE)
+        writer.start(profile="ros2", library="test")
+        schemas, channels = {}, {}
+        for schema, channel, message in make_reader(handle).iter_messages():
+            if schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
+                                                               schemas[schema.id], channel.metadata)
+            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+        writer.finish()
+    assert_sane(read_recording(path).joints)
+    data = bytearray(path.read_bytes())
+    position = 8  # the records after the magic: the header, then the chunk
+    while data[position] != 0x06:
+        position += 9 + int.from_bytes(data[position + 1: position + 9], "little")
+    records = position + 9 + 28 + 4 + len(compression) + 8  # after the times, sizes, crc and compression name
+    data[records: records + 8] = bytes(byte ^ 0xFF for byte in data[records: records + 8])  # the frame header
+    path.write_bytes(bytes(data))
+    with pytest.raises(InputDataError, match=re.escape(f"{path}: damaged bag")):
+        read_recording(path)
+
+
+def test_a_damaged_lzma_member_is_a_model_file_error(model_bytes, scratch):
+    """zipfile lets lzma's LZMAError through from a damaged ZIP_LZMA member (deflate and bzip2 errors are
+    zlib.error and OSError)."""
+    with zipfile.ZipFile(io.BytesIO(model_bytes)) as archive:
+        members = {info.filename: archive.read(info) for info in archive.infolist()}
+    path = scratch / "lzma.npz"
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data, compress_type=zipfile.ZIP_LZMA if name == "header.npy" else None)
+    GaitModel.load(path)
+    data = bytearray(path.read_bytes())
+    with zipfile.ZipFile(path) as archive:
+        info = archive.getinfo("header.npy")
+    middle = info.header_offset + 30 + len(info.filename) + len(info.extra) + info.compress_size // 2
+    data[middle: middle + 8] = bytes(byte ^ 0xFF for byte in data[middle: middle + 8])
+    path.write_bytes(bytes(data))
+    with pytest.raises(ModelFileError, match=re.escape(f"{path}: not a readable ncd_ros model file")):
+        GaitModel.load(path)
+
+
+def test_a_damaged_npy_header_is_a_model_file_error(model_bytes, scratch):
+    """numpy parses a .npy header that is no Python literal a second time, with tokenize, whose TokenError (an
+    unclosed bracket) escaped; the fuzzer found it."""
+    with zipfile.ZipFile(io.BytesIO(model_bytes)) as archive:
+        members = {info.filename: archive.read(info) for info in archive.infolist()}
+    header = members["header.npy"]
+    members["header.npy"] = header.replace(b"), }", b",\x00 }", 1)  # a NUL byte, and the shape's "(" left open
+    path = scratch / "npy_header.npz"
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+    with pytest.raises(ModelFileError, match=re.escape(f"{path}: not a readable ncd_ros model file")):
+        GaitModel.load(path)
+
+
+def test_a_benchmark_skips_a_recording_not_in_seconds_with_the_reason(walking_dir, scratch):
+    """Time in milliseconds stopped the whole benchmark ("no contact truth in the training window")."""
+    from ncd_ros.evaluation.benchmark import run_benchmark
+    from ncd_ros.evaluation.peers.kinematic import KinematicRules
+
+    folder = scratch / "benchmark"
+    folder.mkdir()
+    with (walking_dir / "moore2015_s15_pre.csv").open() as handle:
+        lines = [next(handle) for _ in range(4001)]  # 40 s: training window and test
+    (folder / "seconds.csv").write_text("".join(lines))
+    (folder / "milliseconds.csv").write_text(lines[0] + "".join(
+        f"{float(stamp) * 1000!r},{rest}" for stamp, rest in (line.split(",", 1) for line in lines[1:])))
+    result = run_benchmark(folder, methods={"kinematic": KinematicRules})
+    assert [protocol.label for protocol in result.protocols] == ["A seconds"] and result.rows
+    assert result.skipped == ["milliseconds: samples are 10 time units apart (0.1 Hz if seconds): the time is not "
+                              "in seconds (milliseconds would be 100 Hz); convert it to seconds"]

@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 from conftest import REPO
 
+from ncd_ros.cli import main
+from ncd_ros.errors import InputDataError
 from ncd_ros.slip.control import CostWeights, SamplingMPC, SequentialActionController, run_closed_loop
 from ncd_ros.slip.dynamics import SlipSimulator
 from ncd_ros.slip.expert import RaibertController, simulate_raibert
@@ -66,6 +68,30 @@ def test_cli_train_control_evaluate(tmp_path: Path) -> None:
     assert (tmp_path / "run.png").is_file()
     bad = ncd("control", "--model", str(tmp_path / "run.png"), "--seconds", "1")
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "run.png" in bad.stderr
+
+
+@pytest.mark.parametrize("argv", [
+    ["train", "--seconds", "5", "--seed", "-1"], ["train", "--seconds", "0.001"], ["train", "--seconds", "1e308"],
+    ["control", "--seconds", "0.001"], ["control", "--push", "0.5:inf"], ["control", "--push", "nan:1"],
+    ["control", "--target-speed", "nan"]])
+def test_cli_refuses_values_the_simulation_cannot_run_at_parse_time(argv, model, tmp_path, capsys) -> None:
+    """A negative seed, an empty or impossibly long run and a push to infinite speed ended in a ValueError or
+    IndexError traceback; a nan set-point or push was accepted. Refused before any work, naming the option."""
+    model_path, output = tmp_path / "slip.npz", tmp_path / "out.npz"
+    model.save(model_path)
+    where = ["-o", str(output)] if argv[0] == "train" else ["--model", str(model_path), "--seconds", "1"]
+    with pytest.raises(SystemExit) as exit_:  # an argument error
+        main(["slip", argv[0], *where, *argv[1:]])
+    assert exit_.value.code == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and f"argument {argv[-2]}:" in error and argv[-1] in error
+    assert not output.exists()
+
+
+def test_a_run_shorter_than_one_control_step_is_refused(model) -> None:
+    """A model's step is its own (``dt`` in the file): a run that rounds to no step had no figures (IndexError)."""
+    with pytest.raises(InputDataError, match=r"a 0\.004 s run rounds to no control step of the model \(0\.01 s each\)"):
+        run_closed_loop(SamplingMPC(model), 0.004)
 
 
 @pytest.mark.benchmark

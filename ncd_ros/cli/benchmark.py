@@ -97,9 +97,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Train every method on [S, S + D) s of each recording with contact truth in DIR and score it "
                     "on [S + D, end) (protocol A); for each NAME_pre/NAME_post pair also score the NAME_pre model "
                     "on all of NAME_post (protocol B). Same causal velocities, windows and scorer for every method. "
-                    "A recording that is not a walking recording, has no contact truth or is too short is skipped "
-                    "with the reason. The summary counts, per method, the rows where its offset MAE is the lowest "
-                    "of the methods run and the rows with any false positive or negative.")
+                    "A recording that is not a walking recording, is not in radians and seconds, has no contact "
+                    "truth (or no contact event in the training window) or is too short is skipped with the "
+                    "reason. The summary counts, per method, the rows where its offset MAE is the lowest of the "
+                    "methods run and the rows with any false positive or negative.")
     benchmark.add_argument("--data", metavar="DIR",
                            help=f"folder of recordings: every *.csv and bag in it (default: {SHARED_WALKING} when "
                                 f"present, else {BUNDLED_BAGS}; relative to the working directory)")

@@ -142,15 +142,17 @@ def run_slip(out: Path, say: Callable[[str], None], seconds: float = 20.0) -> li
     run = run_closed_loop(SamplingMPC(model, CostWeights(target=(0.0, 0.4, 1.6, 0.0, 0.0))), seconds)
     summary = {**accuracy, **run.summary()}
     _write_json(folder / "control.json", summary)
+    # a run that ends within the 5 s of settling has no mean speed
+    speed = "n/a" if summary["mean_speed"] is None else f"{summary['mean_speed']:.3f}"
     plot_run(run, folder / "trajectory.png")
     say(f"  slip: guard accuracy {100 * accuracy['accuracy_constant']:.2f} % / "
         f"{100 * accuracy['accuracy_varying']:.2f} % (constant / varying speed), {seconds:g} s hop at "
-        f"{summary['mean_speed']:.3f} m/s, fell: {summary['fell']} ({time.perf_counter() - started:.1f} s)")
+        f"{speed} m/s, fell: {summary['fell']} ({time.perf_counter() - started:.1f} s)")
     return ["### SLIP hopper", "",
             f"Learned guard vs the analytic one on held-out runs: {100 * accuracy['accuracy_constant']:.2f} % at "
             f"constant speed, {100 * accuracy['accuracy_varying']:.2f} % at varying speed. MPC on the learned model "
             f"only, {seconds:g} s from z = 2 m at rest, target 0.4 m/s: mean speed after 5 s "
-            f"{summary['mean_speed']:.3f} m/s, lowest height {summary['min_height']:.2f} m, fell: {summary['fell']}, "
+            f"{speed} m/s, lowest height {summary['min_height']:.2f} m, fell: {summary['fell']}, "
             f"controller step p50 / p99 {summary['step_ms_p50']:.2f} / {summary['step_ms_p99']:.2f} ms. Figure: "
             "`slip/trajectory.png` (trajectory coloured by mode, control history); numbers: `slip/control.json`.", ""]
 

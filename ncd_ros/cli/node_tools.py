@@ -7,10 +7,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 from ncd_ros.cli.arguments import non_negative, positive, positive_or_inf
 from ncd_ros.cli.text import number
+
+REPLAY_RATES = (1e-3, 1e3)  # speed factors: slower is a pause (a tiny one overflows the sleep), faster is inf
+
+
+def _replay_rate(text: str) -> float:
+    """``inf`` or a speed factor in :data:`REPLAY_RATES`."""
+    value = positive_or_inf(text)
+    if value != math.inf and not REPLAY_RATES[0] <= value <= REPLAY_RATES[1]:
+        raise argparse.ArgumentTypeError(f"must be from {REPLAY_RATES[0]:g} to {REPLAY_RATES[1]:g} (or inf), "
+                                         f"not {text}")
+    return value
 
 
 def run_replay(args: argparse.Namespace) -> int:
@@ -71,8 +83,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Publish the messages of a bag (JointState, wrench, contact, ...) on their topics at real "
                     "time x --rate. Looping shifts the stamps of later passes so they keep increasing.")
     replay.add_argument("bag", metavar="BAG", help="bag folder, .mcap or .db3")
-    replay.add_argument("--rate", type=positive_or_inf, default=1.0, help="speed factor (default 1 = real time; "
-                                                                    "inf = as fast as possible)")
+    replay.add_argument("--rate", type=_replay_rate, default=1.0,
+                        help="speed factor from 0.001 to 1000 (default 1 = real time; inf = as fast as possible)")
     replay.add_argument("--loop", action="store_true", help="repeat until interrupted")
     replay.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics (default: all)")
     replay.add_argument("--wait", type=non_negative, default=2.0, metavar="S",

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from ncd_ros.cli.arguments import add_force, check_output, positive
 from ncd_ros.cli.text import number
-from ncd_ros.errors import InputDataError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -28,8 +28,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("-o", "--output", required=True, type=Path, metavar="MODEL", help="model file to write (.npz)")
     train.add_argument("--bag", type=Path, metavar="BAG",
                        help="also save the training trajectory as this rosbag2 bag (default: no bag)")
-    train.add_argument("--seconds", type=positive, default=30.0, help="simulated training data, s (default 30)")
-    train.add_argument("--seed", type=int, default=0, help="seed of commands and exploration (default 0)")
+    train.add_argument("--seconds", type=_simulated_seconds, default=30.0,
+                       help="simulated training data, s (default 30)")
+    train.add_argument("--seed", type=_seed, default=0, help="seed of commands and exploration (default 0)")
     add_force(train)
     train.set_defaults(run=run_train)
 
@@ -40,10 +41,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "step times.")
     control.add_argument("--model", required=True, type=Path, metavar="MODEL",
                          help="SLIP model file from `ncd slip train`")
-    control.add_argument("--seconds", type=positive, default=60.0, help="simulated time, s (default 60)")
-    control.add_argument("--target-speed", type=float, default=0.4, metavar="M_PER_S",
+    control.add_argument("--seconds", type=_simulated_seconds, default=60.0, help="simulated time, s (default 60)")
+    control.add_argument("--target-speed", type=_finite, default=0.4, metavar="M_PER_S",
                          help="forward speed to reach, m/s (default 0.4)")
-    control.add_argument("--push", action="append", default=[], metavar="T:DV",
+    control.add_argument("--push", type=_push, action="append", default=[], metavar="T:DV",
                          help="at time T (s) add DV (m/s) to the forward speed; repeatable (default: no push)")
     control.add_argument("--controller", choices=("sampling", "sac"), default="sampling",
                          help="sampling MPC (default) or discrete Sequential Action Control, both on the model")
@@ -62,11 +63,48 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate.set_defaults(run=run_evaluate)
 
 
-def _parse_push(text: str) -> tuple[float, float]:
+STEP_S = 0.01  # the period `slip train` simulates and controls the hopper at (and so its models' control step)
+MAX_SIMULATED_S = 86_400.0  # a day of hopping, far beyond any run; 1e308 s asks numpy for more memory than exists
+
+
+def _simulated_seconds(text: str) -> float:
+    """A simulated duration of at least one step (none gives an empty run) and at most a day."""
+    value = positive(text)
+    if not STEP_S <= value <= MAX_SIMULATED_S:
+        raise argparse.ArgumentTypeError(f"must be at least one {STEP_S:g} s step and at most {MAX_SIMULATED_S:g} s, "
+                                         f"not {text}")
+    return value
+
+
+def _seed(text: str) -> int:
+    """A non-negative integer: numpy's generators take no negative seed."""
     try:
-        when, delta = (float(part) for part in text.split(":"))
+        value = int(text)
     except ValueError:
-        raise InputDataError(f"--push {text!r}: expected TIME:DELTA_SPEED, e.g. 20:0.5") from None
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, not {text}")
+    return value
+
+
+def _finite(text: str) -> float:
+    """A finite number: nan or inf in a set-point or a push would only surface deep in the simulation."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, not {text}")
+    return value
+
+
+def _push(text: str) -> tuple[float, float]:
+    """``T:DV``: at time T (s) add DV (m/s), two finite numbers."""
+    try:
+        when, delta = (_finite(part) for part in text.split(":"))
+    except (argparse.ArgumentTypeError, ValueError):  # ValueError: not two parts
+        raise argparse.ArgumentTypeError(f"expected TIME:DELTA_SPEED, two finite numbers (e.g. 20:0.5), "
+                                         f"not {text!r}") from None
     return when, delta
 
 
@@ -89,8 +127,8 @@ def run_control(args: argparse.Namespace) -> int:
     from ncd_ros.slip.control import CONTROLLERS, CostWeights, run_closed_loop
     from ncd_ros.slip.model import HybridKoopmanModel
 
-    check_output(args.plot, args.force)
-    pushes = tuple(_parse_push(text) for text in args.push)
+    check_output(args.plot, args.force, inputs=(args.model,))
+    pushes = tuple(args.push)
     model = HybridKoopmanModel.load(args.model)
     weights = CostWeights(target=(0.0, args.target_speed, 1.6, 0.0, 0.0))
     run = run_closed_loop(CONTROLLERS[args.controller](model, weights), args.seconds, pushes=pushes)

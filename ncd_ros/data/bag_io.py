@@ -44,6 +44,7 @@ from ncd_ros.data.bag_stream import (
     index_used,
     make_layout,
     raw_batches,
+    rosbags_messages,
     slot_values,
     storage_files,
 )
@@ -294,7 +295,7 @@ def iter_bag_messages(path: str | Path, topics: Iterable[str] | None = None) -> 
     path = Path(path)
     with _open(path) as reader:
         wanted = _topic_connections(path, reader, topics) if topics is not None else reader.connections
-        for connection, log_time_ns, raw in reader.messages(connections=wanted):
+        for connection, log_time_ns, raw in rosbags_messages(reader, wanted):
             yield connection.topic, connection.msgtype, log_time_ns, bytes(raw)
 
 

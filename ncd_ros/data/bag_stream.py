@@ -153,17 +153,24 @@ def _mcap_plan(file: Path, topics: Collection[str]) -> tuple[dict[int, str], lis
     return channels, chunks
 
 
-def _decompress(payload: bytes, compression: str, size: int) -> bytes:
+def _decompress(payload: bytes, compression: str, size: int, offset: int) -> bytes:
+    """The chunk's records; damaged compressed data is a struct.error, as damaged records are (a damaged bag)."""
     if compression == "":
         return payload
     if compression == "zstd":
         import zstandard
 
-        return zstandard.ZstdDecompressor().decompress(payload, max_output_size=size)
+        try:
+            return zstandard.ZstdDecompressor().decompress(payload, max_output_size=size)
+        except zstandard.ZstdError as error:
+            raise struct.error(f"zstd chunk at byte {offset}: {error}") from None
     if compression == "lz4":
         import lz4.frame
 
-        return lz4.frame.decompress(payload)
+        try:
+            return lz4.frame.decompress(payload)
+        except RuntimeError as error:  # lz4.frame's only error type for bad frames
+            raise struct.error(f"lz4 chunk at byte {offset}: {error}") from None
     raise InputDataError(f"unsupported MCAP chunk compression {compression!r}")
 
 
@@ -179,7 +186,8 @@ def _mcap_batches(file: Path, channels: dict[int, str], chunks: list, start_ns: 
             record = handle.read(chunk.chunk_length)
             head = 9 + 28 + 4 + len(chunk.compression)
             (size,) = struct.unpack_from("<Q", record, head)
-            data = _decompress(record[head + 8: head + 8 + size], chunk.compression, chunk.uncompressed_size)
+            data = _decompress(record[head + 8: head + 8 + size], chunk.compression, chunk.uncompressed_size,
+                              chunk.chunk_start_offset)
             if len(data) != chunk.uncompressed_size:
                 raise struct.error(f"chunk at byte {chunk.chunk_start_offset}: {len(data)} bytes, "
                                    f"index says {chunk.uncompressed_size}")
@@ -243,11 +251,23 @@ def _sqlite_type(value: object) -> str:
 
 
 # --- rosbags (no index) ----------------------------------------------------------------------------------------
+def rosbags_messages(reader: Any, connections: Collection[Any], start_ns: int | None = None,
+                     stop_ns: int | None = None) -> Iterator[tuple[Any, int, bytes]]:
+    """``reader.messages``, a damaged compressed chunk a struct.error as a damaged record is: rosbags lets the
+    zstd or lz4 error through."""
+    from rosbags.rosbag2 import storage_mcap  # the zstd module rosbags decompresses with (by Python version)
+
+    try:
+        yield from reader.messages(connections=connections, start=start_ns, stop=stop_ns)
+    except (storage_mcap.zstd.ZstdError, RuntimeError) as error:  # RuntimeError: lz4.frame's error for bad frames
+        raise struct.error(f"compressed chunk: {error}") from None
+
+
 def _rosbags_batches(reader, topics: Collection[str], start_ns: int, stop_ns: int) -> Iterator[RawBatch]:
     connections = [connection for connection in reader.connections if connection.topic in topics]
     pending: dict[str, tuple[list, list]] = {}
     count = 0
-    for connection, log_time, raw in reader.messages(connections=connections, start=start_ns, stop=stop_ns):
+    for connection, log_time, raw in rosbags_messages(reader, connections, start_ns, stop_ns):
         times, messages = pending.setdefault(connection.topic, ([], []))
         times.append(log_time)
         messages.append(bytes(raw))

@@ -15,9 +15,11 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import lzma
 import math
 import os
 import stat
+import tokenize
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -154,9 +156,11 @@ def _read_members(path: Path, data: bytes) -> dict[str, np.ndarray]:
                     members[info.filename.removesuffix(".npy")] = _read_array(path, info.filename, stream)
     except ModelFileError:
         raise
-    # RuntimeError: zipfile's "encrypted"; NotImplementedError: "compression method not supported"
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, RuntimeError, NotImplementedError,
-            OverflowError, SyntaxError) as error:
+    # RuntimeError: zipfile's "encrypted"; NotImplementedError: "compression method not supported"; a damaged
+    # member: zlib.error (deflate), OSError (bzip2), lzma.LZMAError (lzma); a damaged .npy header: SyntaxError,
+    # or tokenize.TokenError from numpy's second parse (of headers Python 2 wrote)
+    except (zipfile.BadZipFile, zlib.error, lzma.LZMAError, EOFError, OSError, ValueError, RuntimeError,
+            NotImplementedError, OverflowError, SyntaxError, tokenize.TokenError) as error:
         raise ModelFileError(f"{path}: not a readable ncd_ros model file ({error}); it may be truncated: "
                              "re-train or copy it again") from None
     return members

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from ncd_ros.data.bag_io import load_recording
 from ncd_ros.data.recording import Recording
+from ncd_ros.data.units import unit_problems
 from ncd_ros.errors import InputDataError
 from ncd_ros.evaluation.evaluation import score_window
 from ncd_ros.evaluation.peers.base import PeerDetector
@@ -108,16 +109,28 @@ def recording_name(path: Path) -> str:
 def load_recordings(paths: Sequence[Path], progress: Callable[[str], None] | None = None
                     ) -> tuple[dict[str, Recording], list[str]]:
     """The walking recordings among ``paths``, and a skip note for each one that is not (a bag of another kind,
-    such as the SLIP hopper's, or a file that cannot be read as a walking recording)."""
+    such as the SLIP hopper's, or a file that cannot be read as a walking recording) or whose angles or times
+    cannot be radians and seconds (refused as ``ncd train`` and ``ncd evaluate`` refuse them: time in
+    milliseconds stopped the whole benchmark in a detector's fit)."""
     recordings, skipped = {}, []
     for path in paths:
         if progress is not None:
             progress(f"reading {path}")
         try:
-            recordings[recording_name(path)] = load_recording(path)
+            recording = load_recording(path)
         except InputDataError as error:
             skipped.append(f"{recording_name(path)}: not a walking recording ({error})")
+            continue
+        problems = unit_problems(recording.joints)
+        if problems:
+            skipped.append(f"{recording_name(path)}: {'; '.join(problems)}")
+        else:
+            recordings[recording_name(path)] = recording
     return recordings, skipped
+
+
+def _has_events(recording: Recording) -> bool:
+    return recording.truth is not None and any(len(times) for times in recording.truth.events.values())
 
 
 def plan_protocols(recordings: Mapping[str, Recording], *, train_start: float = 5.0, train_duration: float = 20.0
@@ -132,6 +145,8 @@ def plan_protocols(recordings: Mapping[str, Recording], *, train_start: float = 
         elif recording.joints.duration < test_start + MIN_TEST_S:
             skipped.append(f"{name}: {recording.joints.duration:.1f} s is shorter than the {test_start:g} s of "
                            f"training window plus {MIN_TEST_S:g} s of test")
+        elif not _has_events(recording.window(train_start, train_duration)):
+            skipped.append(f"{name}: no contact event in the training window [{train_start:g}, {test_start:g}) s")
         else:
             trainable.add(name)
             protocols.append(Protocol("A", name, name, train_start, train_duration, test_start))

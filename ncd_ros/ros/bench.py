@@ -70,6 +70,9 @@ def resampled_positions(recording_path: str | Path, joint_names: Sequence[str], 
     options: dict[str, Any] = ({} if Path(recording_path).suffix.lower() == ".csv"
                                else {"joint_names": tuple(joint_names)})
     joints = load_recording(recording_path, duration=seconds + 1.0, **options).joints
+    if len(joints) < 2:  # the spline, and a loop, need a span of time
+        raise InputDataError(f"{recording_path}: {len(joints)} sample(s) of joint positions; bench-node replays "
+                             "a recording of at least 2")
     columns = [joints.joint_names.index(name) for name in joint_names]
     times = (np.arange(int(np.ceil(seconds * rate_hz))) / rate_hz) % joints.duration
     return positions_at(joints, joints.stamps[0] + times)[:, columns]

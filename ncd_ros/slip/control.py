@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ncd_ros.errors import InputDataError
 from ncd_ros.slip.dynamics import SlipParams, SlipSimulator, initial_state, observation
 from ncd_ros.slip.model import HybridKoopmanModel
 
@@ -236,10 +237,13 @@ def run_closed_loop(
 ) -> ClosedLoopRun:
     """Hop the true hopper for ``seconds`` with ``controller`` (which knows only its learned model).
 
-    ``pushes`` are (time s, added forward speed m/s) impulses. Stops early if the hopper falls.
+    ``pushes`` are (time s, added forward speed m/s) impulses. Stops early if the hopper falls. A run that
+    rounds to no step is refused: it has no figures.
     """
     simulator = SlipSimulator(controller.params, controller.model.dt, initial_state() if start is None else start)
     n = round(seconds / simulator.dt)
+    if n < 1:
+        raise InputDataError(f"a {seconds:g} s run rounds to no control step of the model ({simulator.dt:g} s each)")
     pending = sorted(pushes)
     states, controls, modes, step_seconds, step_cpu_seconds = [], [], [], [], []
     for _ in range(n):
