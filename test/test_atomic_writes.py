@@ -190,3 +190,14 @@ def test_an_interrupt_right_after_the_staging_folder_or_file_appears_leaves_noth
     with pytest.raises(KeyboardInterrupt), atomic_output(tmp_path / "model.npz"):
         pass
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_output_that_cannot_be_created_is_named_as_the_user_gave_it(tmp_path):
+    """Not the hidden temporary beside it: the user never typed that name."""
+    from ncd_ros.data.atomic import atomic_output, staging_folder
+
+    for make in (atomic_output, staging_folder):
+        target = tmp_path / "no_such_folder" / "out.npz"
+        with pytest.raises(FileNotFoundError) as raised, make(target):
+            pass
+        assert raised.value.filename == str(target)

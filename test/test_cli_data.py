@@ -137,3 +137,14 @@ def test_sigterm_during_import_leaves_nothing_behind(walking_dir, tmp_path):
     assert process.returncode == 143, stderr
     assert stderr.strip().splitlines() == ["ncd import-csv: terminated"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.csv"]
+
+
+def test_a_bag_whose_metadata_is_cut_short_is_one_line_exit_2(walking_dir, tmp_path):
+    """The YAML parser's own message spans lines; the user still gets one."""
+    bag = tmp_path / "bag"
+    assert ncd("import-csv", walking_dir / "moore2015_s15_pre.csv", bag).returncode == 0
+    metadata = bag / "metadata.yaml"
+    metadata.write_text(metadata.read_text()[:300])
+    result = ncd("bag-info", bag)
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert "metadata.yaml" in result.stderr and "Traceback" not in result.stderr

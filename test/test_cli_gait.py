@@ -82,3 +82,51 @@ def test_train_says_when_no_truth_was_available(walking_dir, tmp_path):
     assert trained.returncode == 0, trained.stderr
     assert "no contact truth in the training window" in trained.stderr  # a warning, on stderr like the others
     assert "regularity of its switch cycle" in trained.stderr and "cycle cost" in trained.stdout
+
+
+def test_a_csv_is_read_in_the_models_joint_order_as_a_bag_is(walking_dir, tmp_path):
+    """A model trained with the joints in another order (or a subset) scores a CSV as it scores the same data in a
+    bag, where joints are found by name: the CSV's fixed columns are picked by name too, not fed in file order."""
+    csv = walking_dir / "moore2015_s15_pre.csv"
+    model = tmp_path / "reordered.npz"
+    order = ["right_hip", "right_knee", "left_hip", "left_knee"]
+    assert ncd("train", csv, "-o", model, "--start", 5, "--duration", 15, "--preset", "2-mode",
+               "--joint-names", *order).returncode == 0
+    assert ncd("import-csv", csv, tmp_path / "bag").returncode == 0
+    reports = [ncd("evaluate", source, "--model", model, "--start", 20, "--json") for source in (csv, tmp_path / "bag")]
+    assert all(r.returncode == 0 for r in reports), [r.stderr for r in reports]
+    from_csv, from_bag = (json.loads(r.stdout)["events"] for r in reports)
+    assert from_csv == from_bag
+    assert from_csv["left_heel_strike"]["false_negatives"] <= 1  # the right joints reached the right channels
+
+
+def test_bad_training_parameters_are_refused_before_the_recording_is_read(tmp_path):
+    missing = tmp_path / "not_read.csv"  # never opened: the parameters are refused first
+    for config, names in (("windows_s: abc", "windows_s"), ("dwell_options_s: [.nan]", "dwell_options_s"),
+                          ("bases: [bogus]", "bases"), ("random_state: x", "random_state"),
+                          ("joint_names: 5", "joint_names"), ("step_s: 0\nridge: -1", "step_s, ridge")):
+        path = tmp_path / "config.yaml"
+        path.write_text(config + "\n")
+        result = ncd("train", missing, "-o", tmp_path / "m.npz", "--config", path)
+        assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+        assert str(path) in result.stderr and all(f"{name} must be" in result.stderr for name in names.split(", "))
+    repeated = ncd("train", missing, "-o", tmp_path / "m.npz", "--joint-names", "left_hip", "left_hip")
+    assert repeated.returncode == 2 and "left_hip given twice" in repeated.stderr
+    assert not (tmp_path / "m.npz").exists()
+
+
+def test_an_output_that_is_an_input_or_another_output_is_refused_even_with_force(dev_model_path, tmp_path):
+    """With --force the input would be written over (a recording replaced by a model, a model by a CSV)."""
+    import shutil
+
+    model = tmp_path / "model.npz"
+    shutil.copy(dev_model_path, model)
+    before = model.read_bytes()
+    for arguments in (("train", model, "-o", model, "--force"),
+                      ("evaluate", tmp_path / "r.csv", "--model", model, "--events-csv", model, "--force"),
+                      ("evaluate", tmp_path / "r.csv", "--model", model, "--plot", tmp_path / "same.png",
+                       "--events-csv", tmp_path / "." / "same.png")):
+        result = ncd(*arguments)
+        assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+        assert "also an input" in result.stderr or "two outputs" in result.stderr
+    assert model.read_bytes() == before and not (tmp_path / "same.png").exists()

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import math
+import os
+from collections.abc import Sequence
 from pathlib import Path
 
 from ncd_ros.errors import InputDataError
@@ -16,11 +17,16 @@ def _number(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
 
 
+# The largest duration, time, rate or tolerance an argument takes: 30 years in seconds, far beyond any recording,
+# yet a time in nanoseconds (ROS time, a bag's index) still fits an int64.
+MAX_ARGUMENT = 1e9
+
+
 def positive(text: str) -> float:
-    """A finite number > 0 (durations, rates, tolerances)."""
+    """A number in (0, MAX_ARGUMENT] (durations, rates, tolerances)."""
     value = _number(text)
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, not {text}")
+    if not 0 < value <= MAX_ARGUMENT:
+        raise argparse.ArgumentTypeError(f"must be a number > 0 and at most {MAX_ARGUMENT:g}, not {text}")
     return value
 
 
@@ -33,10 +39,10 @@ def positive_or_inf(text: str) -> float:
 
 
 def non_negative(text: str) -> float:
-    """A finite number >= 0 (0 switches the thing off)."""
+    """A number in [0, MAX_ARGUMENT] (0 switches the thing off)."""
     value = _number(text)
-    if not (value >= 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, not {text}")
+    if not 0 <= value <= MAX_ARGUMENT:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0 and at most {MAX_ARGUMENT:g}, not {text}")
     return value
 
 
@@ -45,12 +51,38 @@ def add_force(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--force", action="store_true", help="overwrite output files that already exist")
 
 
-def check_output(path: str | Path | None, force: bool) -> None:
-    """Refuse an output file that exists (without ``--force``) or whose folder does not, before any work."""
+def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Path | None] = ()) -> None:
+    """Refuse, before any work, an output file that exists (without ``--force``), whose folder does not, or that
+    is one of the command's ``inputs`` (with ``--force`` it would be written over while, or after, it is read)."""
     if path is None:
         return
     path = Path(path)
     if not path.parent.is_dir():
         raise InputDataError(f"{path}: folder {path.parent} does not exist")
+    if not os.access(path.parent, os.W_OK):
+        raise InputDataError(f"{path}: folder {path.parent} is not writable")
+    if any(path.resolve() == Path(source).resolve() for source in inputs if source is not None):
+        raise InputDataError(f"{path}: is also an input of this command; write the output to another file")
     if path.exists() and not force:
         raise InputDataError(f"{path}: already exists; pass --force to overwrite it")
+
+
+def check_figure(path: str | Path | None) -> None:
+    """Refuse a figure name matplotlib cannot write (by its extension; none: PNG) before any work, not after it."""
+    if path is None or not Path(path).suffix:
+        return
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if Path(path).suffix.lower().lstrip(".") not in formats:
+        raise InputDataError(f"{path}: a figure's name must end in one of "
+                             f"{', '.join('.' + name for name in sorted(formats))}")
+
+
+def check_outputs(force: bool, outputs: Sequence[str | Path | None], inputs: Sequence[str | Path | None]) -> None:
+    """:func:`check_output` for each of several outputs, which must be distinct files too."""
+    given = [Path(path) for path in outputs if path is not None]
+    for index, path in enumerate(given):
+        check_output(path, force, inputs)
+        if any(path.resolve() == other.resolve() for other in given[:index]):
+            raise InputDataError(f"{path}: given for two outputs; each needs its own file")

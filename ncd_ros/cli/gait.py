@@ -7,10 +7,11 @@ import inspect
 import json
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ncd_ros.cli.arguments import add_force, check_output, non_negative, positive
+from ncd_ros.cli.arguments import add_force, check_figure, check_output, check_outputs, non_negative, positive
 from ncd_ros.cli.text import number
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.presets import PRESETS
@@ -20,6 +21,9 @@ DATA_KEYS = ("joint_names", "joint_topic")
 # Fold cost per truth event (gait.training.event_cost: miss rate + false-alarm rate + small timing terms) at
 # which a channel's events are at least as many errors as truth events: the search found nothing usable.
 USELESS_COST_PER_EVENT = 1.0
+# `ncd info` lays out this many levels of a model's header; deeper ones (no model of ours has them, a crafted file
+# may: the loader accepts what JSON nests) are printed as JSON on one line.
+INFO_DEPTH = 8
 
 if TYPE_CHECKING:
     from ncd_ros.evaluation.evaluation import Evaluation, StreamedEvaluation
@@ -32,13 +36,19 @@ def _is_csv(path: str) -> bool:
 
 def _recording(path: str, joint_names: list[str] | None, joint_topic: str, start: float = 0.0,
                duration: float | None = None):
-    """The recording, or only its window [start, start + duration) s (a bag then reads no more than that),
-    refused if its angles or times cannot be radians and seconds."""
+    """The recording, or only its window [start, start + duration) s (a bag then reads no more than that), its
+    joints ``joint_names`` in that order, refused if its angles or times cannot be radians and seconds."""
     from ncd_ros.data.bag_io import load_recording
     from ncd_ros.data.units import check_units
 
+    names = joint_names or []
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise InputDataError(f"joint names: {', '.join(repeated)} given twice (each joint is one column)")
     if _is_csv(path):
         recording = load_recording(path, start=start, duration=duration)
+        if joint_names:
+            recording = replace(recording, joints=recording.joints.select(joint_names, path))
     else:
         recording = load_recording(path, start=start, duration=duration,
                                    joint_names=tuple(joint_names or JOINT_NAMES), joint_topic=joint_topic)
@@ -74,20 +84,29 @@ def _config(path: str | None) -> dict:
 def run_train(args: argparse.Namespace) -> int:
     from ncd_ros.gait.training import GaitNCD
 
-    check_output(args.output, args.force)
+    check_output(args.output, args.force, inputs=(args.bag, args.config))
     config = _config(args.config)
     if args.preset:
         config["preset"] = args.preset
     joint_names = args.joint_names or config.pop("joint_names", None)
     joint_topic = args.joint_topic or config.pop("joint_topic", JOINT_TOPIC)
+    progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    estimator = GaitNCD(**config, progress=progress)
+    try:
+        estimator.check_params()
+        if not (joint_names is None or (isinstance(joint_names, list)
+                                        and all(isinstance(name, str) and name for name in joint_names))):
+            raise InputDataError(f"joint_names must be a list of joint names, got {joint_names!r:.60}")
+        if not (isinstance(joint_topic, str) and joint_topic):
+            raise InputDataError(f"joint_topic must be a topic name, got {joint_topic!r:.60}")
+    except InputDataError as error:
+        raise InputDataError(f"{args.config or 'ncd train'}: {error}") from None
     window = _recording(args.bag, joint_names, joint_topic, args.start, args.duration)
     if len(window.joints) < 3:
         end = "the end" if args.duration is None else f"{args.start + args.duration:g} s"
         raise InputDataError(f"{args.bag}: {len(window.joints)} samples in the training window "
                              f"[{args.start:g} s, {end}) (s from the recording's first sample)")
-    progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
-    estimator = GaitNCD(**config, progress=progress).fit(window)
-    model = estimator.model_
+    model = estimator.fit(window).model_
     model.save(args.output)
     print(f"model {model.model_id} -> {args.output}: {len(model.channels)} channel(s), {model.n_modes} modes, "
           f"trained on {window.joints.duration:.1f} s at {model.sample_rate_hz:.0f} Hz in "
@@ -132,8 +151,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
     if len(joint_names) != len(model.joint_names):
         raise InputDataError(f"--joint-names: the model needs {len(model.joint_names)} joints "
                              f"({', '.join(model.joint_names)}), got {len(joint_names)}")
-    check_output(args.plot, args.force)
-    check_output(args.events_csv, args.force)
+    check_outputs(args.force, (args.plot, args.events_csv), inputs=(args.bag, args.model))
+    check_figure(args.plot)
     joint_topic = args.joint_topic or JOINT_TOPIC
     options = {"model_path": args.model, "start": args.start, "end": args.end,
                "tolerance_s": args.tolerance_ms / 1000.0, "cold_start": args.cold_start}
@@ -218,18 +237,21 @@ def run_info(args: argparse.Namespace) -> int:
     return 0
 
 
-def _inline(value: object) -> str:
+def _inline(value: object, depth: int = 0) -> str:
+    if depth >= INFO_DEPTH and isinstance(value, dict | list | tuple):
+        return json.dumps(value)
     if isinstance(value, dict):
-        return ", ".join(f"{key}={_inline(item)}" for key, item in value.items())
+        return ", ".join(f"{key}={_inline(item, depth + 1)}" for key, item in value.items())
     if isinstance(value, list | tuple):
-        return " ".join(_inline(item) for item in value)
+        return " ".join(_inline(item, depth + 1) for item in value)
     return number(value)
 
 
-def _info_lines(key: str, value: object, indent: str = "") -> list[str]:
+def _info_lines(key: str, value: object, indent: str = "", depth: int = 0) -> list[str]:
     """``key: value`` for people: numbers to 6 significant digits, a mapping or a list of records one per line."""
-    if isinstance(value, dict):
-        return [f"{indent}{key}:"] + [line for k, v in value.items() for line in _info_lines(k, v, indent + "  ")]
+    if isinstance(value, dict) and depth < INFO_DEPTH:
+        return [f"{indent}{key}:"] + [line for k, v in value.items()
+                                      for line in _info_lines(k, v, indent + "  ", depth + 1)]
     if isinstance(value, list) and value and all(isinstance(item, dict) for item in value):
         return [f"{indent}{key}:"] + [f"{indent}  {_inline(item)}" for item in value]
     return [f"{indent}{key}: {_inline(value)}"]
@@ -237,8 +259,9 @@ def _info_lines(key: str, value: object, indent: str = "") -> list[str]:
 
 def _data_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--joint-names", nargs="+", metavar="NAME",
-                        help="the bag's names of the joints, in the model's order (default: the model's own "
-                             f"names; for training {' '.join(JOINT_NAMES)})")
+                        help="the recording's names of the joints (a bag's JointState names, a CSV's columns), "
+                             "in the model's order (default: the model's own names; for training "
+                             f"{' '.join(JOINT_NAMES)})")
     parser.add_argument("--joint-topic", help=f"JointState topic in the bag (default: {JOINT_TOPIC})")
 
 

@@ -19,6 +19,11 @@ def _sibling(target: Path, suffix: str) -> Path:
     return target.parent / f".{target.name}.{secrets.token_hex(8)}{suffix}"
 
 
+def _for_target(error: OSError, target: Path) -> OSError:
+    """The error of creating the hidden temporary, told of the path the user gave (its folder is the same)."""
+    return type(error)(error.errno, error.strerror, str(target))
+
+
 @contextlib.contextmanager
 def atomic_output(target: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; on success it replaces ``target``, on error it is removed.
@@ -28,7 +33,10 @@ def atomic_output(target: str | os.PathLike) -> Iterator[Path]:
     target = Path(target)
     tmp = _sibling(target, ".tmp")
     try:
-        os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
+        try:
+            os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
+        except OSError as error:
+            raise _for_target(error, target) from None
         yield tmp
         os.replace(tmp, target)
     except BaseException:
@@ -42,7 +50,10 @@ def staging_folder(target: str | os.PathLike) -> Iterator[Path]:
     so the caller renames what it built out of it first."""
     staging = _sibling(Path(target), ".partial")
     try:
-        staging.mkdir()
+        try:
+            staging.mkdir()
+        except OSError as error:
+            raise _for_target(error, Path(target)) from None
         yield staging
     finally:
         shutil.rmtree(staging, ignore_errors=True)

@@ -6,7 +6,7 @@ CSV, a bag or a simulation.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -74,6 +74,18 @@ class JointSeries:
     def duration(self) -> float:
         """Seconds from the first to the last sample (0 for fewer than two samples)."""
         return float(self.stamps[-1] - self.stamps[0]) if self.stamps.size else 0.0
+
+    def select(self, names: Sequence[str], where: str) -> JointSeries:
+        """The columns of ``names``, in that order (a CSV's joints have fixed names; a model's may be in another
+        order or a subset); InputDataError naming ``where`` and the joints it has if one is not there."""
+        missing = [name for name in names if name not in self.joint_names]
+        if missing:
+            raise InputDataError(f"{where}: no joint {', '.join(missing)} (it has {', '.join(self.joint_names)}); "
+                                 "--joint-names gives its names for the model's joints, in the model's order")
+        columns = [self.joint_names.index(name) for name in names]
+        return JointSeries(self.stamps, tuple(names), self.positions[:, columns],
+                           None if self.velocities is None else self.velocities[:, columns],
+                           None if self.efforts is None else self.efforts[:, columns])
 
     def window(self, start: float, end: float) -> JointSeries:
         """The samples with absolute stamps in [start, end)."""

@@ -42,9 +42,10 @@ from ncd_ros.gait.features import (
     velocity_taps,
 )
 from ncd_ros.gait.metrics import calibrated_offset, score_event_name
-from ncd_ros.gait.model import Channel, GaitModel, Transition
+from ncd_ros.gait.model import MAX_TIME_CONSTANT_S, Channel, GaitModel, Transition
 from ncd_ros.gait.naming import ALL_EDGES, ModeTrack, event_cost, learn_transitions, transition_events
 from ncd_ros.gait.presets import PRESETS
+from ncd_ros.method.basis import feature_count
 from ncd_ros.method.ncd import NCD
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, EVENT_KINDS, SIDES
 
@@ -117,6 +118,27 @@ class TrainingData:
         return list(zip(edges[:-1].tolist(), edges[1:].tolist(), strict=True))
 
 
+def _in_range(value: object, low: float, high: float, *, open_low: bool = False) -> bool:
+    """A real number (not a bool) in [low, high], or (low, high] with ``open_low``; NaN never is."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        return False
+    return bool((low < value if open_low else low <= value) and value <= high)
+
+
+def _list_of(values: object, accept: Callable[[object], bool], *, optional: bool = False) -> bool:
+    """A non-empty list or tuple of accepted values (or None, when ``optional``)."""
+    if values is None:
+        return optional
+    return isinstance(values, list | tuple) and len(values) > 0 and all(map(accept, values))
+
+
+def _is_basis(spec: object) -> bool:
+    try:
+        return isinstance(spec, str) and feature_count(spec, 1) > 0
+    except ValueError:
+        return False
+
+
 class GaitNCD(BaseEstimator):
     """Learn a gait model from a recording; ``model_`` is the deployable :class:`GaitModel`.
 
@@ -159,16 +181,47 @@ class GaitNCD(BaseEstimator):
         self.random_state = random_state
         self.progress = progress
 
+    def check_params(self) -> None:
+        """InputDataError naming every parameter that cannot work, before any data is touched (``fit`` calls it
+        first; ``ncd train`` before it reads the recording, so a typo in a config costs no reading)."""
+        checks = (
+            ("preset", isinstance(self.preset, str) and self.preset in PRESETS, f"one of {', '.join(PRESETS)}"),
+            ("bases", _list_of(self.bases, _is_basis, optional=True),
+             "a list of basis specs such as constant+linear+quadratic:squares"),
+            ("windows_s", _list_of(self.windows_s, lambda v: _in_range(v, 0, 10, open_low=True), optional=True),
+             "a list of window lengths in (0, 10] s"),
+            ("cluster_fractions", _list_of(self.cluster_fractions, lambda v: _in_range(v, 0, 1, open_low=True),
+                                           optional=True), "a list of fractions in (0, 1]"),
+            ("step_s", _in_range(self.step_s, 0, 10, open_low=True), "a step in (0, 10] s"),
+            ("ridge", _in_range(self.ridge, 0, 1e6), "a number in [0, 1e6]"),
+            ("velocity_window_s", _in_range(self.velocity_window_s, 0, 1, open_low=True), "a window in (0, 1] s"),
+            ("offset_time_constant_s", _in_range(self.offset_time_constant_s, 0, MAX_TIME_CONSTANT_S),
+             f"a time constant in [0, {MAX_TIME_CONSTANT_S:g}] s (0: no tracking)"),
+            ("dwell_options_s", _list_of(self.dwell_options_s, lambda v: _in_range(v, 0, 1)),
+             "a list of dwell times in [0, 1] s"),
+            ("validation_fraction", _in_range(self.validation_fraction, 0, 0.9, open_low=True),
+             "a fraction in (0, 0.9]"),
+            ("tolerance_s", _in_range(self.tolerance_s, 0, 1, open_low=True), "a tolerance in (0, 1] s"),
+            ("transition_names", self.transition_names is None or (
+                isinstance(self.transition_names, dict)
+                and all(isinstance(k, str) and isinstance(v, str) for k, v in self.transition_names.items())),
+             'a mapping of transitions to event names, such as {"left0->left1": "left_heel_strike"}'),
+            ("random_state", isinstance(self.random_state, int | np.integer)
+             and _in_range(self.random_state, 0, 2**32 - 1), "an integer seed in [0, 2**32 - 1]"),
+        )
+        problems = [f"{name} must be {what}, got {getattr(self, name)!r:.60}" for name, ok, what in checks if not ok]
+        if problems:
+            raise InputDataError("GaitNCD: " + "; ".join(problems))
+
     # --- fit ------------------------------------------------------------------------------------------------
     def fit(self, recording: Recording) -> GaitNCD:
         """Search, choose and build ``model_`` from ``recording`` (its contact truth, if any, names events)."""
+        self.check_params()
         # The fits are many small matrix problems, where BLAS threads cost more than they give.
         with threadpool_limits(limits=1, user_api="blas"):
             return self._fit(recording)
 
     def _fit(self, recording: Recording) -> GaitNCD:
-        if self.preset not in PRESETS:
-            raise InputDataError(f"unknown preset {self.preset!r}; choose one of {', '.join(PRESETS)}")
         started = time.perf_counter()
         self._check_trainable(recording)
         data = self._training_data(recording)
