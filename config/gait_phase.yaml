@@ -8,7 +8,7 @@
     model_path: ""
     # JointState names of the model's joints, in the model's joint order (extra joints are ignored)
     joint_names: [left_hip, left_knee, right_hip, right_knee]
-    # JointState input (sensor-data QoS; override with qos_overrides./joint_states.subscription.*)
+    # JointState input (best effort, depth 100; override with qos_overrides./joint_states.subscription.*)
     input_topic: /joint_states
     # no sample for this long -> mode 255 once and a diagnostics WARN (1 .. 60000)
     stale_timeout_ms: 100
