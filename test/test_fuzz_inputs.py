@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import copy_mcap
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -598,23 +599,11 @@ def test_synth_walk_refuses_sizes_it_cannot_hold_with_one_line(option, scratch, 
 def test_a_damaged_compressed_mcap_chunk_is_an_input_data_error(compression, indexed, bag_files, scratch):
     """zstandard's ZstdError and lz4's RuntimeError escaped from a chunk whose compressed bytes were damaged,
     both where the chunk index is read and where rosbags reads the file from the start."""
-    from mcap.reader import make_reader
-    from mcap.writer import CompressionType, IndexType, Writer
+    from mcap.writer import CompressionType, IndexType
 
     path = scratch / f"compressed_{compression}_{indexed}.mcap"
-    with bag_files[".mcap"].open("rb") as handle, path.open("wb") as out:
-        writer = Writer(out, compression=CompressionType[compression.upper()],
-                        index_types=IndexType.ALL if indexed else IndexType.NONE)
-        writer.start(profile="ros2", library="test")
-        schemas, channels = {}, {}
-        for schema, channel, message in make_reader(handle).iter_messages():
-            if schema.id not in schemas:
-                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
-            if channel.id not in channels:
-                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
-                                                               schemas[schema.id], channel.metadata)
-            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
-        writer.finish()
+    copy_mcap(bag_files[".mcap"], path, compression=CompressionType[compression.upper()],
+              index_types=IndexType.ALL if indexed else IndexType.NONE)
     assert_sane(read_recording(path).joints)
     data = bytearray(path.read_bytes())
     position = 8  # the records after the magic: the header, then the chunk

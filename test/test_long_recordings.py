@@ -8,6 +8,7 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import copy_mcap
 
 from ncd_ros.data.bag_io import BagRecordingStream, import_walking_csv, read_recording
 from ncd_ros.data.bag_stream import SequentialReadWarning
@@ -52,25 +53,12 @@ def test_evaluating_in_chunks_gives_the_whole_read_events_and_report(dev_model, 
 def test_an_mcap_without_index_reads_the_same_and_says_so_once(dev_bag, tmp_path):
     if dev_bag.joinpath(f"{dev_bag.name}.mcap").exists() is False:
         pytest.skip("MCAP only")
-    from mcap.reader import make_reader
-    from mcap.writer import IndexType, Writer
+    from mcap.writer import IndexType
 
     source = dev_bag / f"{dev_bag.name}.mcap"
     bare = tmp_path / "unindexed.mcap"
-    with source.open("rb") as handle, bare.open("wb") as out:
-        reader = make_reader(handle)
-        writer = Writer(out, index_types=IndexType.NONE, use_chunking=False, use_summary_offsets=False,
-                        repeat_channels=False, repeat_schemas=False, use_statistics=False)
-        writer.start(profile="ros2", library="test")
-        schemas, channels = {}, {}
-        for schema, channel, message in reader.iter_messages():
-            if schema.id not in schemas:
-                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
-            if channel.id not in channels:
-                channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
-                                                               schemas[schema.id], channel.metadata)
-            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
-        writer.finish()
+    copy_mcap(source, bare, index_types=IndexType.NONE, use_chunking=False, use_summary_offsets=False,
+              repeat_channels=False, repeat_schemas=False, use_statistics=False)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         first = read_recording(bare, start=10, duration=20)

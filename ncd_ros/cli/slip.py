@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
-from ncd_ros.cli.arguments import add_force, check_output, positive
+from ncd_ros.cli.arguments import add_force, check_output, finite, positive
 from ncd_ros.cli.text import number
 
 
@@ -42,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     control.add_argument("--model", required=True, type=Path, metavar="MODEL",
                          help="SLIP model file from `ncd slip train`")
     control.add_argument("--seconds", type=_simulated_seconds, default=60.0, help="simulated time, s (default 60)")
-    control.add_argument("--target-speed", type=_finite, default=0.4, metavar="M_PER_S",
+    control.add_argument("--target-speed", type=finite, default=0.4, metavar="M_PER_S",
                          help="forward speed to reach, m/s (default 0.4)")
     control.add_argument("--push", type=_push, action="append", default=[], metavar="T:DV",
                          help="at time T (s) add DV (m/s) to the forward speed; repeatable (default: no push)")
@@ -87,21 +86,10 @@ def _seed(text: str) -> int:
     return value
 
 
-def _finite(text: str) -> float:
-    """A finite number: nan or inf in a set-point or a push would only surface deep in the simulation."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, not {text}")
-    return value
-
-
 def _push(text: str) -> tuple[float, float]:
     """``T:DV``: at time T (s) add DV (m/s), two finite numbers."""
     try:
-        when, delta = (_finite(part) for part in text.split(":"))
+        when, delta = (finite(part) for part in text.split(":"))
     except (argparse.ArgumentTypeError, ValueError):  # ValueError: not two parts
         raise argparse.ArgumentTypeError(f"expected TIME:DELTA_SPEED, two finite numbers (e.g. 20:0.5), "
                                          f"not {text!r}") from None
