@@ -596,6 +596,7 @@ def test_synth_walk_refuses_sizes_it_cannot_hold_with_one_line(option, scratch, 
 
 @pytest.mark.parametrize("compression", ["zstd", "lz4"])
 @pytest.mark.parametrize("indexed", [True, False])
+@pytest.mark.filterwarnings("ignore::ncd_ros.data.bag_stream.SequentialReadWarning")  # expected without an index
 def test_a_damaged_compressed_mcap_chunk_is_an_input_data_error(compression, indexed, bag_files, scratch):
     """zstandard's ZstdError and lz4's RuntimeError escaped from a chunk whose compressed bytes were damaged,
     both where the chunk index is read and where rosbags reads the file from the start."""
