@@ -11,3 +11,9 @@ class InputDataError(NcdError, ValueError):
 
 class ModelFileError(NcdError):
     """A model file is unreadable, corrupted, of another format version or does not fit the data."""
+
+
+def one_line(message: object) -> str:
+    """A message as one line, its lines joined: a library's error inside ours (a YAML parser's, rclpy's name
+    check drawing a caret under the name) may span several."""
+    return " / ".join(line.strip() for line in str(message).splitlines() if line.strip())

@@ -100,6 +100,11 @@ def _glitch(stamp, names, row):
     return joint_state(stamp, names, [1e300, *row[1:]])
 
 
+def _duplicate_joint(stamp, names, row):
+    """A model joint named twice (which value is it?): the first used to win."""
+    return joint_state(stamp, [*names, names[0]], [*row, 0.5])
+
+
 def _missing_joint(stamp, names, row):
     return joint_state(stamp, names[1:], row[1:])
 
@@ -118,6 +123,7 @@ def _stamp_backwards(stamp, names, row):
 
 @pytest.mark.parametrize(("bad_message", "reason"), [
     (_nan, "non_finite"), (_inf, "non_finite"), (_glitch, "out_of_range"), (_missing_joint, "missing_joint"),
+    (_duplicate_joint, "duplicate_joint"),
     (_wrong_length, "wrong_length"), (_velocity_wrong_length, "wrong_length"),
     (_stamp_backwards, "stamp_not_increasing"),
 ])
@@ -293,6 +299,11 @@ def test_out_of_range_parameters_are_refused(start_node, dev_model_path):
     assert [r.successful for r in results] == [False, False]
     [renamed] = harness.set_parameters(joint_names=["only_one"])
     assert not renamed.successful and "joint_names" in renamed.reason
+    # within the declared ranges, yet unusable: between -1 (the model's value) and 0, and a gap shorter than two
+    # samples, which restarted the estimator at every sample (only 255 came out)
+    results = harness.set_parameters(min_dwell_ms=-0.5, max_gap_ms=0.0)
+    assert [r.successful for r in results] == [False, False] and "two samples" in results[1].reason
+    assert harness.node.get_parameter("max_gap_ms").value == -1.0
 
 
 def test_the_params_file_sets_every_declared_parameter_and_nothing_else():

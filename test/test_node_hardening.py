@@ -38,7 +38,7 @@ from test_model_safety import crafted, npy_bytes, zip_model
 
 from ncd_ros.gait.estimator import StreamingEstimator
 from ncd_ros.ros.gait_phase_node import MAX_LAYOUTS, _Pipeline, build_pipeline
-from ncd_ros.ros.messages import INPUT_QOS
+from ncd_ros.ros.messages import INPUT_QOS, stamp_seconds
 from ncd_ros.ros.runtime import FreedHeapReturner
 
 NO_STALE_MS = 60000
@@ -335,13 +335,72 @@ def test_the_slip_nodes_stop_with_exit_0_on_a_signal_while_they_hop(signum, slip
     assert "Traceback" not in mpc_stderr + sim_stderr
 
 
-@pytest.mark.parametrize("rate", ["0.0", "-5.0", "1e9"])
-def test_the_slip_simulator_refuses_an_impossible_rate_in_one_line(rate):
-    result = subprocess.run([str(BIN / "slip_sim_node"), "--ros-args", "-p", f"rate_hz:={rate}"],
-                            env=node_environment(), capture_output=True, text=True, timeout=60)
+@pytest.mark.parametrize(("executable", "arguments", "named"), [
+    ("slip_sim_node", ["-p", "rate_hz:=0.0"], "rate_hz"), ("slip_sim_node", ["-p", "rate_hz:=1e9"], "rate_hz"),
+    ("slip_sim_node", ["-p", "rate_hz:=1e-12"], "rate_hz"),  # inside (0, 10000], yet no timer of that period
+    ("slip_sim_node", ["-p", "rate_hz:=100"], "rate_hz"),  # an integer for a double
+    ("slip_sim_node", ["-p", "initial_height:=0.1"], "initial_height"),  # below the fall height: fallen at start
+    ("gait_phase_node", ["-p", "stale_timeout_ms:=0"], "stale_timeout_ms"),  # outside the declared range
+    ("gait_phase_node", ["-p", "input_topic:=bad//t"], "topic"),
+    ("gait_phase_node", ["--params-file", "/nonexistent/params.yaml"], "params file"),
+])
+def test_a_node_refuses_a_start_up_parameter_it_cannot_use_in_one_line(executable, arguments, named, dev_model_path):
+    """A wrong type, a value out of the declared range, an invalid topic name or a missing params file were
+    rclpy tracebacks (exit 1)."""
+    model = ["-p", f"model_path:={dev_model_path}"] if executable == "gait_phase_node" else []
+    result = subprocess.run([str(BIN / executable), "--ros-args", *model, *arguments], env=node_environment(),
+                            capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
-    assert "rate_hz" in result.stderr and "Traceback" not in result.stderr
+    assert named in result.stderr and "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
+def test_the_slip_nodes_refuse_parameter_changes_they_would_ignore(slip_model_path):
+    """Read at start only: a change at run time was accepted (successful=True) and had no effect."""
+    from ncd_ros.ros.slip_mpc_node import SlipMpcNode
+    from ncd_ros.ros.slip_sim_node import SlipSimNode
+
+    with ros_context() as context:
+        simulator = SlipSimNode(context=context)
+        controller = SlipMpcNode(context=context, parameter_overrides=[rclpy.parameter.Parameter(
+            "model_path", value=str(slip_model_path))])
+        [rate] = simulator.set_parameters([rclpy.parameter.Parameter("rate_hz", value=50.0)])
+        [speed] = controller.set_parameters([rclpy.parameter.Parameter("target_speed", value=0.8)])
+        assert not rate.successful and not speed.successful
+        assert simulator.simulator.dt == 0.01 and controller.get_parameter("target_speed").value == 0.4
+        simulator.destroy_node()
+        controller.destroy_node()
+
+
+def test_the_slip_controller_answers_only_newer_states_and_reads_them_by_name(slip_model_path):
+    """Older stamps were answered too, a state named in another order was read by position, and one of 1e300
+    (finite) was answered."""
+    from std_msgs.msg import Header
+
+    from ncd_ros.ros.messages import time_message as stamp
+    from ncd_ros.ros.slip_mpc_node import SlipMpcNode
+    from ncd_ros.slip.dynamics import STATE_NAMES
+
+    state = [0.0, 0.4, 1.6, 0.0, 0.0]
+
+    def replies_to(messages: list[tuple[float, list[str], list[float]]]) -> list[JointState]:
+        with ros_context() as context:
+            node = SlipMpcNode(context=context, parameter_overrides=[rclpy.parameter.Parameter(
+                "model_path", value=str(slip_model_path))])
+            replies: list[JointState] = []
+            node.control_publisher.publish = replies.append
+            for at, names, position in messages:
+                node.on_state(JointState(header=Header(stamp=stamp(at)), name=names, position=position))
+            node.destroy_node()
+        return replies
+
+    replies = replies_to([(0.05, [], state), (0.01, [], state),  # older than the one answered: ignored
+                          (0.06, list(reversed(STATE_NAMES)), state[::-1]),  # named, in another order
+                          (0.07, ["a", "b", "c", "d", "e"], state),  # not the state's names
+                          (0.08, [], [0.0, 0.4, 1e300, 0.0, 0.0])])  # no hopper is there
+    assert [stamp_seconds(reply.header.stamp) for reply in replies] == pytest.approx([0.05, 0.06])
+    in_order = replies_to([(0.05, [], state), (0.06, list(STATE_NAMES), state)])
+    assert [reply.effort for reply in replies] == [reply.effort for reply in in_order]
 
 
 def test_the_slip_controller_skips_non_finite_states_and_keeps_answering(slip_model_path):

@@ -11,7 +11,7 @@ import warnings
 from collections.abc import Sequence
 
 from ncd_ros import __version__
-from ncd_ros.errors import NcdError
+from ncd_ros.errors import NcdError, one_line
 
 
 class OneLineArgumentParser(argparse.ArgumentParser):
@@ -46,12 +46,8 @@ def _terminate(signum: int, frame: object) -> None:
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    print(f"ncd: warning: {_one_line(message)}", file=sys.stderr if file is None else file)
+    print(f"ncd: warning: {one_line(message)}", file=sys.stderr if file is None else file)
 
-
-def _one_line(message: object) -> str:
-    """A message as one line: a library's own error inside ours (a YAML parser's, say) may span several."""
-    return " / ".join(line.strip() for line in str(message).splitlines() if line.strip())
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -65,13 +61,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"ncd {args.command}: terminated", file=sys.stderr)
         return 128 + signal.SIGTERM
     except NcdError as error:
-        print(f"ncd {args.command}: error: {_one_line(error)}", file=sys.stderr)
+        print(f"ncd {args.command}: error: {one_line(error)}", file=sys.stderr)
     except BrokenPipeError:  # `ncd info MODEL | head`: the reader left; not an error of ours, no message
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit flush must not fail again
         return 0
     except OSError as error:
         where = f"{error.filename}: " if error.filename else ""
-        print(f"ncd {args.command}: error: {where}{_one_line(error.strerror or error)}", file=sys.stderr)
+        print(f"ncd {args.command}: error: {where}{one_line(error.strerror or error)}", file=sys.stderr)
     except KeyboardInterrupt:
         print(f"ncd {args.command}: interrupted", file=sys.stderr)
         return 130

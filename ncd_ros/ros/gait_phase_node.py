@@ -22,7 +22,7 @@ from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, NoReturn
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -41,7 +41,7 @@ from sensor_msgs.msg import JointState, TimeReference
 from std_msgs.msg import Float32, Header, UInt8
 
 from ncd_ros.data.units import rate_mismatch
-from ncd_ros.errors import ModelFileError, NcdError
+from ncd_ros.errors import InputDataError, ModelFileError, NcdError
 from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
 from ncd_ros.gait.forecast import EventForecaster
 from ncd_ros.gait.model import GaitModel
@@ -72,6 +72,7 @@ MODEL_DEFAULT = -1.0  # min_dwell_ms / max_gap_ms: "use the model's (estimator's
 # Input layouts (JointState name tuple -> model columns) remembered: a publisher sends one or two layouts, so
 # a few suffice; beyond that the cache starts over, so a stream of ever new name tuples costs no memory.
 MAX_LAYOUTS = 16
+MAX_NAMES_SHOWN = 10  # of a refused message's names in its log line (a message may carry thousands)
 MIN_RATE_SAMPLES = 10  # samples in a diagnostics period before their stamps' rate is compared with the model's
 # A tracked joint-offset drift this large (the estimator compensates it) is worth a look at the sensor mounting.
 OFFSET_DRIFT_WARN_DEG = 15.0
@@ -128,6 +129,19 @@ DEFAULTS: dict[str, Any] = {
 }
 
 
+def _check_times(values: Mapping[str, Any], model: GaitModel) -> None:
+    """InputDataError for a dwell or gap between -1 (the model's or estimator's own) and 0, or a gap shorter than
+    two of the model's samples (every sample would restart the estimator: only 255 would come out)."""
+    for name in ("min_dwell_ms", "max_gap_ms"):
+        if MODEL_DEFAULT < values[name] < 0:
+            raise InputDataError(f"{name} must be -1 (the model's own value) or >= 0, got {values[name]:g}")
+    shortest_ms = 2000.0 / model.sample_rate_hz
+    if 0 <= values["max_gap_ms"] < shortest_ms:
+        raise InputDataError(f"max_gap_ms {values['max_gap_ms']:g} is shorter than two samples of the model "
+                             f"({shortest_ms:g} ms at {model.sample_rate_hz:g} Hz): every sample would restart the "
+                             "estimator")
+
+
 def _optional_seconds(milliseconds: float) -> float | None:
     return None if milliseconds < 0 else milliseconds / 1000.0
 
@@ -162,16 +176,14 @@ class _Pipeline:
         try:
             columns = self.layouts[names]
         except KeyError:
-            index = {name: column for column, name in reversed(list(enumerate(names)))}
+            index = {name: column for column, name in enumerate(names)}
             columns = (tuple(index[name] for name in self.input_names)
-                       if all(name in index for name in self.input_names) else None)
+                       if all(name in index and names.count(name) == 1 for name in self.input_names) else None)
             if len(self.layouts) >= MAX_LAYOUTS:
                 self.layouts.clear()
             self.layouts[names] = columns
         if columns is None:
-            missing = [name for name in self.input_names if name not in names]
-            raise InvalidSample("missing_joint", f"joint {', '.join(missing)} missing (message has "
-                                                 f"{', '.join(names) or 'no names'})")
+            self._refuse_layout(names)
         position, velocity = msg.position, msg.velocity
         if len(position) != len(names):
             raise InvalidSample("wrong_length", f"{len(position)} positions for {len(names)} names")
@@ -181,6 +193,18 @@ class _Pipeline:
         if len(velocity) != len(names):
             raise InvalidSample("wrong_length", f"{len(velocity)} velocities for {len(names)} names")
         return positions, [velocity[column] for column in columns]
+
+
+    def _refuse_layout(self, names: tuple[str, ...]) -> NoReturn:
+        """InvalidSample for names that miss a model joint, or list one twice (which of the two is it?)."""
+        shown = ", ".join(names[:MAX_NAMES_SHOWN]) + (f" and {len(names) - MAX_NAMES_SHOWN} more"
+                                                      if len(names) > MAX_NAMES_SHOWN else "")
+        missing = [name for name in self.input_names if name not in names]
+        if missing:
+            raise InvalidSample("missing_joint", f"joint {', '.join(missing)} missing (message has "
+                                                 f"{shown or 'no names'})")
+        repeated = [name for name in self.input_names if names.count(name) > 1]
+        raise InvalidSample("duplicate_joint", f"joint {', '.join(repeated)} named twice (message has {shown})")
 
 
 def load_model(path: str) -> GaitModel:
@@ -197,6 +221,7 @@ def build_pipeline(values: Mapping[str, Any], model: GaitModel) -> _Pipeline:
         raise ModelFileError(
             f"{values['model_path']}: joint_names {list(input_names)} must name the model's "
             f"{len(model.joint_names)} joints {list(model.joint_names)} once each, in that order")
+    _check_times(values, model)
     estimator = StreamingEstimator(model, min_dwell_s=_optional_seconds(values["min_dwell_ms"]),
                                    max_gap_s=_optional_seconds(values["max_gap_ms"]))
     forecaster = EventForecaster(model.event_names, history=values["forecast_history"])

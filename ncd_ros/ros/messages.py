@@ -3,9 +3,13 @@ its topics (which the benchmark relay copies, so the two are measured on the sam
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
+import numpy as np
 from builtin_interfaces.msg import Time
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
+from ncd_ros.data.recording import MAX_JOINT_VALUE
 from ncd_ros.vocabulary import stamp_parts, stamp_to_seconds
 
 NODE_NAME = "gait_phase_node"
@@ -32,3 +36,18 @@ def time_message(seconds: float) -> Time:
 def stamp_seconds(stamp: Time) -> float:
     """Seconds of a ``builtin_interfaces/Time``."""
     return stamp_to_seconds(stamp.sec, stamp.nanosec)
+
+
+def named_values(names: Sequence[str], values: Sequence[float], expected: Sequence[str]) -> np.ndarray | None:
+    """``values`` in the order of ``expected``: by their ``names`` when the message names them (in any order),
+    by position when it does not; None unless they are exactly those, finite and within MAX_JOINT_VALUE."""
+    array = np.asarray(values, dtype=float)
+    if array.shape != (len(expected),):
+        return None
+    if len(names):
+        if sorted(names) != sorted(expected):
+            return None
+        array = array[[list(names).index(name) for name in expected]]
+    if not (np.isfinite(array).all() and (np.abs(array) <= MAX_JOINT_VALUE).all()):
+        return None
+    return array

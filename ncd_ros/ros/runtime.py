@@ -21,12 +21,13 @@ from typing import Any, TypeVar
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.context import Context
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
-from ncd_ros.errors import NcdError
+from ncd_ros.errors import NcdError, one_line
 
 EXECUTORS = {"events": EventsExecutor, "single": SingleThreadedExecutor}
 NodeType = TypeVar("NodeType", bound=Node)
@@ -77,7 +78,13 @@ def parse_node_arguments(name: str, doc: str, descriptors: Mapping[str, Paramete
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     if add_options is not None:
         add_options(parser)
-    return parser.parse_args(remove_ros_args(list(sys.argv if argv is None else argv))[1:])
+    try:
+        own = remove_ros_args(list(sys.argv if argv is None else argv))
+    except RuntimeError as error:  # rclpy's RCLInvalidROSArgsError: a params file missing or not YAML, say
+        print(f"{name}: error: {one_line(error)}", file=sys.stderr)
+        sys.exit(2)
+    return parser.parse_args(own[1:])
+
 
 
 def declare_parameters(node: Node, descriptors: Mapping[str, ParameterDescriptor],
@@ -94,12 +101,13 @@ def create_executor(kind: str = "events", context: Context | None = None) -> Exe
 
 
 def create_node_or_exit(name: str, factory: Callable[[], NodeType]) -> NodeType:
-    """The node ``factory`` builds on the initialised default context; a bad model or file is one line on
-    stderr and exit status 2, not a traceback; Ctrl-C while it is being built ends it quietly."""
+    """The node ``factory`` builds on the initialised default context; a bad model or file, a parameter of the
+    wrong type or out of its range, or an invalid topic name is one line on stderr and exit status 2, not a
+    traceback; Ctrl-C while it is being built ends it quietly."""
     try:
         return factory()
-    except (NcdError, OSError) as error:
-        print(f"{name}: error: {error}", file=sys.stderr)
+    except (NcdError, OSError, ParameterException, NameValidationException) as error:
+        print(f"{name}: error: {one_line(error)}", file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(2)
     except Exception:
@@ -212,8 +220,14 @@ def spin(node: Node, executor_kind: str = "events") -> None:
     """Run ``node`` on the default context until SIGINT/SIGTERM, then shut down cleanly; between callbacks,
     hand the heap a burst of input left free back to the system (:class:`FreedHeapReturner`)."""
     freeze_startup_objects()
-    executor = create_executor(executor_kind)
-    executor.add_node(node)
+    try:
+        executor = create_executor(executor_kind)
+        executor.add_node(node)
+    except Exception:
+        if not _shutting_down():  # a signal right after start-up shut the context down under the executor
+            raise
+        node.destroy_node()
+        return
     returner = FreedHeapReturner()
     next_check = time.monotonic() + returner.period_s
     try:

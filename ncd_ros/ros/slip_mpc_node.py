@@ -2,9 +2,9 @@
 
 Subscribes ``/slip/state`` (``sensor_msgs/JointState``, ``position`` = [x_m, xdot_m, z_m, zdot_m, x_t]) and
 publishes ``/slip/control`` (``sensor_msgs/JointState``: ``effort`` = [u_s, u_t] named ``u_s, u_t``,
-``header.stamp`` = that of the state it answers). A state whose stamp was already answered is ignored.
-Parameters: ``model_path`` (from ``ncd slip train``), ``target_speed`` (0.4 m/s), ``controller``
-(``sampling``, the sampling MPC, or ``sac``, Sequential Action Control).
+``header.stamp`` = that of the state it answers). A state not newer than the last one answered is ignored.
+Parameters (read at start, read-only): ``model_path`` (from ``ncd slip train``), ``target_speed`` (0.4 m/s),
+``controller`` (``sampling``, the sampling MPC, or ``sac``, Sequential Action Control).
 """
 
 from __future__ import annotations
@@ -17,7 +17,9 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from ncd_ros.data.recording import MAX_JOINT_VALUE
 from ncd_ros.errors import NcdError
+from ncd_ros.ros.messages import named_values
 from ncd_ros.ros.runtime import create_node_or_exit, declare_parameters, parse_node_arguments, spin
 from ncd_ros.slip.control import CONTROLLERS, CostWeights
 from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, observation
@@ -25,14 +27,16 @@ from ncd_ros.slip.model import HybridKoopmanModel
 from ncd_ros.slip.recording import CONTROL_TOPIC, STATE_TOPIC
 
 NODE_NAME = "slip_mpc_node"
+MAX_TARGET_SPEED = 5.0  # m/s: several times what the hopper reaches; beyond, every control saturates
 DESCRIPTORS = {
     "model_path": ParameterDescriptor(description="SLIP model file written by `ncd slip train` (required)",
-                                      type=ParameterType.PARAMETER_STRING),
-    "target_speed": ParameterDescriptor(description="forward speed the controller steers to, m/s",
-                                        type=ParameterType.PARAMETER_DOUBLE),
+                                      type=ParameterType.PARAMETER_STRING, read_only=True),
+    "target_speed": ParameterDescriptor(
+        description=f"forward speed the controller steers to, m/s, in [-{MAX_TARGET_SPEED:g}, {MAX_TARGET_SPEED:g}]",
+        type=ParameterType.PARAMETER_DOUBLE, read_only=True),
     "controller": ParameterDescriptor(
         description=f"{' or '.join(CONTROLLERS)}: the sampling MPC or Sequential Action Control, both on the "
-                    "learned model", type=ParameterType.PARAMETER_STRING),
+                    "learned model", type=ParameterType.PARAMETER_STRING, read_only=True),
 }
 DEFAULTS = {"model_path": "", "target_speed": 0.4, "controller": "sampling"}
 
@@ -44,8 +48,9 @@ class SlipMpcNode(Node):
         model_path, target_speed, kind = values["model_path"], values["target_speed"], values["controller"]
         if not model_path:
             raise NcdError("parameter model_path is empty: give the model file written by `ncd slip train`")
-        if not np.isfinite(target_speed):
-            raise NcdError(f"parameter target_speed is {target_speed}: give a finite speed in m/s")
+        if not abs(target_speed) <= MAX_TARGET_SPEED:
+            raise NcdError(f"parameter target_speed is {target_speed}: give a speed in [-{MAX_TARGET_SPEED:g}, "
+                           f"{MAX_TARGET_SPEED:g}] m/s")
         if kind not in CONTROLLERS:
             raise NcdError(f"parameter controller is {kind!r}: choose one of {', '.join(CONTROLLERS)}")
         weights = CostWeights(target=(0.0, target_speed, 1.6, 0.0, 0.0))
@@ -57,12 +62,13 @@ class SlipMpcNode(Node):
     def on_state(self, message: JointState) -> None:
         """Answer a new, well-formed state; a bad one is logged and skipped (the hopper keeps its last control)."""
         key = (message.header.stamp.sec, message.header.stamp.nanosec)
-        if key == self.last_stamp:
+        if self.last_stamp is not None and key <= self.last_stamp:
             return
-        state = np.asarray(message.position, dtype=float)
-        if state.shape != (len(STATE_NAMES),) or not np.isfinite(state).all():
-            self.get_logger().warning(f"ignoring state with position {list(message.position)}: expected "
-                                      f"{len(STATE_NAMES)} finite values", throttle_duration_sec=1.0)
+        state = named_values(message.name, message.position, STATE_NAMES)
+        if state is None:
+            self.get_logger().warning(f"ignoring state {list(message.name)} = {list(message.position)[:8]}: "
+                                      f"expected {', '.join(STATE_NAMES)}, finite and within "
+                                      f"+-{MAX_JOINT_VALUE:g}", throttle_duration_sec=1.0)
             return
         self.last_stamp = key
         try:

@@ -21,24 +21,26 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8
 
 from ncd_ros.errors import NcdError
-from ncd_ros.ros.messages import stamp_seconds, time_message
+from ncd_ros.ros.messages import named_values, stamp_seconds, time_message
 from ncd_ros.ros.runtime import create_node_or_exit, declare_parameters, parse_node_arguments, spin
-from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, SlipSimulator, initial_state
+from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, SlipParams, SlipSimulator, initial_state
 from ncd_ros.slip.recording import CONTROL_TOPIC, MODE_TOPIC, STATE_TOPIC
 
-MAX_RATE_HZ = 10_000.0
+RATES_HZ = (1.0, 10_000.0)
 MAX_HEIGHT_M = 100.0
+MIN_HEIGHT_M = SlipParams().fall_height  # lower, the hopper starts fallen and never moves
 NODE_NAME = "slip_sim_node"
 DESCRIPTORS = {
-    "rate_hz": ParameterDescriptor(description=f"simulation and publishing rate, Hz, in (0, {MAX_RATE_HZ:g}]",
-                                   type=ParameterType.PARAMETER_DOUBLE),
-    "initial_height": ParameterDescriptor(description=f"height the hopper starts from, at rest, m, in (0, "
-                                                      f"{MAX_HEIGHT_M:g}]",
-                                          type=ParameterType.PARAMETER_DOUBLE),
+    "rate_hz": ParameterDescriptor(
+        description=f"simulation and publishing rate, Hz, in [{RATES_HZ[0]:g}, {RATES_HZ[1]:g}]",
+        type=ParameterType.PARAMETER_DOUBLE, read_only=True),
+    "initial_height": ParameterDescriptor(description=f"height the hopper starts from, at rest, m, in "
+                                                      f"({MIN_HEIGHT_M:g}, {MAX_HEIGHT_M:g}]",
+                                          type=ParameterType.PARAMETER_DOUBLE, read_only=True),
     "lockstep": ParameterDescriptor(
         description="advance one step per control message (a run through the nodes then equals the in-process "
                     "one) instead of one per timer period with the latest control",
-        type=ParameterType.PARAMETER_BOOL),
+        type=ParameterType.PARAMETER_BOOL, read_only=True),
 }
 DEFAULTS = {"rate_hz": 100.0, "initial_height": 2.0, "lockstep": False}
 
@@ -48,12 +50,15 @@ class SlipSimNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         values = declare_parameters(self, DESCRIPTORS, DEFAULTS)
         rate_hz, height, self.lockstep = values["rate_hz"], values["initial_height"], values["lockstep"]
-        if not 0.0 < rate_hz <= MAX_RATE_HZ:
-            raise NcdError(f"parameter rate_hz is {rate_hz:g}: give a rate in (0, {MAX_RATE_HZ:g}] Hz")
-        if not 0.0 < height <= MAX_HEIGHT_M:
-            raise NcdError(f"parameter initial_height is {height:g}: give a height in (0, {MAX_HEIGHT_M:g}] m")
+        if not RATES_HZ[0] <= rate_hz <= RATES_HZ[1]:
+            raise NcdError(f"parameter rate_hz is {rate_hz:g}: give a rate in [{RATES_HZ[0]:g}, {RATES_HZ[1]:g}] Hz")
+        if not MIN_HEIGHT_M < height <= MAX_HEIGHT_M:
+            raise NcdError(f"parameter initial_height is {height:g}: give a height in ({MIN_HEIGHT_M:g}, "
+                           f"{MAX_HEIGHT_M:g}] m (at {MIN_HEIGHT_M:g} m the hopper has fallen)")
         self.simulator = SlipSimulator(dt=1.0 / rate_hz, state=initial_state(height))
         self.control: np.ndarray | None = None
+        self.control_stamp = -np.inf  # of the state the current control answers
+        self.failed = False  # the simulator raised: the hopper no longer moves
         self.state_publisher = self.create_publisher(JointState, STATE_TOPIC, 10)
         self.mode_publisher = self.create_publisher(UInt8, MODE_TOPIC, 10)
         self.create_subscription(JointState, CONTROL_TOPIC, self.on_control, 10)
@@ -62,18 +67,32 @@ class SlipSimNode(Node):
         self.create_timer(1.0 / rate_hz, self.on_timer)
 
     def on_control(self, message: JointState) -> None:
-        if len(message.effort) != len(CONTROL_NAMES) or not np.isfinite(message.effort).all():
-            self.get_logger().warning(f"ignoring control with effort {list(message.effort)}", throttle_duration_sec=1.0)
+        control = named_values(message.name, message.effort, CONTROL_NAMES)
+        if control is None:
+            self.get_logger().warning(f"ignoring control {list(message.name)} = {list(message.effort)[:8]}: "
+                                      f"expected {', '.join(CONTROL_NAMES)}, finite", throttle_duration_sec=1.0)
             return
-        self.control = np.asarray(message.effort, dtype=float)
-        if self.lockstep and abs(stamp_seconds(message.header.stamp) - self.simulator.time) < 1e-6:
-            self.simulator.advance(self.control)
+        stamp = stamp_seconds(message.header.stamp)
+        if stamp < self.control_stamp:  # an answer to an older state, arriving late: the newer one stands
+            return
+        self.control, self.control_stamp = control, stamp
+        if self.lockstep and not self.failed and abs(stamp - self.simulator.time) < 1e-6:
+            self.advance(control)
             self.publish_state()
 
     def on_timer(self) -> None:
-        if not self.lockstep and self.control is not None and not self.simulator.fallen:
-            self.simulator.advance(self.control)
+        if not self.lockstep and self.control is not None and not (self.simulator.fallen or self.failed):
+            self.advance(self.control)
         self.publish_state()
+
+    def advance(self, control: np.ndarray) -> None:
+        """One step with ``control``; a simulator fault stops the hopper, not the node."""
+        try:
+            self.simulator.advance(control)
+        except ValueError as error:  # scipy's integrator on a state gone non-finite
+            self.get_logger().error(f"simulation stopped at t={self.simulator.time:.3f} s: {error}; the state is "
+                                    "published as it is until the node is restarted")
+            self.failed = True
 
     def publish_state(self) -> None:
         message = JointState(name=list(STATE_NAMES), position=self.simulator.state.tolist())
