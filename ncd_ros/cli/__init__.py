@@ -49,7 +49,6 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"ncd: warning: {one_line(message)}", file=sys.stderr if file is None else file)
 
 
-
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if threading.current_thread() is threading.main_thread():

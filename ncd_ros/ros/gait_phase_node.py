@@ -194,7 +194,6 @@ class _Pipeline:
             raise InvalidSample("wrong_length", f"{len(velocity)} velocities for {len(names)} names")
         return positions, [velocity[column] for column in columns]
 
-
     def _refuse_layout(self, names: tuple[str, ...]) -> NoReturn:
         """InvalidSample for names that miss a model joint, or list one twice (which of the two is it?)."""
         shown = ", ".join(names[:MAX_NAMES_SHOWN]) + (f" and {len(names) - MAX_NAMES_SHOWN} more"

@@ -86,7 +86,6 @@ def parse_node_arguments(name: str, doc: str, descriptors: Mapping[str, Paramete
     return parser.parse_args(own[1:])
 
 
-
 def declare_parameters(node: Node, descriptors: Mapping[str, ParameterDescriptor],
                        defaults: Mapping[str, Any]) -> dict[str, Any]:
     """Declare every parameter with its default and descriptor; their values (overrides applied)."""
