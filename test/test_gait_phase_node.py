@@ -105,6 +105,13 @@ def _duplicate_joint(stamp, names, row):
     return joint_state(stamp, [*names, names[0]], [*row, 0.5])
 
 
+def _invalid_stamp(stamp, names, row):
+    """nanosec of 1e9 or more is no time: read as seconds ahead, it restarted the estimator (a gap)."""
+    message = joint_state(stamp, names, row)
+    message.header.stamp.nanosec = 2**32 - 1
+    return message
+
+
 def _missing_joint(stamp, names, row):
     return joint_state(stamp, names[1:], row[1:])
 
@@ -123,7 +130,7 @@ def _stamp_backwards(stamp, names, row):
 
 @pytest.mark.parametrize(("bad_message", "reason"), [
     (_nan, "non_finite"), (_inf, "non_finite"), (_glitch, "out_of_range"), (_missing_joint, "missing_joint"),
-    (_duplicate_joint, "duplicate_joint"),
+    (_duplicate_joint, "duplicate_joint"), (_invalid_stamp, "invalid_stamp"),
     (_wrong_length, "wrong_length"), (_velocity_wrong_length, "wrong_length"),
     (_stamp_backwards, "stamp_not_increasing"),
 ])

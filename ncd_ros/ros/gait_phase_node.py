@@ -65,7 +65,7 @@ from ncd_ros.ros.runtime import (
     recent_percentiles_us,
     spin,
 )
-from ncd_ros.vocabulary import SIDES, event_source
+from ncd_ros.vocabulary import NS_PER_S, SIDES, event_source
 
 DEFAULT_NAMESPACE = "/gait"
 MODEL_DEFAULT = -1.0  # min_dwell_ms / max_gap_ms: "use the model's (estimator's) own value"
@@ -349,6 +349,9 @@ class GaitPhaseNode(Node):
         stamp = stamp_seconds(msg.header.stamp)
         pipeline = self._pipeline
         try:
+            if msg.header.stamp.nanosec >= NS_PER_S:  # not a time: it would read as up to 4.3 s in the future
+                raise InvalidSample("invalid_stamp", f"header.stamp.nanosec is {msg.header.stamp.nanosec}, "
+                                                     f"not below {NS_PER_S}")
             positions, velocities = pipeline.select(msg)
             output = pipeline.estimator.update(stamp, positions, velocities)
             self._compute_ns.append(time.perf_counter_ns() - started)
