@@ -130,3 +130,18 @@ def test_an_output_that_is_an_input_or_another_output_is_refused_even_with_force
         assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
         assert "also an input" in result.stderr or "two outputs" in result.stderr
     assert model.read_bytes() == before and not (tmp_path / "same.png").exists()
+
+
+def test_info_lays_out_a_deeply_nested_training_record_without_recursing_away(dev_model, tmp_path):
+    """A crafted file's record nested 500 deep (the loader accepts what JSON nests) ended `ncd info` in a
+    RecursionError; deeper levels are now printed as JSON on one line."""
+    from dataclasses import replace
+
+    deep: dict = {}
+    for _ in range(500):
+        deep = {"a": deep}
+    path = tmp_path / "deep.npz"
+    replace(dev_model, training={**dev_model.training, "nested": deep}).save(path)
+    result = ncd("info", path)
+    assert result.returncode == 0, result.stderr[-300:]
+    assert '{"a": {"a":' in result.stdout and "Traceback" not in result.stderr
