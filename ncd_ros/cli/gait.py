@@ -78,6 +78,11 @@ def _config(path: str | None) -> dict:
     unknown = sorted(set(config) - allowed)
     if unknown:
         raise InputDataError(f"{path}: unknown config key(s) {', '.join(unknown)}; known: {', '.join(sorted(allowed))}")
+    names, topic = config.get("joint_names"), config.get("joint_topic")
+    if not (names is None or (isinstance(names, list) and all(isinstance(name, str) and name for name in names))):
+        raise InputDataError(f"{path}: joint_names must be a list of joint names, got {names!r:.60}")
+    if not (topic is None or (isinstance(topic, str) and topic)):
+        raise InputDataError(f"{path}: joint_topic must be a topic name, got {topic!r:.60}")
     return config
 
 
@@ -94,11 +99,6 @@ def run_train(args: argparse.Namespace) -> int:
     estimator = GaitNCD(**config, progress=progress)
     try:
         estimator.check_params()
-        if not (joint_names is None or (isinstance(joint_names, list)
-                                        and all(isinstance(name, str) and name for name in joint_names))):
-            raise InputDataError(f"joint_names must be a list of joint names, got {joint_names!r:.60}")
-        if not (isinstance(joint_topic, str) and joint_topic):
-            raise InputDataError(f"joint_topic must be a topic name, got {joint_topic!r:.60}")
     except InputDataError as error:
         raise InputDataError(f"{args.config or 'ncd train'}: {error}") from None
     window = _recording(args.bag, joint_names, joint_topic, args.start, args.duration)

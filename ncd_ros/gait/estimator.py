@@ -457,10 +457,11 @@ class StreamingEstimator:
         bad = np.flatnonzero(~np.isfinite(positions).all(axis=1) | ~np.isfinite(stamps))
         if bad.size:
             raise InvalidSample("non_finite", f"non-finite stamp or position in row {self._fed + bad[0]}")
-        measured = velocities is not None and self.model.velocity_source == "measured"
+        measured = np.asarray(velocities, dtype=float) if (
+            velocities is not None and self.model.velocity_source == "measured") else None
         limits = [("position", positions, MAX_RADIANS)]
-        if measured:
-            limits.append(("velocity", np.asarray(velocities, dtype=float), MAX_JOINT_VALUE))
+        if measured is not None:
+            limits.append(("velocity", measured, MAX_JOINT_VALUE))
         for what, values, limit in limits:
             beyond = np.flatnonzero((np.abs(values) > limit).any(axis=1))
             if beyond.size:
@@ -481,8 +482,8 @@ class StreamingEstimator:
             if number > 0 or (starts.size and starts[0] == 0):
                 self._restart_segment()
             corrected = self._offsets.batch(positions[segment], row_steps[segment])
-            if measured:
-                seg_velocities = np.asarray(velocities, dtype=float)[segment]
+            if measured is not None:
+                seg_velocities = measured[segment]
             else:
                 tail_stamps, tail_positions = self._tail
                 seg_stamps = np.concatenate([tail_stamps, stamps[segment]])
