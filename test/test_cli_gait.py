@@ -145,3 +145,14 @@ def test_info_lays_out_a_deeply_nested_training_record_without_recursing_away(de
     result = ncd("info", path)
     assert result.returncode == 0, result.stderr[-300:]
     assert '{"a": {"a":' in result.stdout and "Traceback" not in result.stderr
+
+
+def test_flags_win_over_the_same_data_keys_in_the_config(walking_dir, tmp_path):
+    """`--joint-names` beside a config with `joint_names` left the key in the config: a TypeError from GaitNCD."""
+    config = tmp_path / "config.yaml"
+    config.write_text("joint_names: [a, b, c, d]\njoint_topic: /elsewhere\npreset: 2-mode\n")
+    model = tmp_path / "m.npz"
+    result = ncd("train", walking_dir / "moore2015_s15_pre.csv", "-o", model, "--config", config, "--duration", 10,
+                 "--joint-names", "left_hip", "left_knee", "right_hip", "right_knee", "--joint-topic", "/joint_states")
+    assert result.returncode == 0, result.stderr
+    assert json.loads(ncd("info", model, "--json").stdout)["joint_names"][0] == "left_hip"

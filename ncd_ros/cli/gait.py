@@ -93,8 +93,10 @@ def run_train(args: argparse.Namespace) -> int:
     config = _config(args.config)
     if args.preset:
         config["preset"] = args.preset
-    joint_names = args.joint_names or config.pop("joint_names", None)
-    joint_topic = args.joint_topic or config.pop("joint_topic", JOINT_TOPIC)
+    # the data keys leave the config whatever the flags say (they are no GaitNCD parameters); the flags win
+    config_names, config_topic = (config.pop(key, None) for key in DATA_KEYS)
+    joint_names = args.joint_names or config_names
+    joint_topic = args.joint_topic or config_topic or JOINT_TOPIC
     progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     estimator = GaitNCD(**config, progress=progress)
     try:
