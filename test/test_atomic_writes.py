@@ -201,3 +201,25 @@ def test_an_output_that_cannot_be_created_is_named_as_the_user_gave_it(tmp_path)
         with pytest.raises(FileNotFoundError) as raised, make(target):
             pass
         assert raised.value.filename == str(target)
+
+
+def test_an_output_that_cannot_replace_its_target_is_named_as_the_user_gave_it(tmp_path):
+    """A folder of the output's name: the rename failed naming the hidden temporary and left nothing else."""
+    from ncd_ros.data.atomic import atomic_output
+
+    target = tmp_path / "model.npz"
+    target.mkdir()
+    with pytest.raises(IsADirectoryError) as raised, atomic_output(target) as tmp:
+        tmp.write_bytes(b"model")
+    assert raised.value.filename == str(target)
+    assert [path.name for path in tmp_path.iterdir()] == ["model.npz"] and target.is_dir()
+
+
+def test_a_command_refuses_a_folder_as_its_output_file_before_any_work(tmp_path, capsys):
+    """`--force` does not make a folder a file: refused up front, naming the folder, exit status 2."""
+    from ncd_ros.cli import main
+
+    (tmp_path / "out").mkdir()
+    assert main(["slip", "train", "--seconds", "6", "-o", str(tmp_path / "out"), "--force"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and f"{tmp_path / 'out'}: is a folder" in error

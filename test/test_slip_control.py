@@ -88,6 +88,18 @@ def test_cli_refuses_values_the_simulation_cannot_run_at_parse_time(argv, model,
     assert not output.exists()
 
 
+def test_train_refuses_a_bag_it_cannot_write_before_any_work(tmp_path, capsys) -> None:
+    """``-o X --bag X`` wrote the bag, then failed on the model naming a hidden temporary and left the bag; an
+    existing bag was refused only after the simulation and the fit. Both now fail first, writing nothing."""
+    same, existing, model_path = tmp_path / "x", tmp_path / "old_bag", tmp_path / "slip.npz"
+    existing.mkdir()
+    assert main(["slip", "train", "--seconds", "6", "-o", str(same), "--bag", str(same)]) == 2
+    assert "given for two outputs" in capsys.readouterr().err and not same.exists()
+    assert main(["slip", "train", "--seconds", "6", "-o", str(model_path), "--bag", str(existing)]) == 2
+    assert "bags are never overwritten" in capsys.readouterr().err and not model_path.exists()
+    assert not any(existing.iterdir())
+
+
 def test_a_run_shorter_than_one_control_step_is_refused(model) -> None:
     """A model's step is its own (``dt`` in the file): a run that rounds to no step had no figures (IndexError)."""
     with pytest.raises(InputDataError, match=r"a 0\.004 s run rounds to no control step of the model \(0\.01 s each\)"):

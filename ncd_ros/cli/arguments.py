@@ -72,6 +72,8 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
         raise InputDataError(f"{path}: folder {path.parent} is not writable")
     if any(path.resolve() == Path(source).resolve() for source in inputs if source is not None):
         raise InputDataError(f"{path}: is also an input of this command; write the output to another file")
+    if path.is_dir():
+        raise InputDataError(f"{path}: is a folder; give the output a file name")
     if path.exists() and not force:
         raise InputDataError(f"{path}: already exists; pass --force to overwrite it")
 

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ncd_ros.cli.arguments import add_force, check_output, finite, positive
+from ncd_ros.cli.arguments import add_force, check_output, check_outputs, finite, positive
 from ncd_ros.cli.text import number
 
 
@@ -97,11 +97,14 @@ def _push(text: str) -> tuple[float, float]:
 
 
 def run_train(args: argparse.Namespace) -> int:
+    from ncd_ros.data.bag_io import check_new_bag
     from ncd_ros.slip.expert import simulate_raibert
     from ncd_ros.slip.learn import train
     from ncd_ros.slip.recording import write_trajectory_bag
 
-    check_output(args.output, args.force)
+    if args.bag is not None:
+        check_new_bag(args.bag)
+    check_outputs(args.force, (args.output, args.bag), inputs=())
     trajectory = simulate_raibert(args.seconds, seed=args.seed)
     model = train(trajectory)
     if args.bag is not None:

@@ -20,7 +20,8 @@ def _sibling(target: Path, suffix: str) -> Path:
 
 
 def _for_target(error: OSError, target: Path) -> OSError:
-    """The error of creating the hidden temporary, told of the path the user gave (its folder is the same)."""
+    """The error of creating or renaming the hidden temporary, told of the path the user gave (its folder is the
+    same)."""
     return type(error)(error.errno, error.strerror, str(target))
 
 
@@ -38,7 +39,10 @@ def atomic_output(target: str | os.PathLike) -> Iterator[Path]:
         except OSError as error:
             raise _for_target(error, target) from None
         yield tmp
-        os.replace(tmp, target)
+        try:
+            os.replace(tmp, target)
+        except OSError as error:  # a folder of that name, or a target on another file system
+            raise _for_target(error, target) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -94,6 +94,13 @@ def _stamp_seconds(message: Any) -> float:
     return stamp_to_seconds(message.header.stamp.sec, message.header.stamp.nanosec)
 
 
+def check_new_bag(bag_path: str | Path) -> None:
+    """Refuse a bag name that exists: bags are never overwritten (``--force`` is for files), so a command that
+    works before it writes one calls this first."""
+    if Path(bag_path).exists():
+        raise NcdError(f"{bag_path}: already exists; bags are never overwritten, remove it or choose another name")
+
+
 def write_bag(bag_path: str | Path, messages: Iterable[BagMessage], *, storage: str = "mcap") -> Path:
     """Write ``(topic, message, log_time_ns)`` triples to a new bag; one connection per topic, types taken
     from the messages (standard Jazzy types of :data:`TYPESTORE`). Atomic: nothing exists at ``bag_path``
@@ -102,8 +109,7 @@ def write_bag(bag_path: str | Path, messages: Iterable[BagMessage], *, storage: 
     bag_path = Path(bag_path)
     if storage not in STORAGES:
         raise NcdError(f"unknown bag storage {storage!r} (choose one of {', '.join(STORAGES)})")
-    if bag_path.exists():
-        raise NcdError(f"{bag_path}: already exists; bags are never overwritten, remove it or choose another name")
+    check_new_bag(bag_path)
     with staging_folder(bag_path) as staging:
         # rosbag2 names the storage file after the bag folder, so stage under the final name.
         staged = staging / bag_path.name
