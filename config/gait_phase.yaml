@@ -6,8 +6,10 @@
     # gait model file written by `ncd train`; set at run time, the new model is loaded and validated
     # first and the running one is kept if that fails
     model_path: ""
-    # JointState names of the model's joints, in the model's joint order (extra joints are ignored)
-    joint_names: [left_hip, left_knee, right_hip, right_knee]
+    # joint_names: the JointState names of the model's joints, in the model's joint order (extra joints are
+    # ignored); left out so that it defaults to the names the model was trained with. Set it when the robot
+    # names its joints otherwise, for example
+    #   joint_names: [l_hip_flexion, l_knee_flexion, r_hip_flexion, r_knee_flexion]
     # JointState input (best effort, depth 100; override with qos_overrides./joint_states.subscription.*)
     input_topic: /joint_states
     # no sample for this long -> mode 255 once and a diagnostics WARN (1 .. 60000)

@@ -316,7 +316,9 @@ def test_out_of_range_parameters_are_refused(start_node, dev_model_path):
 def test_the_params_file_sets_every_declared_parameter_and_nothing_else():
     with open(REPO / "config" / "gait_phase.yaml") as stream:
         parameters = yaml.safe_load(stream)["/**"]["ros__parameters"]
-    assert set(parameters) == set(DESCRIPTORS) - {"mode_names"}  # mode_names comes from the model
+    # mode_names comes from the model, and joint_names defaults to the model's (a comment in the file says how
+    # to set it): a params file naming four joints refused every model trained on other joints
+    assert set(parameters) == set(DESCRIPTORS) - {"mode_names", "joint_names"}
 
 
 def test_the_node_refuses_to_start_without_a_usable_model_with_one_line_and_status_2(tmp_path):

@@ -157,7 +157,9 @@ class StridePhases:
     The same classes and the same order as the node's callback: the events emitted at a sample go to the
     forecaster and to :class:`GaitPhase`, then the phase is read with that sample's forecasts. A stamp gap of
     more than ``max_gap_s`` (where the node's estimator restarts) resets both. Chunks fed in turn (each with the
-    events committed at its samples) give the phases of one :func:`stride_phases` over their concatenation.
+    events committed at its samples) give the phases of one :func:`stride_phases` over their concatenation. The
+    node calls :meth:`step` at every sample and :meth:`restart` when its estimator restarts; :meth:`feed_runs`
+    calls them at the samples where something changes.
     """
 
     def __init__(self, event_names: Sequence[str], *, history: int = 8, max_gap_s: float = math.inf,
@@ -167,6 +169,20 @@ class StridePhases:
         self._phase = GaitPhase(sides)
         self._previous: float | None = None
         self.sides = self._phase.sides
+
+    def restart(self) -> None:
+        """Forget the stride (the estimator restarted: a gap, a fault): phase and forecasts start afresh."""
+        self._forecaster.reset()
+        self._phase.reset()
+
+    def step(self, stamp: float, events: Sequence[Event]) -> tuple[tuple[float, ...], dict[str, float]]:
+        """One sample: the ``events`` committed at ``stamp`` observed, then each side's phase and the forecast of
+        each next event. Gaps are the caller's to tell (:meth:`restart`)."""
+        for event in events:
+            self._forecaster.observe(event.name, event.time)
+            self._phase.observe(event.name, event.time)
+        forecasts = self._forecaster.forecast(stamp)
+        return self._phase.update(stamp, forecasts), forecasts
 
     def feed(self, stamps: np.ndarray, events: Sequence[Event]) -> np.ndarray:
         """Phases of the next ``stamps`` (one column per side, NaN where unknown); ``events`` were committed at
@@ -199,17 +215,14 @@ class StridePhases:
         while row < len(stamps):
             stamp = float(stamps[row])
             if row == gaps[next_gap]:
-                forecaster.reset()
-                phase.reset()
+                self.restart()
                 next_gap += 1
+            first_event = next_event
             while next_event < len(ordered) and ordered[next_event].stamp <= stamp:
-                event = ordered[next_event]
-                forecaster.observe(event.name, event.time)
-                phase.observe(event.name, event.time)
                 next_event += 1
-            forecasts = forecaster.forecast(stamp)
+            phases, forecasts = self.step(stamp, ordered[first_event:next_event])
             updated_rows.append(row)
-            updated.append(phase.update(stamp, forecasts))
+            updated.append(phases)
             # the run after this row keeps these forecasts and ramps until the next event, gap or due time
             due = min(phase.next_due(), forecaster.next_change(stamp))
             stop = min(event_rows[next_event], gaps[next_gap],

@@ -2,10 +2,9 @@
 (docs/interfaces.md).
 
 A thin ROS layer: every mode and event comes from :class:`~ncd_ros.gait.estimator.StreamingEstimator`, the code
-``ncd evaluate`` scores, every forecast from :class:`~ncd_ros.gait.forecast.EventForecaster` and every phase from
-:class:`~ncd_ros.gait.phase.GaitPhase`. This module only
-maps messages and parameters onto them, and guards the input so that a bad sample costs one ``255`` on
-``mode``, a count and a throttled log line, never the node.
+``ncd evaluate`` scores, every forecast and phase from :class:`~ncd_ros.gait.phase.StridePhases`, the code it
+scores the phase with. This module only maps messages and parameters onto them, and guards the input so that a
+bad sample costs one ``255`` on ``mode``, a count and a throttled log line, never the node.
 
 Start: ``ros2 run ncd_ros gait_phase_node --ros-args --params-file config/gait_phase.yaml`` (or the
 ``gait_phase_node`` console script with the same arguments). The namespace defaults to ``/gait``; a
@@ -43,9 +42,8 @@ from std_msgs.msg import Float32, Header, UInt8
 from ncd_ros.data.units import rate_mismatch
 from ncd_ros.errors import InputDataError, ModelFileError, NcdError
 from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
-from ncd_ros.gait.forecast import EventForecaster
 from ncd_ros.gait.model import GaitModel
-from ncd_ros.gait.phase import UNKNOWN_PHASE, GaitPhase
+from ncd_ros.gait.phase import UNKNOWN_PHASE, StridePhases
 from ncd_ros.ros.messages import (
     EVENTS_QOS,
     FORECASTS_QOS,
@@ -154,8 +152,7 @@ class _Pipeline:
     model: GaitModel
     input_names: tuple[str, ...]  # JointState name of each model joint, in model order
     estimator: StreamingEstimator
-    forecaster: EventForecaster
-    phase: GaitPhase = field(default_factory=GaitPhase)
+    strides: StridePhases  # the phase and forecasts from the committed events, as `ncd evaluate` computes them
     layouts: dict[tuple[str, ...], tuple[int, ...] | None] = field(default_factory=dict)
 
     @cached_property
@@ -223,8 +220,8 @@ def build_pipeline(values: Mapping[str, Any], model: GaitModel) -> _Pipeline:
     _check_times(values, model)
     estimator = StreamingEstimator(model, min_dwell_s=_optional_seconds(values["min_dwell_ms"]),
                                    max_gap_s=_optional_seconds(values["max_gap_ms"]))
-    forecaster = EventForecaster(model.event_names, history=values["forecast_history"])
-    return _Pipeline(values["model_path"], model, input_names, estimator, forecaster)
+    strides = StridePhases(model.event_names, history=values["forecast_history"])
+    return _Pipeline(values["model_path"], model, input_names, estimator, strides)
 
 
 class GaitPhaseNode(Node):
@@ -366,8 +363,7 @@ class GaitPhaseNode(Node):
             self.get_logger().error(f"estimator failed at t={stamp:.6f}, restarting it:\n{traceback.format_exc()}",
                                     throttle_duration_sec=1.0)
             pipeline.estimator.reset()
-            pipeline.forecaster.reset()
-            pipeline.phase.reset()
+            pipeline.strides.restart()
             self._published_forecasts.clear()
             self._publish_mode(UNKNOWN_MODE)
             self._publish_phase(self._unknown_phase)
@@ -380,17 +376,14 @@ class GaitPhaseNode(Node):
             self._window_accepted += 1
             if output.reset:
                 self._resets += 1
-                pipeline.forecaster.reset()
-                pipeline.phase.reset()
+                pipeline.strides.restart()
                 self._published_forecasts.clear()
             for event in output.events:
                 self._events_publisher.publish(TimeReference(
                     header=msg.header, time_ref=time_message(event.time), source=event_source(event.name)))
-                pipeline.forecaster.observe(event.name, event.time)
-                pipeline.phase.observe(event.name, event.time)
             self._events += len(output.events)
-            forecasts = pipeline.forecaster.forecast(stamp)
-            self._publish_phase(pipeline.phase.update(stamp, forecasts))
+            phases, forecasts = pipeline.strides.step(stamp, output.events)
+            self._publish_phase(phases)
             self._publish_forecasts(msg, forecasts)
         self._callback_ns.append(time.perf_counter_ns() - started)
 
