@@ -139,3 +139,36 @@ def test_template_serialisation_writes_the_bytes_rosbags_writes(dev_recordings, 
     read = read_recording(bag, contact_topics=("/none", "/none2"))
     np.testing.assert_array_equal(read.joints.velocities, joints.velocities)
     np.testing.assert_allclose(read.joints.stamps, joints.stamps, rtol=0, atol=1e-6)  # stamps are whole ns
+
+
+def _wrong_truth_type_bag(path):
+    """Joint states and a /left_foot/wrench topic of type std_msgs/Bool instead of WrenchStamped."""
+    from ncd_ros.data.bag_io import TYPESTORE, JointState, make_header, write_bag
+    from ncd_ros.vocabulary import JOINT_NAMES, seconds_to_ns
+
+    boolean = TYPESTORE.types["std_msgs/msg/Bool"]
+
+    def messages():
+        for row in range(300):
+            stamp = 1.0 + row / 100
+            yield "/joint_states", JointState(header=make_header(stamp), name=list(JOINT_NAMES),
+                                              position=np.full(4, 0.1 * np.sin(stamp)), velocity=np.zeros(0),
+                                              effort=np.zeros(0)), seconds_to_ns(stamp)
+            yield "/left_foot/wrench", boolean(data=row % 50 < 25), seconds_to_ns(stamp)
+
+    return write_bag(path, messages())
+
+
+def test_both_bag_readers_refuse_what_the_other_refuses(tmp_path):
+    """The streaming reader (``ncd evaluate`` on a bag) skipped two checks the whole read made: a truth topic of
+    the wrong type was a ``damaged bag (SerdeError ...)``, and a joint named twice fed one joint into two model
+    columns with exit 0 (all left heel strikes missed). Both readers now start with the same checks."""
+    bag = _wrong_truth_type_bag(tmp_path / "wrong_type")
+    for read in (lambda: read_recording(bag), lambda: list(BagRecordingStream(bag, end=2.0))):
+        with pytest.raises(InputDataError, match=r"/left_foot/wrench has type std_msgs/msg/Bool, expected geometry"):
+            read()
+    twice = ("left_hip", "left_hip", "right_hip", "right_knee")
+    for read in (lambda: read_recording(bag, joint_names=twice),
+                 lambda: list(BagRecordingStream(bag, joint_names=twice))):
+        with pytest.raises(InputDataError, match=r"joint names left_hip given twice"):
+            read()

@@ -39,12 +39,10 @@ def _recording(path: str, joint_names: list[str] | None, joint_topic: str, start
     """The recording, or only its window [start, start + duration) s (a bag then reads no more than that), its
     joints ``joint_names`` in that order, refused if its angles or times cannot be radians and seconds."""
     from ncd_ros.data.bag_io import load_recording
+    from ncd_ros.data.recording import check_joint_names
     from ncd_ros.data.units import check_units
 
-    names = joint_names or []
-    repeated = sorted({name for name in names if names.count(name) > 1})
-    if repeated:
-        raise InputDataError(f"joint names: {', '.join(repeated)} given twice (each joint is one column)")
+    check_joint_names(joint_names or [], "--joint-names")  # before the recording is read
     if _is_csv(path):
         recording = load_recording(path, start=start, duration=duration)
         if joint_names:

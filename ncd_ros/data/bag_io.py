@@ -48,7 +48,7 @@ from ncd_ros.data.bag_stream import (
     slot_values,
     storage_files,
 )
-from ncd_ros.data.recording import ContactTruth, JointSeries, Recording, check_magnitude
+from ncd_ros.data.recording import ContactTruth, JointSeries, Recording, check_joint_names, check_magnitude
 from ncd_ros.data.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact
 from ncd_ros.data.walking_csv import read_walking_csv, read_walking_table
 from ncd_ros.errors import InputDataError, NcdError
@@ -528,6 +528,19 @@ def _typed_connections(path: Path, reader: Reader, topic: str, msgtype: str) -> 
         raise InputDataError(f"{path}: topic {topic} has type {', '.join(sorted(wrong))}, expected {msgtype}")
 
 
+def _joint_and_truth_topics(path: Path, reader: Reader, joint_topic: str, joint_names: Sequence[str],
+                            wrench_topics: Sequence[str], contact_topics: Sequence[str]
+                            ) -> tuple[_JointStateDecoder, dict[str, tuple[str, str]]]:
+    """The checks and choices every bag read starts with: the joint topic's decoder, and side -> (topic, msgtype)
+    of the truth (:func:`_truth_topics`), every topic of the type it must have."""
+    check_joint_names(joint_names, f"{path}: topic {joint_topic}")
+    _typed_connections(path, reader, joint_topic, JOINT_STATE)
+    chosen = _truth_topics(reader, wrench_topics, contact_topics)
+    for topic, msgtype in chosen.values():
+        _typed_connections(path, reader, topic, msgtype)
+    return _JointStateDecoder(path, joint_topic, joint_names), chosen
+
+
 def _first_sample(path: Path, reader: Reader, topic: str, decoder: TemplateDecoder, stamped: bool
                   ) -> tuple[float, float]:
     """The first sample time of ``topic`` and its log time minus sample time (s), from the start of the bag only
@@ -634,9 +647,8 @@ class BagRecordingStream:
     def __iter__(self) -> Iterator[JointSeries]:
         path = self.path
         with _open(path) as reader:
-            _typed_connections(path, reader, self.joint_topic, JOINT_STATE)
-            joints = _JointStateDecoder(path, self.joint_topic, self.joint_names)
-            chosen = _truth_topics(reader, self.wrench_topics, self.contact_topics)
+            joints, chosen = _joint_and_truth_topics(path, reader, self.joint_topic, self.joint_names,
+                                                     self.wrench_topics, self.contact_topics)
             log_range, stop = ALL_TIMES, np.inf
             if self.end is not None:
                 first, offset = _first_sample(path, reader, self.joint_topic, joints, True)
@@ -676,11 +688,8 @@ def read_recording(path: str | Path, *, joint_topic: str = JOINT_TOPIC, joint_na
     path = Path(path)
     windowed = start != 0.0 or duration is not None
     with _open(path) as reader:
-        _typed_connections(path, reader, joint_topic, JOINT_STATE)
-        joints = _JointStateDecoder(path, joint_topic, joint_names)
-        chosen = _truth_topics(reader, wrench_topics, contact_topics)
-        for topic, msgtype in chosen.values():
-            _typed_connections(path, reader, topic, msgtype)
+        joints, chosen = _joint_and_truth_topics(path, reader, joint_topic, joint_names, wrench_topics,
+                                                 contact_topics)
         begin, end, log_range = -np.inf, np.inf, ALL_TIMES
         decoders: dict[str, tuple[TemplateDecoder, bool, float, float]] = {}
         if windowed:

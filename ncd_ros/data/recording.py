@@ -29,6 +29,14 @@ def check_magnitude(where: str, stamps: np.ndarray, values: np.ndarray, joint_na
                              f"t={stamps[row]:.6f} s: beyond +-{MAX_JOINT_VALUE:g}, not a joint measurement")
 
 
+def check_joint_names(names: Sequence[str], where: str) -> None:
+    """InputDataError naming ``where`` if a joint is named twice: each name is one column, and the same joint fed
+    into two model columns gives events that are wrong, not an error."""
+    repeated = sorted({name for name in names if list(names).count(name) > 1})
+    if repeated:
+        raise InputDataError(f"{where}: joint names {', '.join(repeated)} given twice (each joint is one column)")
+
+
 def _time_mask(stamps: np.ndarray, start: float, end: float) -> np.ndarray:
     return (stamps >= start) & (stamps < end)
 
@@ -78,6 +86,7 @@ class JointSeries:
     def select(self, names: Sequence[str], where: str) -> JointSeries:
         """The columns of ``names``, in that order (a CSV's joints have fixed names; a model's may be in another
         order or a subset); InputDataError naming ``where`` and the joints it has if one is not there."""
+        check_joint_names(names, where)
         missing = [name for name in names if name not in self.joint_names]
         if missing:
             raise InputDataError(f"{where}: no joint {', '.join(missing)} (it has {', '.join(self.joint_names)}); "
