@@ -34,7 +34,8 @@
   <exec_depend>python3-apsw-pip</exec_depend>
   <exec_depend>python3-threadpoolctl-pip</exec_depend>
   <!-- hdbscan has no rosdep key: rosdep/ncd_ros.yaml maps python3-hdbscan-pip to the PyPI package
-       (see the README, "Jazzy robot"); or `pip install hdbscan==0.8.44` before building. -->
+       (see the README, "Install on a ROS 2 Jazzy robot computer"); or `pip install hdbscan==0.8.44` before
+       building. -->
   <exec_depend>python3-hdbscan-pip</exec_depend>
   <!-- hmmlearn (only for `ncd benchmark`'s HMM peer) has no rosdep key either: same rosdep yaml. -->
   <exec_depend>python3-hmmlearn-pip</exec_depend>

@@ -1,7 +1,7 @@
 # Training configuration for `ncd train --config config/train.yaml` (every key optional; these are the defaults).
 # The search fits each combination of bases x windows_s x cluster_fractions per channel on the first
-# 1 - validation_fraction of the training window, scores it by two folds in time (named on one half of the window,
-# scored on the other), and keeps the best; one value per list means no search.
+# 1 - validation_fraction of the training window, scores it by three folds in time (each third of the window scored
+# with names and offsets learned on the other two), and keeps the best; one value per list means no search.
 preset: auto                      # auto | 2-mode | 4-mode | 6-mode (each with its own search space, below)
 # The search space defaults to the preset's (ncd_ros/gait/presets.py); the values of `auto` are:
 # bases: [constant+linear, constant+linear+quadratic:squares]   # lifts (terms: constant, linear, quadratic[:squares], cubic[:squares], trig[:freq])

@@ -16,11 +16,18 @@ EVENT_NAMES = tuple(f"{side}_{kind}" for side in SIDES for kind in EVENT_KINDS)
 
 JOINT_TOPIC = "/joint_states"
 # The choices the `ncd` parser lists, here so that `ncd --help` starts without numpy, scipy or scikit-learn;
-# the tables behind them (data.bag_io.STORAGES, data.synth.WALKER_PRESETS, evaluation.benchmark.METHODS) stay
-# beside their code, and a test checks that their keys are these names.
+# the tables behind them (data.bag_io.STORAGES, data.synth.WALKER_PRESETS, evaluation.benchmark.METHODS,
+# slip.control.CONTROLLERS, ros.runtime.EXECUTORS) stay beside their code, and a test checks that their keys are
+# these names.
 BAG_STORAGES = ("mcap", "sqlite3")
 WALKER_PRESET_NAMES = ("normal", "slow", "asymmetric", "impaired")
 BENCHMARK_METHODS = ("ncd", "kinematic", "oscillator", "hmm", "supervised")
+SLIP_CONTROLLER_NAMES = ("sampling", "sac")
+EXECUTOR_NAMES = ("events", "single")
+
+TRAIN_START_S, TRAIN_DURATION_S = 5.0, 20.0
+"""Protocol A's training window, [5, 25) s from a recording's first sample (scored from 25 s on): the default of
+``ncd benchmark``, the demo and the stress table, so that every table in docs/ is on the same window."""
 
 DEFAULT_TOLERANCE_S = 0.150
 """How far (s) an emitted event may be from its truth event and still match it (the paper's Table I)."""

@@ -22,19 +22,8 @@ from ncd_ros.data.resample import resample_table  # noqa: E402
 from ncd_ros.data.walking_csv import read_walking_table  # noqa: E402
 from ncd_ros.errors import NcdError  # noqa: E402
 from ncd_ros.evaluation.evaluation import evaluate  # noqa: E402
+from ncd_ros.gait.metrics import worst_scores  # noqa: E402
 from ncd_ros.gait.training import GaitNCD  # noqa: E402
-
-
-def worst(report: dict) -> dict:
-    """Worst case over the four events of each acceptance figure."""
-    scores = report["events"].values()
-    return {
-        "fp_pct": max(100 * s["false_positives"] / s["truth"] for s in scores),
-        "fn_pct": max(100 * s["false_negatives"] / s["truth"] for s in scores),
-        "mae_ms": max(s["offset_ms_mae"] or float("inf") for s in scores),
-        "delay_p95_ms": max(s["delay_ms_p95"] if s["delay_ms_p95"] is not None else float("inf") for s in scores),
-        "events": sum(s["truth"] for s in scores),
-    }
 
 
 def main() -> None:
@@ -56,7 +45,8 @@ def main() -> None:
             run_s = time.perf_counter() - started
             rows.append({"rate_hz": round(model.sample_rate_hz), "preset": preset, "protocol": protocol,
                          "modes": model.n_modes, "train_s": train_s,
-                         "eval_samples_per_s": len(result.recording.joints) / run_s, **worst(result.report)})
+                         "eval_samples_per_s": len(result.recording.joints) / run_s,
+                         **worst_scores(result.report["events"].values())})
             r = rows[-1]
             print(f"{preset:6s} {r['rate_hz']:4d} Hz protocol {protocol}: {model.n_modes} modes, "
                   f"worst FP {r['fp_pct']:.1f} %, FN {r['fn_pct']:.1f} %, MAE {r['mae_ms']:.1f} ms, "

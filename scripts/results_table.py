@@ -12,6 +12,7 @@ peer's worst offset MAE with its false positives + negatives. Prints figures; as
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -20,26 +21,13 @@ sys.path.insert(0, str(REPO))
 
 from ncd_ros.errors import NcdError  # noqa: E402
 from ncd_ros.evaluation.benchmark import METHODS, run_benchmark  # noqa: E402
+from ncd_ros.gait.metrics import worst_scores  # noqa: E402
 
 PEERS = ("kinematic", "oscillator", "hmm")
 
 
-def worst(rows: list[dict]) -> dict:
-    """Worst case over the events of one method on one protocol (None: an event with no match)."""
-    maes = [row["offset_ms_mae"] for row in rows]
-    delays = [row["delay_ms_p95"] for row in rows]
-    return {
-        "fp_pct": max(100 * row["false_positives"] / row["truth"] for row in rows),
-        "fn_pct": max(100 * row["false_negatives"] / row["truth"] for row in rows),
-        "errors": sum(row["false_positives"] + row["false_negatives"] for row in rows),
-        "mae_ms": None if None in maes else max(maes),
-        "delay_p95_ms": None if None in delays else max(delays),
-        "events": sum(row["truth"] for row in rows),
-    }
-
-
-def ms(value: float | None) -> str:
-    return "-" if value is None else f"{value:.1f} ms"
+def ms(value: float) -> str:
+    return "-" if math.isinf(value) else f"{value:.1f} ms"
 
 
 def main() -> int:
@@ -58,7 +46,7 @@ def main() -> int:
           + " | ".join(f"{peer} MAE (FP+FN)" for peer in PEERS) + " |")
     print("|---|---|---|---|---|---|" + "---|" * len(PEERS))
     for protocol in result.protocols:
-        by_method = {method: worst([row for row in result.rows
+        by_method = {method: worst_scores([row for row in result.rows
                                     if (row["protocol"], row["train"], row["test"]) ==
                                     (protocol.name, protocol.train, protocol.test) and row["method"] == method])
                      for method in ("ncd", *PEERS)}

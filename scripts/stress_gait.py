@@ -43,11 +43,11 @@ from ncd_ros.data.recording import Recording  # noqa: E402
 from ncd_ros.data.resample import resample_table, stretch_table  # noqa: E402
 from ncd_ros.data.walking_csv import WalkingTable, read_walking_table  # noqa: E402
 from ncd_ros.evaluation.benchmark import METHODS, score  # noqa: E402
-from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S  # noqa: E402
+from ncd_ros.gait.metrics import worst_scores  # noqa: E402
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, TRAIN_DURATION_S, TRAIN_START_S  # noqa: E402
 
 PRE, POST, VDZ = "moore2015_s15_pre", "moore2015_s15_post", "vanderzee2022_p10_t3"
 CASES = (("Moore pre A", PRE, PRE), ("Moore post B", PRE, POST), ("van der Zee A", VDZ, VDZ))
-TRAIN_START_S, TRAIN_DURATION_S = 5.0, 20.0
 STRIDES = (5, 10, 15, 20, 30)
 DEG = math.pi / 180.0
 PEERS_CHEAP = ("kinematic", "oscillator", "hmm")  # not the supervised classifier: the slowest fit, and it learns
@@ -122,14 +122,6 @@ def trials(tables: dict[str, WalkingTable], variants: dict[str, dict[str, Record
     return out
 
 
-def worst(report: dict) -> tuple[float, float, float]:
-    """Worst FP %, FN % and offset MAE (ms; inf when an event was never matched) over the events."""
-    scores = [s for s in report["events"].values() if s["truth"]]
-    return (max(100.0 * s["false_positives"] / s["truth"] for s in scores),
-            max(100.0 * s["false_negatives"] / s["truth"] for s in scores),
-            max(math.inf if s["offset_ms_mae"] is None else s["offset_ms_mae"] for s in scores))
-
-
 def run(data: Path, methods: tuple[str, ...], fast: bool, say: Callable[[str], None]) -> list[dict]:
     """One row per (case, method, condition); each method is fitted once per training window."""
     names = sorted({name for _, train, test in CASES for name in (train, test)})
@@ -148,7 +140,8 @@ def run(data: Path, methods: tuple[str, ...], fast: bool, say: Callable[[str], N
                 detector = fitted[key]
                 report = score(detector.detect(trial.test), trial.test, trial.test_start,
                                tuple(detector.event_names_), DEFAULT_TOLERANCE_S)
-                fp, fn, mae = worst(report)
+                worst = worst_scores(report["events"].values())
+                fp, fn, mae = worst["fp_pct"], worst["fn_pct"], worst["mae_ms"]
                 rows.append({"case": label, "condition": condition, "method": method, "fp_pct": fp,
                              "fn_pct": fn, "mae_ms": mae})
                 say(f"{label:14s} {condition:18s} {method:10s} FP {fp:5.1f} %  FN {fn:5.1f} %  MAE {mae:6.1f} ms  "

@@ -21,8 +21,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
@@ -30,6 +28,7 @@ from ncd_ros.data.bag_io import load_recording  # noqa: E402
 from ncd_ros.data.recording import Recording  # noqa: E402
 from ncd_ros.errors import InputDataError  # noqa: E402
 from ncd_ros.evaluation.evaluation import evaluate, name_after_the_fact  # noqa: E402
+from ncd_ros.gait.metrics import worst_scores  # noqa: E402
 from ncd_ros.gait.model import GaitModel  # noqa: E402
 from ncd_ros.gait.presets import PRESETS  # noqa: E402
 from ncd_ros.gait.training import GaitNCD  # noqa: E402
@@ -58,11 +57,8 @@ def describe(model: GaitModel | str) -> str:
 
 
 def worst(report: dict) -> str:
-    scores = [s for s in report["events"].values() if s["truth"]]
-    fp = max(100.0 * s["false_positives"] / s["truth"] for s in scores)
-    fn = max(100.0 * s["false_negatives"] / s["truth"] for s in scores)
-    mae = max(np.inf if s["offset_ms_mae"] is None else s["offset_ms_mae"] for s in scores)
-    return f"{fp:.1f} / {fn:.1f} / {mae:.1f}"
+    figures = worst_scores(report["events"].values())
+    return f"{figures['fp_pct']:.1f} / {figures['fn_pct']:.1f} / {figures['mae_ms']:.1f}"
 
 
 def main() -> None:

@@ -69,10 +69,14 @@ def test_the_light_names_the_parser_lists_are_the_keys_of_the_tables_behind_them
     from ncd_ros.data.bag_io import STORAGES
     from ncd_ros.data.synth import WALKER_PRESETS
     from ncd_ros.evaluation.benchmark import METHODS
+    from ncd_ros.ros.runtime import EXECUTORS
+    from ncd_ros.slip.control import CONTROLLERS
 
     assert tuple(STORAGES) == vocabulary.BAG_STORAGES
     assert tuple(WALKER_PRESETS) == vocabulary.WALKER_PRESET_NAMES
     assert tuple(METHODS) == vocabulary.BENCHMARK_METHODS
+    assert tuple(CONTROLLERS) == vocabulary.SLIP_CONTROLLER_NAMES
+    assert tuple(EXECUTORS) == vocabulary.EXECUTOR_NAMES
 
 
 # --- --help content ------------------------------------------------------------------------------------

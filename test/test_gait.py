@@ -9,6 +9,7 @@ from ncd_ros.data.resample import resample_table
 from ncd_ros.data.walking_csv import read_walking_table
 from ncd_ros.errors import InputDataError
 from ncd_ros.evaluation.evaluation import evaluate, name_after_the_fact
+from ncd_ros.gait.estimator import UNKNOWN_MODE
 from ncd_ros.gait.metrics import calibrated_offset, match_events
 from ncd_ros.gait.training import GaitNCD
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, EVENT_NAMES
@@ -44,9 +45,17 @@ def test_the_same_method_at_150_hz(walking_dir):
     assert_meets_acceptance(evaluate(model, pre, start=25.0).report)
 
 
-def test_training_is_deterministic(dev_recordings, dev_model):
-    again = GaitNCD().fit(dev_recordings[0].window(5, 20)).model_
-    assert again.model_id == dev_model.model_id
+def test_training_is_deterministic_and_predict_gives_the_modes_evaluate_scores(dev_recordings, dev_model):
+    estimator = GaitNCD().fit(dev_recordings[0].window(5, 20))
+    assert estimator.model_.model_id == dev_model.model_id
+    post = dev_recordings[1].window(0, 20)
+    modes = estimator.predict(post)
+    assert modes.shape == post.joints.stamps.shape
+    # 255 only while the first velocity window and dwell fill, then one of the model's combined modes
+    known = np.flatnonzero(modes != UNKNOWN_MODE)
+    assert 0 < known[0] < 10 and np.all(modes[known[0]:] != UNKNOWN_MODE)
+    assert set(modes[known].tolist()) == set(range(dev_model.n_modes))
+    np.testing.assert_array_equal(modes, evaluate(dev_model, post).output.modes)
 
 
 def test_training_names_every_event_once_with_its_offset(dev_model, dev_recordings):

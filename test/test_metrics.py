@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ncd_ros.gait.metrics import evaluation_report, match_events, score_events
+from ncd_ros.gait.metrics import evaluation_report, match_events, score_events, worst_scores
 from ncd_ros.vocabulary import Event
 
 CONTRACT_KEYS = {"emitted", "truth", "matched", "false_positives", "false_negatives", "offset_ms_mean",
@@ -140,3 +140,18 @@ def test_matching_by_stretches_is_as_good_as_one_dense_assignment(emitted, truth
     assert len(pairs) == len(dense)
     assert sum(abs(emitted[e] - truth[t]) for e, t in pairs) == pytest.approx(
         sum(abs(emitted[e] - truth[t]) for e, t in dense), abs=1e-9)
+
+
+def test_worst_scores_takes_the_worst_event_and_counts_an_unmatched_one_as_infinite():
+    """A real MAE of 0.0 is 0.0 (a script's ``or inf`` made it inf); an event without truth is not a case."""
+    def score(truth, fp, fn, mae, p95):
+        return {"truth": truth, "false_positives": fp, "false_negatives": fn, "offset_ms_mae": mae,
+                "delay_ms_p95": p95}
+
+    figures = worst_scores([score(20, 1, 0, 0.0, -5.0), score(10, 0, 2, 4.5, 9.0), score(0, 3, 0, None, None)])
+    assert figures == {"fp_pct": 5.0, "fn_pct": 20.0, "mae_ms": 4.5, "delay_p95_ms": 9.0, "errors": 3, "events": 30}
+    assert worst_scores([score(20, 0, 0, 0.0, 1.0)])["mae_ms"] == 0.0
+    unmatched = worst_scores([score(20, 0, 20, None, None), score(10, 0, 0, 3.0, 2.0)])
+    assert math.isinf(unmatched["mae_ms"]) and math.isinf(unmatched["delay_p95_ms"])
+    with pytest.raises(ValueError, match="no event with truth"):
+        worst_scores([score(0, 1, 0, None, None)])

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 from ncd_ros.cli.arguments import non_negative, positive
 from ncd_ros.cli.text import fixed
 from ncd_ros.errors import InputDataError
-from ncd_ros.vocabulary import BENCHMARK_METHODS, DEFAULT_TOLERANCE_S
+from ncd_ros.vocabulary import BENCHMARK_METHODS, DEFAULT_TOLERANCE_S, TRAIN_DURATION_S, TRAIN_START_S
 
 if TYPE_CHECKING:
     from ncd_ros.evaluation.benchmark import MethodSummary
@@ -104,10 +104,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     benchmark.add_argument("--data", metavar="DIR",
                            help=f"folder of recordings: every *.csv and bag in it (default: {SHARED_WALKING} when "
                                 f"present, else {BUNDLED_BAGS}; relative to the working directory)")
-    benchmark.add_argument("--train-start", metavar="S", type=non_negative, default=5.0,
-                           help="start of the training window, s from each recording's first sample (default 5)")
-    benchmark.add_argument("--train-duration", metavar="D", type=positive, default=20.0,
-                           help="length of the training window, s (default 20); scoring starts where it ends")
+    benchmark.add_argument("--train-start", metavar="S", type=non_negative, default=TRAIN_START_S,
+                           help="start of the training window, s from each recording's first sample "
+                                f"(default {TRAIN_START_S:g})")
+    benchmark.add_argument("--train-duration", metavar="D", type=positive, default=TRAIN_DURATION_S,
+                           help=f"length of the training window, s (default {TRAIN_DURATION_S:g}); scoring starts "
+                                "where it ends")
     benchmark.add_argument("--methods", nargs="+", choices=BENCHMARK_METHODS, metavar="METHOD",
                            help=f"methods to run (default all: {' '.join(BENCHMARK_METHODS)})")
     benchmark.add_argument("--json", action="store_true", help="rows as one JSON object on stdout")

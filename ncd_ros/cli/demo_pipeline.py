@@ -24,9 +24,9 @@ from ncd_ros.evaluation.evaluation import Evaluation, evaluate, table_rows
 from ncd_ros.evaluation.plots import plot_offsets, plot_segmentation, plot_transition_graph
 from ncd_ros.gait.model import GaitModel
 from ncd_ros.gait.training import GaitNCD
-from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, TRAIN_DURATION_S, TRAIN_START_S
 
-TRAIN_START_S, TRAIN_DURATION_S, TEST_START_S = 5.0, 20.0, 25.0
+TEST_START_S = TRAIN_START_S + TRAIN_DURATION_S
 # The bundled bags/synth_walk (`make bags`): 45 s at 100 Hz, seed 0, the normal walker.
 SYNTH_SECONDS, SYNTH_RATE_HZ, SYNTH_SEED, SYNTH_PRESET = 45.0, 100.0, 0, "normal"
 DEV_FILES = ("moore2015_s15_pre.csv", "moore2015_s15_post.csv")
@@ -139,7 +139,7 @@ def run_slip(out: Path, say: Callable[[str], None], seconds: float = 20.0) -> li
     model = train(simulate_raibert(30.0, seed=0))
     model.save(folder / "model.npz")
     accuracy = {f"accuracy_{name}": indicator_accuracy(model, run) for name, run in evaluation_trajectories().items()}
-    run = run_closed_loop(SamplingMPC(model, CostWeights(target=(0.0, 0.4, 1.6, 0.0, 0.0))), seconds)
+    run = run_closed_loop(SamplingMPC(model, CostWeights()), seconds)
     summary = {**accuracy, **run.summary()}
     _write_json(folder / "control.json", summary)
     # a run that ends within the 5 s of settling has no mean speed

@@ -18,7 +18,7 @@ from ncd_ros.gait.presets import PRESETS
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, JOINT_NAMES, JOINT_TOPIC
 
 DATA_KEYS = ("joint_names", "joint_topic")
-# Fold cost per truth event (gait.training.event_cost: miss rate + false-alarm rate + small timing terms) at
+# Fold cost per truth event (gait.naming.event_cost: miss rate + false-alarm rate + small timing terms) at
 # which a channel's events are at least as many errors as truth events: the search found nothing usable.
 USELESS_COST_PER_EVENT = 1.0
 # `ncd info` lays out this many levels of a model's header; deeper ones (no model of ours has them, a crafted file
@@ -269,8 +269,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     train = subparsers.add_parser(
         "train", help="train a gait model on a window of a bag or CSV",
         description="Train an NCD gait model on [START, START+DURATION) s of a recording (times relative to its "
-                    "first sample). The search over lift, window and clustering settings is scored on the last part "
-                    "of that window only; contact truth in the window names heel strike / toe-off transitions.")
+                    "first sample). Contact truth in the window names the heel strike / toe-off transitions; the "
+                    "search over lift, window and clustering settings is scored by three folds in time over the "
+                    "window (each third with names learned on the other two).")
     train.add_argument("bag", metavar="BAG", help="bag (folder, .mcap, .db3) or canonical CSV")
     train.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (.npz)")
     train.add_argument("--config", metavar="YAML", help="training parameters (see config/train.yaml)")

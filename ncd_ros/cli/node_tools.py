@@ -12,6 +12,7 @@ import sys
 
 from ncd_ros.cli.arguments import non_negative, positive, positive_or_inf
 from ncd_ros.cli.text import number
+from ncd_ros.vocabulary import EXECUTOR_NAMES
 
 REPLAY_RATES = (1e-3, 1e3)  # speed factors: slower is a pause (a tiny one overflows the sleep), faster is inf
 
@@ -105,7 +106,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bench.add_argument("--no-ramp", action="store_true", help="skip the rate ramp (e.g. for a memory soak)")
     bench.add_argument("--ramp-seconds", type=positive, default=3.0,
                        help="duration of each ramp step (default 3)")
-    bench.add_argument("--executor", choices=("events", "single"), default="events",
+    bench.add_argument("--executor", choices=EXECUTOR_NAMES, default=EXECUTOR_NAMES[0],
                        help="the node's executor (default: events)")
     bench.add_argument("--baseline", action="store_true",
                        help="measure a relay node instead (same QoS and executor, no estimator, mode 0 per "

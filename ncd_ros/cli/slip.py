@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ncd_ros.cli.arguments import add_force, check_output, check_outputs, finite, positive
 from ncd_ros.cli.text import number
+from ncd_ros.vocabulary import SLIP_CONTROLLER_NAMES
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -45,7 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          help="forward speed to reach, m/s (default 0.4)")
     control.add_argument("--push", type=_push, action="append", default=[], metavar="T:DV",
                          help="at time T (s) add DV (m/s) to the forward speed; repeatable (default: no push)")
-    control.add_argument("--controller", choices=("sampling", "sac"), default="sampling",
+    control.add_argument("--controller", choices=SLIP_CONTROLLER_NAMES, default=SLIP_CONTROLLER_NAMES[0],
                          help="sampling MPC (default) or discrete Sequential Action Control, both on the model")
     control.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     control.add_argument("--plot", type=Path, metavar="PNG", help="write a PNG of the trajectory and the controls")
@@ -121,7 +122,7 @@ def run_control(args: argparse.Namespace) -> int:
     check_output(args.plot, args.force, inputs=(args.model,))
     pushes = tuple(args.push)
     model = HybridKoopmanModel.load(args.model)
-    weights = CostWeights(target=(0.0, args.target_speed, 1.6, 0.0, 0.0))
+    weights = CostWeights.for_speed(args.target_speed)
     run = run_closed_loop(CONTROLLERS[args.controller](model, weights), args.seconds, pushes=pushes)
     summary = run.summary()
     if args.plot is not None:

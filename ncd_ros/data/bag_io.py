@@ -306,6 +306,12 @@ def iter_bag_messages(path: str | Path, topics: Iterable[str] | None = None) -> 
 
 
 # --- decoding: templates for the three message types the recordings use ------------------------------------
+def _header_stamps(batch: RawBatch, rows: np.ndarray, layout: Layout) -> np.ndarray:
+    """The header stamps (s) of a batch's ``rows``, as :func:`ncd_ros.vocabulary.stamp_to_seconds` reads one."""
+    return (slot_values(batch, rows, layout, "sec")[:, 0].astype(np.int64) * NS_PER_S
+            + slot_values(batch, rows, layout, "nanosec")[:, 0]) / 1e9
+
+
 class _JointStateDecoder(TemplateDecoder):
     """JointState -> sample stamp, and position / velocity / effort in ``joint_names`` order (with validation)."""
 
@@ -355,8 +361,7 @@ class _JointStateDecoder(TemplateDecoder):
         return np.array([names.index(joint) for joint in self.joint_names])
 
     def fill_layout(self, out: dict, rows: np.ndarray, batch: RawBatch, layout: Layout) -> None:
-        stamps = (slot_values(batch, rows, layout, "sec")[:, 0].astype(np.int64) * 1_000_000_000
-                  + slot_values(batch, rows, layout, "nanosec")[:, 0]) / 1e9
+        stamps = _header_stamps(batch, rows, layout)
         out["stamp"][rows] = stamps
         out["log_time"][rows] = batch.log_times[rows]
         when = stamps[0] or batch.log_times[rows[0]] / 1e9
@@ -396,8 +401,7 @@ class _WrenchDecoder(TemplateDecoder):
         return {"log_time": np.zeros(n, np.int64), "stamp": np.zeros(n), "value": np.zeros(n)}
 
     def fill_layout(self, out: dict, rows: np.ndarray, batch: RawBatch, layout: Layout) -> None:
-        out["stamp"][rows] = (slot_values(batch, rows, layout, "sec")[:, 0].astype(np.int64) * 1_000_000_000
-                              + slot_values(batch, rows, layout, "nanosec")[:, 0]) / 1e9
+        out["stamp"][rows] = _header_stamps(batch, rows, layout)
         out["log_time"][rows] = batch.log_times[rows]
         out["value"][rows] = slot_values(batch, rows, layout, "value")[:, 0]
 
@@ -432,9 +436,9 @@ REORDER_S = 1.0
 time is more than this before one already read is an error, since a chunked reader has released the samples before
 it (a whole-bag sort would have accepted it)."""
 WINDOW_MARGIN_S = 2.0
-PROBE_S = 3.0  # log time read from the start of a bag to find a topic's first sample
 """Read this much beyond a window: it covers the reordering, and contact truth computed on the margin gives the
 window's events exactly as a whole-bag read unless the force stays inside the hysteresis band for that long."""
+PROBE_S = 3.0  # log time read from the start of a bag to find a topic's first sample
 
 
 def _take(columns: dict[str, np.ndarray], index: np.ndarray | slice) -> dict[str, np.ndarray]:

@@ -8,13 +8,12 @@ new rate exactly as for a recording made at that rate.
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 from scipy.interpolate import CubicSpline
 
 from ncd_ros.data.recording import JointSeries
-from ncd_ros.data.walking_csv import WalkingTable, read_walking_table, write_walking_csv
+from ncd_ros.data.units import sample_rate_hz
+from ncd_ros.data.walking_csv import WalkingTable
 
 
 def positions_at(joints: JointSeries, times: np.ndarray) -> np.ndarray:
@@ -45,11 +44,7 @@ def stretch_table(table: WalkingTable, factor: float) -> WalkingTable:
     if not factor > 0:
         raise ValueError(f"stretch factor must be positive, got {factor}")
     joints = table.joints
-    rate_hz = float(1.0 / np.median(np.diff(joints.stamps)))
+    rate_hz = sample_rate_hz(joints.stamps)
     stretched = JointSeries(joints.stamps[0] + (joints.stamps - joints.stamps[0]) * factor, joints.joint_names,
                             joints.positions, None if joints.velocities is None else joints.velocities / factor)
     return resample_table(WalkingTable(table.path, stretched, table.force, table.contact), rate_hz)
-
-
-def resample_csv(source: str | os.PathLike, target: str | os.PathLike, rate_hz: float) -> None:
-    write_walking_csv(resample_table(read_walking_table(source), rate_hz), target)

@@ -33,7 +33,7 @@ from ncd_ros.evaluation.peers.oscillator import AdaptiveOscillatorPhase
 from ncd_ros.evaluation.peers.supervised import SupervisedContact
 from ncd_ros.gait.estimator import StreamingEstimator
 from ncd_ros.gait.training import GaitNCD
-from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, TRAIN_DURATION_S, TRAIN_START_S, Event
 
 BAG_FILE_SUFFIXES = (".mcap", ".db3")
 MIN_TEST_S = 10.0  # a test window shorter than a few strides says nothing
@@ -133,8 +133,8 @@ def _has_events(recording: Recording) -> bool:
     return recording.truth is not None and any(len(times) for times in recording.truth.events.values())
 
 
-def plan_protocols(recordings: Mapping[str, Recording], *, train_start: float = 5.0, train_duration: float = 20.0
-                   ) -> tuple[list[Protocol], list[str]]:
+def plan_protocols(recordings: Mapping[str, Recording], *, train_start: float = TRAIN_START_S,
+                   train_duration: float = TRAIN_DURATION_S) -> tuple[list[Protocol], list[str]]:
     """Protocols A (every long-enough recording with truth) and B (every ``_pre``/``_post`` pair); skip notes."""
     protocols, skipped = [], []
     test_start = train_start + train_duration
@@ -164,7 +164,7 @@ def score(events: list[Event], recording: Recording, test_start: float, model_ev
 
 
 def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], PeerDetector]] | None = None,
-                  train_start: float = 5.0, train_duration: float = 20.0,
+                  train_start: float = TRAIN_START_S, train_duration: float = TRAIN_DURATION_S,
                   tolerance_s: float = DEFAULT_TOLERANCE_S,
                   progress: Callable[[str], None] | None = None) -> BenchmarkResult:
     """Every method on every protocol of ``folder``; each method is fitted once per training window.

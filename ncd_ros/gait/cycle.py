@@ -26,8 +26,9 @@ NO_CYCLE = 10.0  # the irregularity of a decomposition without a repeating cycle
 Switches = Sequence[tuple[int, int, float, float]]  # (source, target, switch stamp, commit stamp)
 
 
-def _cycle(switches: Switches) -> tuple[Counter, list[tuple[int, int]]]:
-    """Edge counts, and the edges seen at least ``CYCLE_FLOOR`` times as often as the most frequent (and twice)."""
+def cycle_edges(switches: Switches) -> tuple[Counter, list[tuple[int, int]]]:
+    """Edge counts, and the edges seen at least ``CYCLE_FLOOR`` times as often as the most frequent (and twice):
+    the recurring ones (``naming`` names only those)."""
     counts = Counter((source, target) for source, target, _, _ in switches)
     if not counts:
         return counts, []
@@ -49,7 +50,7 @@ def cycle_irregularity(switches: Switches, min_edges: int = 2) -> float:
     ``min_edges`` cycle edges (a gait channel needs one per event it must mark: two per leg it spans), or an
     edge seen fewer than three times, has no cycle that serves: :data:`NO_CYCLE`.
     """
-    counts, cycle = _cycle(switches)
+    counts, cycle = cycle_edges(switches)
     if len(cycle) < max(2, min_edges):  # there and back at the least
         return NO_CYCLE
     spreads, periods = [], []
@@ -72,7 +73,7 @@ def largest_phase_gap(switches: Switches) -> float:
     Phases are taken against the occurrences of the most frequent edge (phase 0); each other cycle edge sits at
     the circular mean of its occurrences' phases.
     """
-    counts, cycle = _cycle(switches)
+    counts, cycle = cycle_edges(switches)
     if not cycle:
         return 1.0
     reference = max(cycle, key=lambda edge: counts[edge])

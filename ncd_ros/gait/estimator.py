@@ -361,11 +361,9 @@ class StreamingEstimator:
                                             self._clock.time(transition, switch_stamp), commit_stamp))
 
     # --- one sample -----------------------------------------------------------------------------------------
-    def update(
-        self, stamp: float, positions: Sequence[float], velocities: Sequence[float] | None = None,
-        efforts: Sequence[float] | None = None,
-    ) -> StepOutput:
-        """One sample (``efforts`` are accepted for interface symmetry; the current models do not use them)."""
+    def update(self, stamp: float, positions: Sequence[float], velocities: Sequence[float] | None = None
+               ) -> StepOutput:
+        """One sample: its mode, and the events it commits."""
         stamp = _stamp(stamp)
         positions, velocities = self._validate(stamp, positions, velocities)
         # a gap, or a stamp from before the last one that _validate accepted as a new time base

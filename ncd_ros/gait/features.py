@@ -148,10 +148,9 @@ def tracked_state(tracker: OffsetTracker, stamps: np.ndarray, positions: np.ndar
     return state_vector(tracker.batch(positions, np.diff(stamps, prepend=np.nan)), velocities)
 
 
-def state_vector(positions: np.ndarray, velocities: np.ndarray, efforts: np.ndarray | None = None) -> np.ndarray:
-    """[q, qdot(, effort)] per sample: the state the per-window dynamics are fitted on."""
-    parts = [positions, velocities] if efforts is None else [positions, velocities, efforts]
-    return np.concatenate(parts, axis=-1)
+def state_vector(positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+    """[q, qdot] per sample: the state the per-window dynamics are fitted on."""
+    return np.concatenate([positions, velocities], axis=-1)
 
 
 def channel_columns(joint_indices: tuple[int, ...] | list[int], n_joints: int) -> list[int]:

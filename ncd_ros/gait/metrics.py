@@ -14,7 +14,8 @@ event is a false positive only if its estimated time is in ``[start, end)``.
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping, Sequence
+import math
+from collections.abc import Collection, Iterable, Mapping, Sequence
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -145,6 +146,24 @@ def score_events(emitted: Sequence[Event], truth: Mapping[str, np.ndarray], *, s
         scores[name] = score_event_name(candidates, truth_times, start=start, end=end,
                                         tolerance_s=tolerance_s, emitted_by_model=name in named)
     return scores
+
+
+def worst_scores(scores: Iterable[Mapping]) -> dict:
+    """The worst of each acceptance figure over the events of a report (``report["events"].values()``, the events
+    with truth): FP % and FN % of the truth, offset MAE and delay p95 (ms; inf when an event was never matched),
+    the false + missed count, and the truth events in all. How the scripts' tables summarise a case."""
+    scored = [score for score in scores if score["truth"]]
+    if not scored:
+        raise ValueError("no event with truth to summarise")
+
+    def worst(key: str) -> float:
+        return max(math.inf if score[key] is None else score[key] for score in scored)
+
+    return {"fp_pct": max(100.0 * score["false_positives"] / score["truth"] for score in scored),
+            "fn_pct": max(100.0 * score["false_negatives"] / score["truth"] for score in scored),
+            "mae_ms": worst("offset_ms_mae"), "delay_p95_ms": worst("delay_ms_p95"),
+            "errors": sum(score["false_positives"] + score["false_negatives"] for score in scored),
+            "events": sum(score["truth"] for score in scored)}
 
 
 def evaluation_report(*, model: str, bag: str, samples: int, duration_s: float, n_modes: int,

@@ -9,12 +9,12 @@ graph whose edges recur, each event assigned to the edge that recurs with it mos
 
 from __future__ import annotations
 
-from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ncd_ros.gait.cycle import cycle_edges
 from ncd_ros.gait.estimator import DEFAULT_MAX_GAP_S, EventClock, ModeFilter, Switch, crossing_time
 from ncd_ros.gait.metrics import calibrated_offset, score_event_name
 from ncd_ros.gait.model import Channel, Transition
@@ -148,11 +148,8 @@ def name_transitions(channel: int, switches: Sequence[Switch], truth: dict[str, 
     is ``metrics.calibrated_offset`` of the edge's switches (re-centred until the median error is zero, so a
     switch that anticipates its event by about the tolerance gets its full offset, not one clipped by it).
     """
-    counts = Counter((s.source, s.target) for s in switches)
-    if not counts:
-        return []
-    floor = max(2, 0.2 * max(counts.values()))
-    edges = sorted(edge for edge, count in counts.items() if count >= floor)
+    counts, recurring = cycle_edges(switches)
+    edges = sorted(recurring)
     options = []
     for edge in edges:
         switch_times = np.array([s.switch for s in switches if (s.source, s.target) == edge])

@@ -25,6 +25,7 @@ from sklearn.model_selection import ParameterGrid
 from threadpoolctl import threadpool_limits
 
 from ncd_ros.data.recording import Recording
+from ncd_ros.data.units import sample_rate_hz
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.cycle import cycle_cost
 from ncd_ros.gait.estimator import (
@@ -270,7 +271,7 @@ class GaitNCD(BaseEstimator):
     def _training_data(self, recording: Recording) -> TrainingData:
         joints = recording.joints
         stamps = joints.stamps
-        rate = float(1.0 / np.median(np.diff(stamps)))
+        rate = sample_rate_hz(stamps)
         taps = velocity_taps(rate, self.velocity_window_s)
         measured = joints.velocities is not None
         velocities = (joints.velocities if joints.velocities is not None

@@ -3,7 +3,8 @@
 Fit a local Koopman operator on each short window of a trajectory, cluster the operators with HDBSCAN, give
 each sample the label of the windows that cover it, then train a linear SVM on the lifted state: that SVM is
 the learned guard (indicator) and alone gives the mode at run time. Per-mode operators, fitted on each mode's
-samples, make the hybrid model that the SLIP MPC rolls forward.
+samples, complete the hybrid model (``mode_operators_``; the SLIP MPC fits its own per-mode models on the
+controlled state, ``slip.learn``).
 """
 
 from __future__ import annotations

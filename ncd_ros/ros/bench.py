@@ -51,6 +51,7 @@ from ncd_ros.errors import InputDataError
 from ncd_ros.gait.model import GaitModel
 from ncd_ros.ros.messages import INPUT_QOS, LATENCY_BUFFER, MODE_QOS, NODE_NAME, time_message
 from ncd_ros.ros.runtime import EXECUTORS, create_executor, recent_percentiles_us, spin
+from ncd_ros.vocabulary import JOINT_TOPIC
 
 PUBLISH_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)  # like joint_state_broadcaster
 # The probe's queue is deep, so a probe slowed down by the load it measures does not lose modes itself (the
@@ -138,7 +139,7 @@ class RelayNode(Node):
 
     def __init__(self) -> None:
         super().__init__(RELAY_NAME)
-        topic = self.declare_parameter("input_topic", "/joint_states").value
+        topic = self.declare_parameter("input_topic", JOINT_TOPIC).value
         self._mode_publisher = self.create_publisher(UInt8, "mode", MODE_QOS)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._mode = UInt8()

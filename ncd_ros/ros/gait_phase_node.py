@@ -63,7 +63,7 @@ from ncd_ros.ros.runtime import (
     recent_percentiles_us,
     spin,
 )
-from ncd_ros.vocabulary import NS_PER_S, SIDES, event_source
+from ncd_ros.vocabulary import JOINT_TOPIC, NS_PER_S, SIDES, event_source
 
 DEFAULT_NAMESPACE = "/gait"
 MODEL_DEFAULT = -1.0  # min_dwell_ms / max_gap_ms: "use the model's (estimator's) own value"
@@ -118,7 +118,7 @@ DESCRIPTORS = {
         ParameterType.PARAMETER_STRING_ARRAY, read_only=True),
 }
 DEFAULTS: dict[str, Any] = {
-    "input_topic": "/joint_states",
+    "input_topic": JOINT_TOPIC,
     "stale_timeout_ms": 100,
     "min_dwell_ms": MODEL_DEFAULT,
     "max_gap_ms": MODEL_DEFAULT,

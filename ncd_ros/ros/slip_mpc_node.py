@@ -53,7 +53,7 @@ class SlipMpcNode(Node):
                            f"{MAX_TARGET_SPEED:g}] m/s")
         if kind not in CONTROLLERS:
             raise NcdError(f"parameter controller is {kind!r}: choose one of {', '.join(CONTROLLERS)}")
-        weights = CostWeights(target=(0.0, target_speed, 1.6, 0.0, 0.0))
+        weights = CostWeights.for_speed(target_speed)
         self.controller = CONTROLLERS[kind](HybridKoopmanModel.load(model_path), weights)
         self.last_stamp: tuple[int, int] | None = None
         self.control_publisher = self.create_publisher(JointState, CONTROL_TOPIC, 10)

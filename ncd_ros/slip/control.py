@@ -29,6 +29,13 @@ class CostWeights:
     """Weight of the squared excursion of a predicted state beyond the training data's range: the learned model
     is only trusted where it was fitted."""
 
+    @classmethod
+    def for_speed(cls, speed: float) -> CostWeights:
+        """The default weights with a forward-speed set-point of ``speed`` m/s (the hopping height unchanged)."""
+        target = list(cls.target)
+        target[1] = speed
+        return cls(target=tuple(target))
+
 
 class LearnedModelController:
     """What both controllers on the learned model share: the cost, the actuator limits, the model's one-step

@@ -20,7 +20,6 @@ from scipy.integrate import solve_ivp
 STATE_NAMES = ("x_m", "xdot_m", "z_m", "zdot_m", "x_t")
 CONTROL_NAMES = ("u_s", "u_t")
 FLIGHT, STANCE = 0, 1
-MODE_NAMES = ("flight", "stance")
 OBSERVATION_NAMES = ("xdot_m", "z_m", "zdot_m", "leg_dx")
 """Body-frame coordinates, what the learned model sees; ``leg_dx = x_m - x_t``."""
 

@@ -19,6 +19,7 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from ncd_ros.data.recording import Recording
+from ncd_ros.data.units import sample_rate_hz
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.estimator import filter_lengths
 from ncd_ros.gait.features import causal_velocities, velocity_taps
@@ -61,7 +62,7 @@ def causal_state(recording: Recording, velocity_window_s: float) -> CausalState:
     joints = recording.joints
     if len(joints) < 3:
         raise InputDataError(f"{recording.source}: {len(joints)} samples is too few for a gait-event detector")
-    rate = float(1.0 / np.median(np.diff(joints.stamps)))
+    rate = sample_rate_hz(joints.stamps)
     velocities = joints.velocities
     if velocities is None:
         velocities = causal_velocities(joints.stamps, joints.positions, velocity_taps(rate, velocity_window_s))
@@ -107,7 +108,8 @@ class Triggers:
 
 
 def calibrate(triggers: Triggers, name: str, truth_times: np.ndarray, tolerance_s: float) -> tuple[float, float]:
-    """(offset, cost) of one trigger set on the training truth: the cost is ``gait.event_cost`` after calibration.
+    """(offset, cost) of one trigger set on the training truth: the cost is ``gait.naming.event_cost`` after
+    calibration.
 
     The offset is ``metrics.calibrated_offset``, first searched within half a stride, not within the scoring
     tolerance, so a rule that fires a constant 150 ms early (the hip-flexion maximum before heel strike) gets its
@@ -153,7 +155,7 @@ def mode_switch_events(stamps: np.ndarray, modes: np.ndarray, valid: np.ndarray,
 
 
 def events_cost(events: Sequence[Event], truth: dict[str, np.ndarray], tolerance_s: float) -> float:
-    """Summed ``gait.event_cost`` over the truth names: how a peer chooses among its own settings."""
+    """Summed ``gait.naming.event_cost`` over the truth names: how a peer chooses among its own settings."""
     return sum(event_cost(score_event_name([e for e in events if e.name == name], times, start=-np.inf,
                                            end=np.inf, tolerance_s=tolerance_s))
                for name, times in truth.items())
