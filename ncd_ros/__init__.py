@@ -4,7 +4,8 @@ Layers, each importing only those below it (checked by ``test/test_layers.py``):
 
 - ``cli``: the ``ncd`` command; only parses arguments and calls the layers below.
 - ``ros``: the nodes and bag replay, the only modules that import rclpy; they only translate messages and
-  parameters. ``evaluation``: scoring, figures, the benchmark and its peer detectors. (Independent of each other.)
+  parameters. ``evaluation``: scoring, figures, the benchmark and its peer detectors, the demo (the main job).
+  (Independent of each other.)
 - ``gait``: the gait model (training, file, streaming estimator, forecaster); ``slip``: the SLIP hopper example.
   (Independent of each other.)
 - ``method``: lifts, Koopman fits, NCD.

@@ -50,8 +50,8 @@ def test_demo_away_from_the_repository_still_runs_the_synthetic_case_and_names_w
 def test_the_regenerated_synthetic_walk_is_the_bundled_one(tmp_path):
     import numpy as np
 
-    from ncd_ros.cli.demo_pipeline import synthetic_bag
     from ncd_ros.data.bag_io import load_recording
+    from ncd_ros.evaluation.demo import synthetic_bag
 
     generated = load_recording(synthetic_bag(tmp_path / "no_bags", tmp_path, lambda _line: None))
     bundled = load_recording(REPO / "bags" / "synth_walk")

@@ -9,7 +9,7 @@ from ncd_ros.cli.arguments import non_negative
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    from ncd_ros.cli.demo_pipeline import run_demo as demo
+    from ncd_ros.evaluation.demo import run_demo as demo
 
     walking = None if args.no_dev_data else Path(args.data)
     summary = demo(Path(args.out), Path(args.bags), walking, slip_seconds=args.slip_seconds)

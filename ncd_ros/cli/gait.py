@@ -18,9 +18,6 @@ from ncd_ros.gait.presets import PRESETS
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, JOINT_NAMES, JOINT_TOPIC
 
 DATA_KEYS = ("joint_names", "joint_topic")
-# Fold cost per truth event (gait.naming.event_cost: miss rate + false-alarm rate + small timing terms) at
-# which a channel's events are at least as many errors as truth events: the search found nothing usable.
-USELESS_COST_PER_EVENT = 1.0
 # `ncd info` lays out this many levels of a model's header; deeper ones (no model of ours has them, a crafted file
 # may: the loader accepts what JSON nests) are printed as JSON on one line.
 INFO_DEPTH = 8
@@ -85,7 +82,7 @@ def _config(path: str | None) -> dict:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from ncd_ros.gait.training import GaitNCD
+    from ncd_ros.gait.training import GaitNCD, unusable_channels
 
     check_output(args.output, args.force, inputs=(args.bag, args.config))
     config = _config(args.config)
@@ -130,13 +127,12 @@ def run_train(args: argparse.Namespace) -> int:
                        "regularity of its switch cycle, not by event scores, and no transition is named after a gait "
                        "event (the node publishes them as mode_a->mode_b); name them with transition_names in "
                        "--config, or train on a recording with contact truth to name and score them")
-    for chosen in model.training["chosen"]:
-        if chosen.get("events") and chosen["validation_cost"] >= USELESS_COST_PER_EVENT * chosen["events"]:
-            _warn("train", f"{args.bag}: channel {chosen['channel']}: scored on the folds of the window, the best "
-                           "candidate's missed and false events are at least as many as the truth events (fold "
-                           f"cost {chosen['validation_cost']:.2f} for {chosen['events']} events): the model is not "
-                           "usable as is; check the joint names, units and contact truth, or train on a longer "
-                           "window")
+    for chosen in unusable_channels(model):
+        _warn("train", f"{args.bag}: channel {chosen['channel']}: scored on the folds of the window, the best "
+                       "candidate's missed and false events are at least as many as the truth events (fold "
+                       f"cost {chosen['validation_cost']:.2f} for {chosen['events']} events): the model is not "
+                       "usable as is; check the joint names, units and contact truth, or train on a longer "
+                       "window")
     return 0
 
 

@@ -48,6 +48,12 @@ def atomic_output(target: str | os.PathLike) -> Iterator[Path]:
         raise
 
 
+def write_text(target: str | os.PathLike, text: str) -> None:
+    """``Path(target).write_text(text)``, atomically: a reader sees the old file or the whole new one."""
+    with atomic_output(target) as tmp:
+        tmp.write_text(text)
+
+
 @contextlib.contextmanager
 def staging_folder(target: str | os.PathLike) -> Iterator[Path]:
     """Yield a hidden folder beside ``target`` to build a multi-file output in (a bag); always removed on exit,

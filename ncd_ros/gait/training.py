@@ -50,6 +50,9 @@ from ncd_ros.method.basis import feature_count
 from ncd_ros.method.ncd import NCD
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, EVENT_KINDS, SIDES
 
+# Fold cost per truth event (gait.naming.event_cost: miss rate + false-alarm rate + small timing terms) at which a
+# channel's events are at least as many errors as truth events (``unusable_channels``).
+USELESS_COST_PER_EVENT = 1.0
 SEARCH_FOLDS = 3  # folds in time of the truth-guided search (TrainingData.folds)
 # Transitions that vote on each event: the chosen channel's and those of the next best candidates for that event
 # (``estimator.Ballot``; an odd number, so a majority is more than half).
@@ -494,6 +497,14 @@ class GaitNCD(BaseEstimator):
         """Combined mode per sample by the causal estimator (255 while warming up)."""
         joints = recording.joints
         return StreamingEstimator(self.model_).run(joints.stamps, joints.positions, joints.velocities).modes
+
+
+def unusable_channels(model: GaitModel) -> list[dict]:
+    """The chosen channels (``model.training["chosen"]`` entries) whose best candidate made at least as many missed
+    and false events as there are truth events on the folds: the search found nothing usable there, and a model
+    with such a channel needs other data (joint names, units, contact truth) or a longer window."""
+    return [chosen for chosen in model.training["chosen"]
+            if chosen.get("events") and chosen["validation_cost"] >= USELESS_COST_PER_EVENT * chosen["events"]]
 
 
 def truth_free_costs(group: Group, track: ModeTrack, dwell_options_s: Sequence[float],

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from ncd_ros.data.atomic import write_text
 from ncd_ros.data.bag_io import import_walking_csv, load_recording, write_recording_bag
 from ncd_ros.data.synth import synthesize_walk, walker_params
 from ncd_ros.evaluation.evaluation import Evaluation, evaluate, table_rows
@@ -46,7 +47,7 @@ class WalkingCase:
 
 
 def _write_json(path: Path, content: dict) -> None:
-    path.write_text(json.dumps(content, indent=2) + "\n")
+    write_text(path, json.dumps(content, indent=2) + "\n")
 
 
 def run_walking_case(case: WalkingCase, out: Path, say: Callable[[str], None]) -> list[str]:
@@ -179,5 +180,5 @@ def run_demo(out: Path, bags: Path, walking_dir: Path | None, say: Callable[[str
         lines += ["### Skipped", "", *(f"- {note}" for note in skipped), ""]
     summary = out / "summary.md"
     lines.append(f"Total time: {time.perf_counter() - started:.1f} s.")
-    summary.write_text("\n".join(lines) + "\n")
+    write_text(summary, "\n".join(lines) + "\n")
     return summary
