@@ -134,6 +134,13 @@ class Recording:
     source: str
 
     @property
+    def truth_events(self) -> dict[str, np.ndarray]:
+        """The truth's events that occur at least once (none without truth): what training can name and score."""
+        if self.truth is None:
+            return {}
+        return {name: times for name, times in self.truth.events.items() if len(times)}
+
+    @property
     def start_time(self) -> float:
         """Absolute stamp of the first joint sample, the origin of :meth:`window` times."""
         return float(self.joints.stamps[0])

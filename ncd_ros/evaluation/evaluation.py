@@ -14,7 +14,7 @@ from ncd_ros.errors import InputDataError
 from ncd_ros.gait.estimator import BatchOutput, StreamingEstimator, filter_lengths
 from ncd_ros.gait.features import causal_velocities, channel_columns, tracked_state
 from ncd_ros.gait.metrics import evaluation_report
-from ncd_ros.gait.model import GaitModel
+from ncd_ros.gait.model import GaitModel, channel_events
 from ncd_ros.gait.naming import ModeTrack, learn_transitions
 from ncd_ros.gait.phase import PhaseError, PhaseRuns, StridePhases, phase_error, stride_phases, truth_phase
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
@@ -218,15 +218,12 @@ def name_after_the_fact(model: GaitModel, recording: Recording, tolerance_s: flo
     states = tracked_state(model.offset_tracker(), joints.stamps, joints.positions, velocities)
     valid = np.isfinite(states).all(axis=1)
     lengths = filter_lengths(model.min_dwell_s, model.sample_rate_hz)
-    truth = {name: times for name, times in recording.truth.events.items() if len(times)}
+    truth = recording.truth_events
     transitions = []
     for index, channel in enumerate(model.channels):
         channel_states = states[:, channel_columns(channel.joint_indices, len(joints.joint_names))]
-        raw = np.full(len(joints), -1)
-        raw[valid] = channel.modes(channel_states[valid])
-        events = {name: times for name, times in truth.items()
-                  if channel.name == "all" or name.startswith(f"{channel.name}_")}
-        transitions.extend(learn_transitions(index, ModeTrack(joints.stamps, raw, valid, channel, channel_states),
+        events = {name: truth[name] for name in channel_events(channel.name, truth)}
+        transitions.extend(learn_transitions(index, ModeTrack.of_channel(channel, joints.stamps, channel_states, valid),
                                              events, lengths, tolerance_s))
     return replace(model, transitions=tuple(transitions))
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, fields, replace
 from functools import cached_property
 from operator import mul
@@ -38,6 +39,13 @@ from ncd_ros.method.basis import Basis, feature_count
 from ncd_ros.method.indicator import LinearIndicator
 
 CHANNEL_ARRAYS = ("state_mean", "state_scale", "weights", "bias")
+ALL_JOINTS = "all"  # the name of a channel over every joint; a per-leg channel is named after its side
+
+
+def channel_events(channel_name: str, event_names: Iterable[str]) -> tuple[str, ...]:
+    """The events a channel of that name answers for: every one over all joints, else its side's (sorted)."""
+    return tuple(sorted(name for name in event_names
+                        if channel_name == ALL_JOINTS or name.startswith(f"{channel_name}_")))
 VELOCITY_SOURCES = ("estimated", "measured")
 MAX_MODES = 255  # mode ids travel as UInt8 and 255 means "unknown"
 # Ranges of a model file's fields, far beyond any gait model but small enough that nothing built from them

@@ -70,6 +70,13 @@ class ModeTrack:
     states: np.ndarray | None = None
     crossings: dict[tuple[int, int, int, int], float] = field(default_factory=dict, repr=False, compare=False)
 
+    @classmethod
+    def of_channel(cls, channel: Channel, stamps: np.ndarray, states: np.ndarray, valid: np.ndarray) -> ModeTrack:
+        """The channel's indicator run on its ``states`` (-1 where a sample is not ``valid``)."""
+        raw = np.full(len(stamps), -1)
+        raw[valid] = channel.modes(states[valid])
+        return cls(stamps, raw, valid, channel, states)
+
     def outside(self, start: float, end: float) -> ModeTrack:
         return replace(self, mask=self.mask & ((self.stamps < start) | (self.stamps >= end)))
 

@@ -43,7 +43,7 @@ from ncd_ros.gait.features import (
     velocity_taps,
 )
 from ncd_ros.gait.metrics import calibrated_offset, score_event_name
-from ncd_ros.gait.model import MAX_TIME_CONSTANT_S, Channel, GaitModel, Transition
+from ncd_ros.gait.model import ALL_JOINTS, MAX_TIME_CONSTANT_S, Channel, GaitModel, Transition, channel_events
 from ncd_ros.gait.naming import ALL_EDGES, ModeTrack, event_cost, learn_transitions, transition_events
 from ncd_ros.gait.presets import PRESETS
 from ncd_ros.method.basis import feature_count
@@ -286,7 +286,7 @@ class GaitNCD(BaseEstimator):
         return TrainingData(
             source=recording.source, joint_names=tuple(joints.joint_names), stamps=stamps, states=states,
             position_reference=reference,
-            valid=np.isfinite(states).all(axis=1), truth=self._truth_events(recording), sample_rate_hz=rate,
+            valid=np.isfinite(states).all(axis=1), truth=recording.truth_events, sample_rate_hz=rate,
             velocity_taps=taps, measured=measured,
             split=stamps[0] + (1.0 - self.validation_fraction) * (stamps[-1] - stamps[0]))
 
@@ -318,24 +318,18 @@ class GaitNCD(BaseEstimator):
                 f"{np.nanmax(speed):.3f} rad/s): no gait to learn; choose a window where the subject walks"
             )
 
-    @staticmethod
-    def _truth_events(recording: Recording) -> dict[str, np.ndarray]:
-        if recording.truth is None:
-            return {}
-        return {name: times for name, times in recording.truth.events.items() if len(times)}
-
     def _groups(self, joint_names: Sequence[str], truth: dict[str, np.ndarray]) -> dict[str, list[Group]]:
         """Channel groupings per scope the preset allows (per-leg needs ``left_*`` / ``right_*`` joints)."""
         groups: dict[str, list[Group]] = {}
         for scope in PRESETS[self.preset]["scopes"]:
             if scope == "joint":
-                groups[scope] = [Group("all", tuple(range(len(joint_names))), tuple(sorted(truth)))]
+                groups[scope] = [Group(ALL_JOINTS, tuple(range(len(joint_names))), channel_events(ALL_JOINTS, truth))]
                 continue
             legs = []
             for side in SIDES:
                 columns = tuple(i for i, name in enumerate(joint_names) if name.startswith(f"{side}_"))
                 if columns:
-                    legs.append(Group(side, columns, tuple(n for n in sorted(truth) if n.startswith(f"{side}_"))))
+                    legs.append(Group(side, columns, channel_events(side, truth)))
             if len(legs) == len(SIDES) and sum(len(g.joints) for g in legs) == len(joint_names):
                 groups[scope] = legs
         if not groups:
@@ -360,9 +354,7 @@ class GaitNCD(BaseEstimator):
             return None
         channel = Channel(group.name, group.joints, candidate.basis, ncd.scaler_.mean_, ncd.scaler_.scale_,
                           ncd.indicator_.weights, ncd.indicator_.bias)
-        raw = np.full(len(data.stamps), -1)
-        raw[data.valid] = channel.modes(data.states[data.valid][:, columns])
-        track = ModeTrack(data.stamps, raw, data.valid, channel, data.states[:, columns])
+        track = ModeTrack.of_channel(channel, data.stamps, data.states[:, columns], data.valid)
         truth = {e: data.truth[e] for e in group.events}
         wanted = PRESETS[self.preset]["n_modes"]
         # a preset's decomposition first, the best events among those second

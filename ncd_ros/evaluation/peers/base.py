@@ -71,7 +71,7 @@ def causal_state(recording: Recording, velocity_window_s: float) -> CausalState:
 
 def training_truth(recording: Recording) -> dict[str, np.ndarray]:
     """The contact-truth events of a training window; every peer needs them to place its events."""
-    events = {} if recording.truth is None else {n: t for n, t in recording.truth.events.items() if len(t)}
+    events = recording.truth_events
     if not events:
         raise InputDataError(f"{recording.source}: no contact truth in the training window; the peer detectors "
                              "are calibrated on heel strikes and toe-offs")
