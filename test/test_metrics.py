@@ -155,3 +155,20 @@ def test_worst_scores_takes_the_worst_event_and_counts_an_unmatched_one_as_infin
     assert math.isinf(unmatched["mae_ms"]) and math.isinf(unmatched["delay_p95_ms"])
     with pytest.raises(ValueError, match="no event with truth"):
         worst_scores([score(0, 1, 0, None, None)])
+
+
+def test_an_event_at_the_window_start_whose_truth_is_just_before_it_is_not_a_false_positive():
+    """The report's truth is the whole recording's, so the scorer's edge rule applies: ``ncd evaluate`` (and the
+    benchmark) cut the truth to the window before, and a right event 11 ms after its truth event, which fell 6 ms
+    before the window, was counted a false positive (van der Zee at 500 Hz: 1 of 25 left toe-offs)."""
+    from ncd_ros.data.recording import ContactTruth, JointSeries, Recording
+    from ncd_ros.evaluation.evaluation import score_window
+
+    stamps = np.arange(0.0, 40.0, 0.01)
+    truth_times = np.array([9.0, 19.994, 29.0])
+    recording = Recording(JointSeries(stamps, ("left_hip",), np.zeros((stamps.size, 1))),
+                          ContactTruth({}, {HS: truth_times}), "test")
+    scored = recording.window(20.0)
+    report = score_window(events([9.01, 20.005, 29.01, 35.0]), recording, scored)["events"][HS]
+    assert (report["truth"], report["matched"], report["false_positives"], report["false_negatives"]) == (1, 1, 1, 0)
+    assert report["offset_ms_mae"] == pytest.approx(10.0)  # 29.01 against 29.0; 20.005 is neither

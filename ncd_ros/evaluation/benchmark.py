@@ -160,7 +160,8 @@ def plan_protocols(recordings: Mapping[str, Recording], *, train_start: float = 
 def score(events: list[Event], recording: Recording, test_start: float, model_events: tuple[str, ...],
           tolerance_s: float) -> dict:
     """The report over [test_start, end) s, scored exactly as ``ncd evaluate`` scores its window."""
-    return score_window(events, recording.window(test_start), model_events=model_events, tolerance_s=tolerance_s)
+    return score_window(events, recording, recording.window(test_start), model_events=model_events,
+                        tolerance_s=tolerance_s)
 
 
 def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], PeerDetector]] | None = None,

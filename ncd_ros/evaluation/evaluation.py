@@ -72,7 +72,7 @@ def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", st
     joints = fed.joints
     estimator = StreamingEstimator(model, min_dwell_s=min_dwell_s)
     output = estimator.run(joints.stamps, joints.positions, joints.velocities)
-    report = score_window(output.events, scored, model_path=model_path, n_modes=model.n_modes,
+    report = score_window(output.events, recording, scored, model_path=model_path, n_modes=model.n_modes,
                           model_events=model.event_names, tolerance_s=tolerance_s)
     phases = stride_phases(joints.stamps, output.events, model.event_names, max_gap_s=estimator.max_gap_s)
     report["phase"] = score_phase(phases, joints.stamps, recording, scored)
@@ -165,9 +165,8 @@ def evaluate_chunks(model: GaitModel, recording: RecordingChunks, *, model_path:
         length = f"of a {read:.1f} s recording" if end is None else f"of the {read:.1f} s read"
         raise InputDataError(f"{recording.source}: {count} samples in {_span(start, end)} {length}: too few to "
                              "evaluate")
-    # The scored window's truth events (ContactTruth.window would also copy the contact signals)
-    truth = {} if recording.truth is None else {name: times[(times >= begin) & (times < scored_end)]
-                                                for name, times in recording.truth.events.items()}
+    # every truth event read, as in score_window: the scorer counts the window's and pairs those at its edges
+    truth = {} if recording.truth is None else dict(recording.truth.events)
     report = evaluation_report(
         model=model_path, bag=recording.source, samples=count, duration_s=last - first, n_modes=model.n_modes,
         emitted=events, truth=truth, start=first, end=float(np.nextafter(last, np.inf)), tolerance_s=tolerance_s,
@@ -193,12 +192,17 @@ def _chunked_phase_scores(kept: list[tuple[np.ndarray, PhaseRuns]], sides: tuple
     return {sides[column]: error.result() for column, error in errors.items()}
 
 
-def score_window(emitted: list[Event], scored: Recording, *, model_path: str = "", n_modes: int = 0,
-                 model_events: tuple[str, ...] | None = None, tolerance_s: float = DEFAULT_TOLERANCE_S) -> dict:
-    """The ``ncd evaluate --json`` report of ``emitted`` over the scored window, from its first sample to (and
-    including) its last."""
+def score_window(emitted: list[Event], recording: Recording, scored: Recording, *, model_path: str = "",
+                 n_modes: int = 0, model_events: tuple[str, ...] | None = None,
+                 tolerance_s: float = DEFAULT_TOLERANCE_S) -> dict:
+    """The ``ncd evaluate --json`` report of ``emitted`` over ``scored``, a window of ``recording``, from its first
+    sample to (and including) its last.
+
+    The truth is the whole recording's: an emitted event at the window's edge whose truth event lies just outside
+    it is matched to that event and counted neither way (``gait.metrics.score_event_name``), not as a false
+    positive; the truth events counted are the window's."""
     joints = scored.joints
-    truth = {} if scored.truth is None else dict(scored.truth.events)
+    truth = {} if recording.truth is None else dict(recording.truth.events)
     return evaluation_report(
         model=model_path, bag=scored.source, samples=len(joints), duration_s=joints.duration, n_modes=n_modes,
         emitted=emitted, truth=truth, start=float(joints.stamps[0]), end=float(np.nextafter(joints.stamps[-1], np.inf)),
