@@ -24,6 +24,7 @@ from ncd_ros.errors import NcdError  # noqa: E402
 from ncd_ros.evaluation.evaluation import evaluate  # noqa: E402
 from ncd_ros.gait.metrics import worst_scores  # noqa: E402
 from ncd_ros.gait.training import GaitNCD  # noqa: E402
+from ncd_ros.vocabulary import TRAIN_DURATION_S, TRAIN_START_S  # noqa: E402
 
 
 def main() -> None:
@@ -37,9 +38,9 @@ def main() -> None:
                          (None, "6-mode")):
         pre, post = (t.recording() if rate is None else resample_table(t, rate).recording() for t in tables.values())
         started = time.perf_counter()
-        model = GaitNCD(preset=preset).fit(pre.window(5, 20)).model_
+        model = GaitNCD(preset=preset).fit(pre.window(TRAIN_START_S, TRAIN_DURATION_S)).model_
         train_s = time.perf_counter() - started
-        for protocol, recording, start in (("A", pre, 25.0), ("B", post, 0.0)):
+        for protocol, recording, start in (("A", pre, TRAIN_START_S + TRAIN_DURATION_S), ("B", post, 0.0)):
             started = time.perf_counter()
             result = evaluate(model, recording, start=start)
             run_s = time.perf_counter() - started

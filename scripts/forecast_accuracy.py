@@ -21,6 +21,7 @@ from ncd_ros.gait.estimator import StreamingEstimator
 from ncd_ros.gait.forecast import forecast_errors
 from ncd_ros.gait.model import GaitModel
 from ncd_ros.gait.training import GaitNCD
+from ncd_ros.vocabulary import TRAIN_DURATION_S, TRAIN_START_S
 
 WALKING = Path(os.environ.get("NCD_WALKING_DIR", Path(__file__).resolve().parents[2] / "shared/data/walking"))
 LEADS_S = (0.05, 0.10)
@@ -41,9 +42,11 @@ def main() -> None:
     args = parser.parse_args()
     pre = load_recording(WALKING / "moore2015_s15_pre.csv")
     post = load_recording(WALKING / "moore2015_s15_post.csv")
-    model = GaitModel.load(args.model) if args.model else GaitNCD().fit(pre.window(5, 20)).model_
+    model = (GaitModel.load(args.model) if args.model
+             else GaitNCD().fit(pre.window(TRAIN_START_S, TRAIN_DURATION_S)).model_)
     report = {"model_events": list(model.event_names)}
-    for label, recording in (("pre[25,end)", pre.window(25)), ("post", post)):
+    test_start = TRAIN_START_S + TRAIN_DURATION_S
+    for label, recording in ((f"pre[{test_start:g},end)", pre.window(test_start)), ("post", post)):
         output = StreamingEstimator(model).run(recording.joints.stamps, recording.joints.positions)
         truth = dict(recording.truth.events)
         for anchors in ("latest", "same_kind"):

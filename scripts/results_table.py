@@ -47,8 +47,9 @@ def main() -> int:
     print("|---|---|---|---|---|---|" + "---|" * len(PEERS))
     for protocol in result.protocols:
         by_method = {method: worst_scores([row for row in result.rows
-                                    if (row["protocol"], row["train"], row["test"]) ==
-                                    (protocol.name, protocol.train, protocol.test) and row["method"] == method])
+                                           if (row["protocol"], row["train"], row["test"]) ==
+                                           (protocol.name, protocol.train, protocol.test)
+                                           and row["method"] == method])
                      for method in ("ncd", *PEERS)}
         ncd = by_method["ncd"]
         print(f"| {protocol.label} | {ncd['events']} | {ncd['fp_pct']:.1f} % | {ncd['fn_pct']:.1f} % | "

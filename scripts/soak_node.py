@@ -38,9 +38,10 @@ def train_dev_model(recording: Path, folder: Path) -> Path:
     """The dev model of the tests: the default search on [5, 25) s of the recording."""
     from ncd_ros.data.bag_io import load_recording
     from ncd_ros.gait.training import GaitNCD
+    from ncd_ros.vocabulary import TRAIN_DURATION_S, TRAIN_START_S
 
     path = folder / "soak_model.npz"
-    GaitNCD().fit(load_recording(recording).window(5, 20)).model_.save(path)
+    GaitNCD().fit(load_recording(recording).window(TRAIN_START_S, TRAIN_DURATION_S)).model_.save(path)
     return path
 
 

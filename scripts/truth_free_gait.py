@@ -32,10 +32,12 @@ from ncd_ros.gait.metrics import worst_scores  # noqa: E402
 from ncd_ros.gait.model import GaitModel  # noqa: E402
 from ncd_ros.gait.presets import PRESETS  # noqa: E402
 from ncd_ros.gait.training import GaitNCD  # noqa: E402
+from ncd_ros.vocabulary import TRAIN_DURATION_S, TRAIN_START_S  # noqa: E402
 
 PRE, POST, VDZ, SYNTH = "moore2015_s15_pre", "moore2015_s15_post", "vanderzee2022_p10_t3", "synth_walk"
-CASES = (("Moore pre A", PRE, PRE, 25.0), ("Moore post B", PRE, POST, 0.0), ("van der Zee A", VDZ, VDZ, 25.0),
-         ("synthetic A", SYNTH, SYNTH, 25.0))
+TEST_START_S = TRAIN_START_S + TRAIN_DURATION_S  # Protocol A
+CASES = (("Moore pre A", PRE, PRE, TEST_START_S), ("Moore post B", PRE, POST, 0.0),
+         ("van der Zee A", VDZ, VDZ, TEST_START_S), ("synthetic A", SYNTH, SYNTH, TEST_START_S))
 
 
 def train(estimator: GaitNCD, recording: Recording, window: Recording) -> GaitModel | str:
@@ -73,7 +75,7 @@ def main() -> None:
                    "cluster_fractions": preset["cluster_fractions"][:1], "dwell_options_s": (0.0,)}
     models: dict[str, dict[str, GaitModel | str]] = {}
     for name in (PRE, VDZ, SYNTH):
-        window = recordings[name].window(5.0, 20.0)
+        window = recordings[name].window(TRAIN_START_S, TRAIN_DURATION_S)
         blind = Recording(window.joints, None, window.source)
         models[name] = {"truth-guided": train(GaitNCD(), window, window),
                         "truth-free": train(GaitNCD(), blind, window),

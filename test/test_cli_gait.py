@@ -111,7 +111,10 @@ def test_bad_training_parameters_are_refused_before_the_recording_is_read(tmp_pa
         assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
         assert str(path) in result.stderr and all(f"{name} must be" in result.stderr for name in names.split(", "))
     repeated = ncd("train", missing, "-o", tmp_path / "m.npz", "--joint-names", "left_hip", "left_hip")
-    assert repeated.returncode == 2 and "left_hip given twice" in repeated.stderr
+    assert repeated.returncode == 2 and "--joint-names: joint names left_hip given twice" in repeated.stderr
+    path.write_text("joint_names: [left_hip, left_hip, right_hip, right_knee]\n")  # blamed on the config
+    repeated = ncd("train", missing, "-o", tmp_path / "m.npz", "--config", path)
+    assert repeated.returncode == 2 and f"{path}: joint_names: joint names left_hip given twice" in repeated.stderr
     assert not (tmp_path / "m.npz").exists()
 
 

@@ -61,8 +61,9 @@ def add_force(parser: argparse.ArgumentParser) -> None:
 
 
 def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Path | None] = ()) -> None:
-    """Refuse, before any work, an output file that exists (without ``--force``), whose folder does not, or that
-    is one of the command's ``inputs`` (with ``--force`` it would be written over while, or after, it is read)."""
+    """Refuse, before any work, an output file that exists (without ``--force``), that is a folder, whose folder
+    does not exist or cannot be written, or that is one of the command's ``inputs`` (with ``--force`` it would be
+    written over while, or after, it is read)."""
     if path is None:
         return
     path = Path(path)

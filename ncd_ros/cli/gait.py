@@ -32,14 +32,15 @@ def _is_csv(path: str) -> bool:
 
 
 def _recording(path: str, joint_names: list[str] | None, joint_topic: str, start: float = 0.0,
-               duration: float | None = None):
+               duration: float | None = None, names_from: str = "--joint-names"):
     """The recording, or only its window [start, start + duration) s (a bag then reads no more than that), its
-    joints ``joint_names`` in that order, refused if its angles or times cannot be radians and seconds."""
+    joints ``joint_names`` (given by ``names_from``, for the error) in that order, refused if its angles or times
+    cannot be radians and seconds."""
     from ncd_ros.data.bag_io import load_recording
     from ncd_ros.data.recording import check_joint_names
     from ncd_ros.data.units import check_units
 
-    check_joint_names(joint_names or [], "--joint-names")  # before the recording is read
+    check_joint_names(joint_names or [], names_from)  # before the recording is read
     if _is_csv(path):
         recording = load_recording(path, start=start, duration=duration)
         if joint_names:
@@ -98,7 +99,8 @@ def run_train(args: argparse.Namespace) -> int:
         estimator.check_params()
     except InputDataError as error:
         raise InputDataError(f"{args.config or 'ncd train'}: {error}") from None
-    window = _recording(args.bag, joint_names, joint_topic, args.start, args.duration)
+    names_from = "--joint-names" if args.joint_names else f"{args.config}: joint_names"
+    window = _recording(args.bag, joint_names, joint_topic, args.start, args.duration, names_from)
     if len(window.joints) < 3:
         end = "the end" if args.duration is None else f"{args.start + args.duration:g} s"
         raise InputDataError(f"{args.bag}: {len(window.joints)} samples in the training window "

@@ -41,7 +41,7 @@ def atomic_output(target: str | os.PathLike) -> Iterator[Path]:
         yield tmp
         try:
             os.replace(tmp, target)
-        except OSError as error:  # a folder of that name, or a target on another file system
+        except OSError as error:  # e.g. a folder of that name
             raise _for_target(error, target) from None
     except BaseException:
         tmp.unlink(missing_ok=True)

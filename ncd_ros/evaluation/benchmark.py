@@ -130,7 +130,7 @@ def load_recordings(paths: Sequence[Path], progress: Callable[[str], None] | Non
 
 
 def _has_events(recording: Recording) -> bool:
-    return recording.truth is not None and any(len(times) for times in recording.truth.events.values())
+    return bool(recording.truth_events)
 
 
 def plan_protocols(recordings: Mapping[str, Recording], *, train_start: float = TRAIN_START_S,

@@ -198,9 +198,10 @@ def score_window(emitted: list[Event], recording: Recording, scored: Recording, 
     """The ``ncd evaluate --json`` report of ``emitted`` over ``scored``, a window of ``recording``, from its first
     sample to (and including) its last.
 
-    The truth is the whole recording's: an emitted event at the window's edge whose truth event lies just outside
-    it is matched to that event and counted neither way (``gait.metrics.score_event_name``), not as a false
-    positive; the truth events counted are the window's."""
+    The truth is the whole recording's, and the truth events counted are the window's: an emitted event at the
+    window's edge pairs with its own truth event just outside it and counts neither way (not as a false positive),
+    and an emitted event just outside the window pairs with that one rather than with a truth event inside
+    (``gait.metrics.score_event_name``)."""
     joints = scored.joints
     truth = {} if recording.truth is None else dict(recording.truth.events)
     return evaluation_report(

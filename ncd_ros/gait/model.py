@@ -41,11 +41,6 @@ from ncd_ros.method.indicator import LinearIndicator
 CHANNEL_ARRAYS = ("state_mean", "state_scale", "weights", "bias")
 ALL_JOINTS = "all"  # the name of a channel over every joint; a per-leg channel is named after its side
 
-
-def channel_events(channel_name: str, event_names: Iterable[str]) -> tuple[str, ...]:
-    """The events a channel of that name answers for: every one over all joints, else its side's (sorted)."""
-    return tuple(sorted(name for name in event_names
-                        if channel_name == ALL_JOINTS or name.startswith(f"{channel_name}_")))
 VELOCITY_SOURCES = ("estimated", "measured")
 MAX_MODES = 255  # mode ids travel as UInt8 and 255 means "unknown"
 # Ranges of a model file's fields, far beyond any gait model but small enough that nothing built from them
@@ -59,6 +54,12 @@ SAMPLE_RATE_RANGE_HZ = (1.0, 100_000.0)
 MAX_DURATION_S = 10.0  # dwell and event offsets
 MAX_ANGLE_RAD = 100.0  # a reference joint angle (the data layer refuses angles that cannot be radians)
 MAX_TIME_CONSTANT_S = 3600.0
+
+
+def channel_events(channel_name: str, event_names: Iterable[str]) -> tuple[str, ...]:
+    """The events a channel of that name answers for: every one over all joints, else its side's (sorted)."""
+    return tuple(sorted(name for name in event_names
+                        if channel_name == ALL_JOINTS or name.startswith(f"{channel_name}_")))
 
 
 @dataclass(frozen=True)

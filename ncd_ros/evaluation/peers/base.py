@@ -24,7 +24,7 @@ from ncd_ros.errors import InputDataError
 from ncd_ros.gait.estimator import filter_lengths
 from ncd_ros.gait.features import causal_velocities, velocity_taps
 from ncd_ros.gait.metrics import calibrated_offset, score_event_name
-from ncd_ros.gait.model import Transition
+from ncd_ros.gait.model import Transition, channel_events
 from ncd_ros.gait.naming import ModeTrack, event_cost, learn_transitions, transition_events
 from ncd_ros.vocabulary import SIDES, Event
 
@@ -79,7 +79,8 @@ def training_truth(recording: Recording) -> dict[str, np.ndarray]:
 
 
 def side_events(truth: dict[str, np.ndarray], side: str) -> dict[str, np.ndarray]:
-    return {name: times for name, times in truth.items() if name.startswith(f"{side}_")}
+    """The truth events of one leg, as a per-leg NCD channel of that side answers for them."""
+    return {name: truth[name] for name in channel_events(side, truth)}
 
 
 def contact_at(recording: Recording, side: str, stamps: np.ndarray) -> np.ndarray:
