@@ -25,6 +25,9 @@ BENCHMARK_METHODS = ("ncd", "kinematic", "oscillator", "hmm", "supervised")
 SLIP_CONTROLLER_NAMES = ("sampling", "sac")
 EXECUTOR_NAMES = ("events", "single")
 
+SLIP_STEP_S = 0.01
+"""The SLIP hopper's simulation and control step: what `ncd slip train` simulates at, and so its models' step."""
+
 TRAIN_START_S, TRAIN_DURATION_S = 5.0, 20.0
 """Protocol A's training window, [5, 25) s from a recording's first sample (scored from 25 s on): the default of
 ``ncd benchmark``, the demo and the stress table, so that every table in docs/ is on the same window."""

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ncd_ros.cli.arguments import add_force, check_output, check_outputs, finite, positive
 from ncd_ros.cli.text import number
-from ncd_ros.vocabulary import SLIP_CONTROLLER_NAMES
+from ncd_ros.vocabulary import SLIP_CONTROLLER_NAMES, SLIP_STEP_S
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -63,16 +63,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate.set_defaults(run=run_evaluate)
 
 
-STEP_S = 0.01  # the period `slip train` simulates and controls the hopper at (and so its models' control step)
 MAX_SIMULATED_S = 86_400.0  # a day of hopping, far beyond any run; 1e308 s asks numpy for more memory than exists
 
 
 def _simulated_seconds(text: str) -> float:
     """A simulated duration of at least one step (none gives an empty run) and at most a day."""
     value = positive(text)
-    if not STEP_S <= value <= MAX_SIMULATED_S:
-        raise argparse.ArgumentTypeError(f"must be at least one {STEP_S:g} s step and at most {MAX_SIMULATED_S:g} s, "
-                                         f"not {text}")
+    if not SLIP_STEP_S <= value <= MAX_SIMULATED_S:
+        raise argparse.ArgumentTypeError(f"must be at least one {SLIP_STEP_S:g} s step and at most "
+                                         f"{MAX_SIMULATED_S:g} s, not {text}")
     return value
 
 

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ncd_ros.vocabulary import SLIP_STEP_S
+
 STATE_NAMES = ("x_m", "xdot_m", "z_m", "zdot_m", "x_t")
 CONTROL_NAMES = ("u_s", "u_t")
 FLIGHT, STANCE = 0, 1
@@ -168,7 +170,8 @@ def initial_state(height: float = 2.0, speed: float = 0.0, toe_offset: float = 0
 class SlipSimulator:
     """The hopper sampled at a fixed control period: holds state, mode and time between calls (used by the node)."""
 
-    def __init__(self, params: SlipParams | None = None, dt: float = 0.01, state: np.ndarray | None = None) -> None:
+    def __init__(self, params: SlipParams | None = None, dt: float = SLIP_STEP_S,
+                 state: np.ndarray | None = None) -> None:
         self.params = SlipParams() if params is None else params
         self.dt = dt
         self.reset(initial_state() if state is None else state)

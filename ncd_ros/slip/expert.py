@@ -14,6 +14,7 @@ import numpy as np
 
 from ncd_ros.errors import InputDataError
 from ncd_ros.slip.dynamics import STANCE, SlipParams, SlipSimulator, analytic_mode, energy, initial_state
+from ncd_ros.vocabulary import SLIP_STEP_S
 
 
 @dataclass
@@ -81,7 +82,7 @@ def simulate_raibert(
     hold: float = 2.5,
     constant_speed: float | None = None,
     exploration: tuple[float, float] = (4.0, 0.5),
-    dt: float = 0.01,
+    dt: float = SLIP_STEP_S,
     params: SlipParams | None = None,
 ) -> Trajectory:
     """Hop under the true-model controller from the paper's start (z_m = 2 m, at rest).
