@@ -142,6 +142,15 @@ def test_matching_by_stretches_is_as_good_as_one_dense_assignment(emitted, truth
         sum(abs(emitted[e] - truth[t]) for e, t in dense), abs=1e-9)
 
 
+@settings(max_examples=300, deadline=None)
+@given(values=st.lists(st.floats(-1e4, 1e4), min_size=1, max_size=60))
+def test_the_delay_p95_is_numpys_percentile_to_the_last_bit(values):
+    """The scorer's own 95th percentile (numpy's costs a fifth of the training search) changes no figure."""
+    from ncd_ros.gait.metrics import _percentile_95
+
+    assert _percentile_95(np.array(values)) == float(np.percentile(values, 95))
+
+
 def test_worst_scores_takes_the_worst_event_and_counts_an_unmatched_one_as_infinite():
     """A real MAE of 0.0 is 0.0 (a script's ``or inf`` made it inf); an event without truth is not a case."""
     def score(truth, fp, fn, mae, p95):

@@ -38,22 +38,25 @@ def match_events(emitted: np.ndarray, truth: np.ndarray, tolerance_s: float) -> 
         return []
     times = np.concatenate([emitted, truth])
     order = np.argsort(times, kind="stable")
-    breaks = np.flatnonzero(np.diff(times[order]) > tolerance_s) + 1
+    ends = [*(np.flatnonzero(np.diff(times[order]) > tolerance_s) + 1).tolist(), order.size]
+    order_list, n_emitted = order.tolist(), emitted.size
     pairs: list[tuple[int, int]] = []
-    for block in np.split(order, breaks):
-        rows_in = block[block < emitted.size]
-        cols_in = block[block >= emitted.size] - emitted.size
-        if rows_in.size == 0 or cols_in.size == 0:
+    start = 0
+    for end in ends:  # plain Python per block: most blocks are two events, where numpy's per-call cost dominates
+        block, start = order_list[start:end], end
+        rows_in = [i for i in block if i < n_emitted]
+        cols_in = [i - n_emitted for i in block if i >= n_emitted]
+        if not rows_in or not cols_in:
             continue
-        if rows_in.size == 1 and cols_in.size == 1:  # the usual block: one event near one truth event
-            if abs(emitted[rows_in[0]] - truth[cols_in[0]]) <= tolerance_s:
-                pairs.append((int(rows_in[0]), int(cols_in[0])))
+        if len(block) == 2:  # the usual block: one event near one truth event, within the tolerance (the gap)
+            pairs.append((rows_in[0], cols_in[0]))
             continue
         distance = np.abs(emitted[rows_in, None] - truth[None, cols_in])
         feasible = distance <= tolerance_s
-        bonus = (min(rows_in.size, cols_in.size) + 1) * (tolerance_s + 1.0)
+        bonus = (min(len(rows_in), len(cols_in)) + 1) * (tolerance_s + 1.0)
         rows, cols = linear_sum_assignment(np.where(feasible, distance - bonus, 0.0))
-        pairs.extend((int(rows_in[r]), int(cols_in[c])) for r, c in zip(rows, cols, strict=True) if feasible[r, c])
+        pairs.extend((rows_in[r], cols_in[c]) for r, c in zip(rows.tolist(), cols.tolist(), strict=True)
+                     if feasible[r, c])
     return sorted(pairs)
 
 
@@ -80,12 +83,24 @@ def calibrated_offset(times: np.ndarray, truth_times: np.ndarray, tolerance_s: f
     return float(offset)
 
 
+def _percentile_95(values: np.ndarray) -> float:
+    """``np.percentile(values, 95)`` to the last bit (its default linear method), without its overhead: the
+    training search scores tens of thousands of short event lists, where that call was a fifth of the time."""
+    ordered = np.sort(values).tolist()
+    position = (len(ordered) - 1) * 0.95
+    below = math.floor(position)
+    low, high = ordered[below], ordered[min(below + 1, len(ordered) - 1)]
+    weight = position - below
+    step = high - low
+    return high - step * (1 - weight) if weight >= 0.5 else low + step * weight
+
+
 def _ms_stats(values_s: np.ndarray) -> dict[str, float | None]:
     if values_s.size == 0:
         return {"mean": None, "std": None, "mae": None, "p95": None}
     values = values_s * 1000.0
     return {"mean": float(np.mean(values)), "std": float(np.std(values)),
-            "mae": float(np.mean(np.abs(values))), "p95": float(np.percentile(values, 95))}
+            "mae": float(np.mean(np.abs(values))), "p95": _percentile_95(values)}
 
 
 def _rate(count: int, truth_count: int) -> float | None:
