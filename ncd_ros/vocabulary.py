@@ -27,6 +27,9 @@ EXECUTOR_NAMES = ("events", "single")
 
 SLIP_STEP_S = 0.01
 """The SLIP hopper's simulation and control step: what `ncd slip train` simulates at, and so its models' step."""
+SLIP_MAX_TARGET_SPEED = 5.0
+"""The largest forward speed (m/s, either sign) the SLIP controller is asked for, by the MPC node's parameter and
+`ncd slip control --target-speed`: several times what the hopper reaches; beyond it every control saturates."""
 
 TRAIN_START_S, TRAIN_DURATION_S = 5.0, 20.0
 """Protocol A's training window, [5, 25) s from a recording's first sample (scored from 25 s on): the default of

@@ -73,10 +73,11 @@ def test_cli_train_control_evaluate(tmp_path: Path) -> None:
 @pytest.mark.parametrize("argv", [
     ["train", "--seconds", "5", "--seed", "-1"], ["train", "--seconds", "0.001"], ["train", "--seconds", "1e308"],
     ["control", "--seconds", "0.001"], ["control", "--push", "0.5:inf"], ["control", "--push", "nan:1"],
-    ["control", "--target-speed", "nan"]])
+    ["control", "--target-speed", "nan"], ["control", "--target-speed", "5.5"]])
 def test_cli_refuses_values_the_simulation_cannot_run_at_parse_time(argv, model, tmp_path, capsys) -> None:
     """A negative seed, an empty or impossibly long run and a push to infinite speed ended in a ValueError or
-    IndexError traceback; a nan set-point or push was accepted. Refused before any work, naming the option."""
+    IndexError traceback; a nan set-point or push was accepted, and a set-point the MPC node refuses (beyond +-5
+    m/s). Refused before any work, naming the option."""
     model_path, output = tmp_path / "slip.npz", tmp_path / "out.npz"
     model.save(model_path)
     where = ["-o", str(output)] if argv[0] == "train" else ["--model", str(model_path), "--seconds", "1"]

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ncd_ros.cli.arguments import add_force, check_output, check_outputs, finite, positive
 from ncd_ros.cli.text import number
-from ncd_ros.vocabulary import SLIP_CONTROLLER_NAMES, SLIP_STEP_S
+from ncd_ros.vocabulary import SLIP_CONTROLLER_NAMES, SLIP_MAX_TARGET_SPEED, SLIP_STEP_S
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,8 +42,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     control.add_argument("--model", required=True, type=Path, metavar="MODEL",
                          help="SLIP model file from `ncd slip train`")
     control.add_argument("--seconds", type=_simulated_seconds, default=60.0, help="simulated time, s (default 60)")
-    control.add_argument("--target-speed", type=finite, default=0.4, metavar="M_PER_S",
-                         help="forward speed to reach, m/s (default 0.4)")
+    control.add_argument("--target-speed", type=_target_speed, default=0.4, metavar="M_PER_S",
+                         help=f"forward speed to reach, m/s, within +-{SLIP_MAX_TARGET_SPEED:g} (default 0.4)")
     control.add_argument("--push", type=_push, action="append", default=[], metavar="T:DV",
                          help="at time T (s) add DV (m/s) to the forward speed; repeatable (default: no push)")
     control.add_argument("--controller", choices=SLIP_CONTROLLER_NAMES, default=SLIP_CONTROLLER_NAMES[0],
@@ -72,6 +72,14 @@ def _simulated_seconds(text: str) -> float:
     if not SLIP_STEP_S <= value <= MAX_SIMULATED_S:
         raise argparse.ArgumentTypeError(f"must be at least one {SLIP_STEP_S:g} s step and at most "
                                          f"{MAX_SIMULATED_S:g} s, not {text}")
+    return value
+
+
+def _target_speed(text: str) -> float:
+    """A set-point the MPC node would take too (its ``target_speed`` parameter has the same bound)."""
+    value = finite(text)
+    if not abs(value) <= SLIP_MAX_TARGET_SPEED:
+        raise argparse.ArgumentTypeError(f"must be within +-{SLIP_MAX_TARGET_SPEED:g} m/s, not {text}")
     return value
 
 

@@ -25,14 +25,15 @@ from ncd_ros.slip.control import CONTROLLERS, CostWeights
 from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, observation
 from ncd_ros.slip.model import HybridKoopmanModel
 from ncd_ros.slip.recording import CONTROL_TOPIC, STATE_TOPIC
+from ncd_ros.vocabulary import SLIP_MAX_TARGET_SPEED
 
 NODE_NAME = "slip_mpc_node"
-MAX_TARGET_SPEED = 5.0  # m/s: several times what the hopper reaches; beyond, every control saturates
 DESCRIPTORS = {
     "model_path": ParameterDescriptor(description="SLIP model file written by `ncd slip train` (required)",
                                       type=ParameterType.PARAMETER_STRING, read_only=True),
     "target_speed": ParameterDescriptor(
-        description=f"forward speed the controller steers to, m/s, in [-{MAX_TARGET_SPEED:g}, {MAX_TARGET_SPEED:g}]",
+        description=f"forward speed the controller steers to, m/s, in [-{SLIP_MAX_TARGET_SPEED:g}, "
+                    f"{SLIP_MAX_TARGET_SPEED:g}]",
         type=ParameterType.PARAMETER_DOUBLE, read_only=True),
     "controller": ParameterDescriptor(
         description=f"{' or '.join(CONTROLLERS)}: the sampling MPC or Sequential Action Control, both on the "
@@ -48,9 +49,9 @@ class SlipMpcNode(Node):
         model_path, target_speed, kind = values["model_path"], values["target_speed"], values["controller"]
         if not model_path:
             raise NcdError("parameter model_path is empty: give the model file written by `ncd slip train`")
-        if not abs(target_speed) <= MAX_TARGET_SPEED:
-            raise NcdError(f"parameter target_speed is {target_speed}: give a speed in [-{MAX_TARGET_SPEED:g}, "
-                           f"{MAX_TARGET_SPEED:g}] m/s")
+        if not abs(target_speed) <= SLIP_MAX_TARGET_SPEED:
+            raise NcdError(f"parameter target_speed is {target_speed}: give a speed in [-{SLIP_MAX_TARGET_SPEED:g}, "
+                           f"{SLIP_MAX_TARGET_SPEED:g}] m/s")
         if kind not in CONTROLLERS:
             raise NcdError(f"parameter controller is {kind!r}: choose one of {', '.join(CONTROLLERS)}")
         weights = CostWeights.for_speed(target_speed)
