@@ -56,13 +56,15 @@ def worst_miss_rate(report: dict) -> float:
 
 def test_an_offset_after_training_is_tracked_and_the_events_kept(dev_model, dev_recordings):
     """+10 degrees on every joint of the test recording: the tracker finds it within the first 25 s and the
-    events of [25 s, end) are found as without it; the same model with the tracker off misses most of them."""
+    events of [25 s, end) are found as without it; the same model with the tracker off misses a quarter or more of
+    some event (11 of 24 on an AMD EPYC machine, over half on an Intel Xeon one: the model's last bits depend on
+    the CPU, docs/results.md "On another machine")."""
     offset = shifted(dev_recordings[0], TEN_DEGREES)
     tracked = evaluate(dev_model, offset, start=25).report
     assert worst_miss_rate(tracked) <= 0.05
     assert max(e["false_positives"] for e in tracked["events"].values()) <= 1
     untracked = evaluate(replace(dev_model, offset_time_constant_s=0.0), offset, start=25).report
-    assert worst_miss_rate(untracked) > 0.5
+    assert worst_miss_rate(untracked) > 0.25
 
     estimator = StreamingEstimator(dev_model)
     joints = offset.window(0, 25).joints
