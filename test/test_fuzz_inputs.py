@@ -539,12 +539,13 @@ def test_bag_with_a_garbage_record_length_is_an_input_data_error(bag_files, scra
 
 
 def test_a_clock_reset_restarts_the_estimator_but_a_stray_stamp_back_is_only_rejected(dev_model, dev_recordings):
-    """Stamps that went back for good once gave 255 until the old time came back (30 s back: 30 s of 255)."""
+    """Stamps that went back for good once gave 255 until the old time came back (30 s back: 30 s of 255). After
+    the new time base the estimator goes on as after a gap: filters restarted, the tracked offsets kept."""
     joints = dev_recordings[1].window(20, 4).joints
     at = len(joints) // 2
     stamps = joints.stamps.copy()
     stamps[at:] -= 30.0
-    estimator, fresh = StreamingEstimator(dev_model), StreamingEstimator(dev_model)
+    estimator, gapped = StreamingEstimator(dev_model), StreamingEstimator(dev_model)
     outputs = []
     for stamp, row in zip(stamps, joints.positions, strict=True):
         try:
@@ -557,8 +558,11 @@ def test_a_clock_reset_restarts_the_estimator_but_a_stray_stamp_back_is_only_rej
     assert rejected == list(range(at, restart))  # the samples until the run back has lasted max_gap_s
     assert stamps[restart - 1] - stamps[at] <= estimator.max_gap_s < stamps[restart] - stamps[at]
     assert outputs[restart].reset
-    expected = [fresh.update(stamp, row) for stamp, row in zip(stamps[restart:], joints.positions[restart:],
+    for stamp, row in zip(stamps[:at] - 31.0, joints.positions[:at], strict=True):  # the same, then a gap
+        gapped.update(stamp, row)
+    expected = [gapped.update(stamp, row) for stamp, row in zip(stamps[restart:], joints.positions[restart:],
                                                                 strict=True)]
+    assert expected[0].reset
     assert [o.mode for o in outputs[restart:]] == [o.mode for o in expected]
 
 

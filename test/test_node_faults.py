@@ -293,11 +293,24 @@ def joint_state_messages(draw, names: list[str], rows: np.ndarray) -> JointState
 
 def test_fuzzed_joint_states_each_get_one_valid_answer_and_the_node_goes_on(start_node, dev_model_path,
                                                                             dev_model, walk):
-    """One running node for every example: it answers each message with one mode of the model or 255, and
-    after each example a clean stream (after a gap) exactly like a fresh estimator would."""
+    """One running node for every example: it answers each message with one mode of the model or 255, exactly
+    as an estimator fed the same messages answers them, and after each example a clean stream (after a gap) too
+    (the gap restarts the filters; the offsets tracked from the accepted messages carry over)."""
     stamps, names, positions, _ = walk
     harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE)
+    twin = StreamingEstimator(dev_model)
     latest = [0.0]
+
+    def twin_answer(msg: JointState) -> int:
+        try:
+            if msg.header.stamp.nanosec >= 10**9:
+                return UNKNOWN_MODE
+            return twin.update(stamp_seconds(msg.header.stamp), *harness.node._pipeline.select(msg)).mode
+        except InvalidSample:
+            return UNKNOWN_MODE
+        except Exception:  # the node restarts its estimator on a fault too
+            twin.reset()
+            return UNKNOWN_MODE
 
     @settings(max_examples=120, deadline=None, derandomize=True, database=None)
     @given(messages=st.lists(joint_state_messages(names, positions), min_size=1, max_size=4))
@@ -305,9 +318,13 @@ def test_fuzzed_joint_states_each_get_one_valid_answer_and_the_node_goes_on(star
         for msg in messages:
             mode = harness.send(msg)
             assert mode == UNKNOWN_MODE or 0 <= mode < dev_model.n_modes
+            assert mode == twin_answer(msg)
             latest[0] = max(latest[0], stamp_seconds(msg.header.stamp))
         clean = stamps[:8] - stamps[0] + latest[0] + 1.0
-        assert send_all(harness, clean, names, positions[:8]) == mirror(dev_model, clean, positions[:8])
+        answers = send_all(harness, clean, names, positions[:8])
+        assert answers == [twin_answer(joint_state(s, names, row)) for s, row in zip(clean, positions[:8],
+                                                                                    strict=True)]
+        assert answers[4:] != [UNKNOWN_MODE] * 4  # a mode once the velocity window is full
         latest[0] = clean[-1]
 
     each_answered()

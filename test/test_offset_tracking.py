@@ -70,3 +70,28 @@ def test_an_offset_after_training_is_tracked_and_the_events_kept(dev_model, dev_
     joints = offset.window(0, 25).joints
     estimator.feed(joints.stamps, joints.positions)
     np.testing.assert_allclose(estimator.offset_drift, [TEN_DEGREES] * 4, atol=np.radians(1.5))
+
+
+def test_a_gap_in_the_stream_keeps_the_tracked_offsets(dev_model, dev_recordings):
+    """+10 degrees after training and 0.3 s of messages lost at 30 s: the estimator restarts its filters on the
+    gap but keeps the offsets it tracked (starting them again from the training window's cost the next seconds'
+    events), in the batch path and sample by sample alike."""
+    offset = shifted(dev_recordings[0], TEN_DEGREES)
+    joints = offset.joints
+    kept = ~((joints.stamps >= 30.0) & (joints.stamps < 30.3))
+    gapped = replace(offset, joints=replace(joints, stamps=joints.stamps[kept], positions=joints.positions[kept]))
+    before = gapped.window(0, 30).joints
+    batch, stepped = StreamingEstimator(dev_model), StreamingEstimator(dev_model)
+    batch.feed(before.stamps, before.positions)
+    for stamp, row in zip(before.stamps.tolist(), before.positions.tolist(), strict=True):
+        stepped.update(stamp, row)
+    drift = batch.offset_drift
+    np.testing.assert_allclose(drift, [TEN_DEGREES] * 4, atol=np.radians(1.5))
+    after = gapped.window(30, 0.5).joints  # the first sample after the gap (30.3 s), which is not learned from
+    batch.feed(after.stamps[:1], after.positions[:1])
+    assert stepped.update(float(after.stamps[0]), after.positions[0].tolist()).reset
+    for estimator in (batch, stepped):
+        np.testing.assert_allclose(estimator.offset_drift, drift, rtol=0, atol=1e-12)
+    report = evaluate(dev_model, gapped, start=30.3).report
+    assert worst_miss_rate(report) == 0
+    assert max(e["false_positives"] for e in report["events"].values()) == 0

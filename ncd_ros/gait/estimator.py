@@ -332,21 +332,27 @@ class StreamingEstimator:
         return self._offsets.drift
 
     def reset(self) -> None:
-        """Start over as new (a gap, a new time base): filters, velocity history, event clock and the tracked
-        joint offsets, which start again from the training window's (an offset that persists is found again
-        within about ten seconds)."""
+        """Start over as new: everything ``_restart`` forgets, and the tracked joint offsets, which start again from
+        the training window's (an offset that persists is found again within about ten seconds)."""
+        self._restart()
+        self._offsets.restart()
+        self._last_stamp = None
+        self._backward_run = None
+        self._fed = 0
+
+    def _restart(self) -> None:
+        """A gap in the stream or a new time base (both paths): filters, velocity history and event clock start
+        over. The tracked joint offsets are kept: a gap in the messages does not move the joints on the limb, and
+        starting them again from the training window's cost events for seconds after a 0.3 s gap with a shifted
+        exoskeleton (docs/reliability.md)."""
         self._clock.reset()
         self._ballot.reset()
-        self._offsets.restart()
         self._previous = None
         self._crossings.clear()
         self._stamps.clear()
         self._positions.clear()
-        self._last_stamp = None
-        self._backward_run = None
         self._tail = _NO_TAIL
         self._last_state = None
-        self._fed = 0
         for mode_filter in self._filters:
             mode_filter.reset()
 
@@ -370,7 +376,7 @@ class StreamingEstimator:
         step = None if self._last_stamp is None else stamp - self._last_stamp
         reset = step is not None and not 0 < step <= self.max_gap_s
         if reset:
-            self.reset()
+            self._restart()
         self._last_stamp = stamp
         self._backward_run = None
         self._stamps.append(stamp)
@@ -478,7 +484,7 @@ class StreamingEstimator:
         row_steps = np.concatenate([[np.nan], steps]) if first else steps  # the step into each row (NaN: none)
         for number, segment in enumerate(np.split(np.arange(len(stamps)), starts[starts > 0])):
             if number > 0 or (starts.size and starts[0] == 0):
-                self._restart_segment()
+                self._restart()
             corrected = self._offsets.batch(positions[segment], row_steps[segment])
             if measured is not None:
                 seg_velocities = measured[segment]
@@ -531,14 +537,3 @@ class StreamingEstimator:
                                  channel_states[0].tolist())
 
         return begin
-
-    def _restart_segment(self) -> None:
-        """A gap in the batch path: velocity history, filters, event clock and offsets start over (as ``update``
-        does)."""
-        self._tail = _NO_TAIL
-        self._last_state = None
-        self._clock.reset()
-        self._ballot.reset()
-        self._offsets.restart()
-        for mode_filter in self._filters:
-            mode_filter.reset()

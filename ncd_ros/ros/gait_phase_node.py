@@ -105,7 +105,8 @@ DESCRIPTORS = {
         "how long a new mode must hold before it is committed; -1: the model's trained value",
         ParameterType.PARAMETER_DOUBLE, floating=(MODEL_DEFAULT, 1000.0)),
     "max_gap_ms": _descriptor(
-        "a stamp gap longer than this restarts the estimator (warm-up again); -1: the estimator default",
+        "a stamp gap longer than this restarts the estimator (warm-up again; the tracked joint offsets are "
+        "kept); -1: the estimator default",
         ParameterType.PARAMETER_DOUBLE, floating=(MODEL_DEFAULT, 10000.0)),
     "forecast_history": _descriptor(
         "recent event-to-event delays whose median forecasts the next event (a few strides)",
