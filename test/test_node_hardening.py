@@ -90,14 +90,14 @@ def test_every_refused_model_file_leaves_the_node_answering_every_good_sample(
     harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE_MS)
     files = refused_files(dev_model_path, tmp_path)
     offset = 0.0
+    estimator = StreamingEstimator(dev_model)  # fed what the node is fed: the node's estimator is still the first
     for case, path in files.items():
         [result] = harness.set_parameters(model_path=str(path))
         assert not result.successful, case
         assert str(path) in result.reason, (case, result.reason)
         assert harness.node.get_parameter("model_path").value == str(dev_model_path)
-        offset += 10.0  # each round after a gap: a fresh warm-up, as the estimator below
+        offset += 10.0  # each round after a gap: a warm-up again
         modes = [harness.send(joint_state(s + offset, names, row)) for s, row in zip(stamps, positions, strict=True)]
-        estimator = StreamingEstimator(dev_model)
         expected = [estimator.update(s + offset, row).mode for s, row in zip(stamps, positions, strict=True)]
         assert len(modes) == GOOD_SAMPLES and modes == expected, case
 
