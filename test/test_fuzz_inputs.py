@@ -546,18 +546,20 @@ def test_a_clock_reset_restarts_the_estimator_but_a_stray_stamp_back_is_only_rej
     stamps = joints.stamps.copy()
     stamps[at:] -= 30.0
     estimator, gapped = StreamingEstimator(dev_model), StreamingEstimator(dev_model)
-    outputs = []
+    outputs, drift = [], []
     for stamp, row in zip(stamps, joints.positions, strict=True):
         try:
             outputs.append(estimator.update(stamp, row))
         except InvalidSample as rejected:
             assert rejected.reason == "stamp_not_increasing"
             outputs.append(None)
+        drift.append(estimator.offset_drift)
     rejected = [i for i, output in enumerate(outputs) if output is None]
     restart = rejected[-1] + 1
     assert rejected == list(range(at, restart))  # the samples until the run back has lasted max_gap_s
     assert stamps[restart - 1] - stamps[at] <= estimator.max_gap_s < stamps[restart] - stamps[at]
     assert outputs[restart].reset
+    assert drift[restart] == drift[at - 1] and max(map(abs, drift[restart])) > 0  # kept (the jump is not learned)
     for stamp, row in zip(stamps[:at] - 31.0, joints.positions[:at], strict=True):  # the same, then a gap
         gapped.update(stamp, row)
     expected = [gapped.update(stamp, row) for stamp, row in zip(stamps[restart:], joints.positions[restart:],

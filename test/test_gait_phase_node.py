@@ -194,7 +194,7 @@ def test_a_joint_offset_after_training_is_reported_in_the_diagnostics_and_warned
     assert all(abs(float(value)) < 5.0 for name, value in drift.items() if name != "left_knee")
 
 
-def test_a_gap_restarts_the_estimator_and_the_node_answers_like_a_fresh_estimator(
+def test_a_gap_restarts_the_estimator_and_the_node_answers_like_the_estimator_on_the_same_stream(
         start_node, dev_model_path, dev_model, stream):
     stamps, names, positions = stream
     stamps = stamps.copy()

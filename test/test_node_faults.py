@@ -324,7 +324,7 @@ def test_fuzzed_joint_states_each_get_one_valid_answer_and_the_node_goes_on(star
         answers = send_all(harness, clean, names, positions[:8])
         assert answers == [twin_answer(joint_state(s, names, row)) for s, row in zip(clean, positions[:8],
                                                                                     strict=True)]
-        assert answers[4:] != [UNKNOWN_MODE] * 4  # a mode once the velocity window is full
+        assert UNKNOWN_MODE not in answers[dev_model.velocity_taps - 1:]  # a mode once the velocity window is full
         latest[0] = clean[-1]
 
     each_answered()

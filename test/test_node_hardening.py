@@ -100,6 +100,7 @@ def test_every_refused_model_file_leaves_the_node_answering_every_good_sample(
         modes = [harness.send(joint_state(s + offset, names, row)) for s, row in zip(stamps, positions, strict=True)]
         expected = [estimator.update(s + offset, row).mode for s, row in zip(stamps, positions, strict=True)]
         assert len(modes) == GOOD_SAMPLES and modes == expected, case
+        assert harness.node._pipeline.estimator.offset_drift == estimator.offset_drift, case
 
 
 def test_a_fifo_as_model_path_is_refused_without_blocking_the_node(start_node, dev_model_path, good, tmp_path):

@@ -56,8 +56,8 @@ def worst_miss_rate(report: dict) -> float:
 
 def test_an_offset_after_training_is_tracked_and_the_events_kept(dev_model, dev_recordings):
     """+10 degrees on every joint of the test recording: the tracker finds it within the first 25 s and the
-    events of [25 s, end) are found as without it; the same model with the tracker off misses a quarter or more of
-    some event (11 of 24 on an AMD EPYC machine, over half on an Intel Xeon one: the model's last bits depend on
+    events of [25 s, end) are found as without it; the same model with the tracker off misses more than a quarter
+    of some event (11 of 24 on an AMD EPYC machine, over half on an Intel Xeon one: the model's last bits depend on
     the CPU, docs/results.md "On another machine")."""
     offset = shifted(dev_recordings[0], TEN_DEGREES)
     tracked = evaluate(dev_model, offset, start=25).report

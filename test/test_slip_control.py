@@ -73,7 +73,8 @@ def test_cli_train_control_evaluate(tmp_path: Path) -> None:
 @pytest.mark.parametrize("argv", [
     ["train", "--seconds", "5", "--seed", "-1"], ["train", "--seconds", "0.001"], ["train", "--seconds", "1e308"],
     ["control", "--seconds", "0.001"], ["control", "--push", "0.5:inf"], ["control", "--push", "nan:1"],
-    ["control", "--target-speed", "nan"], ["control", "--target-speed", "5.5"]])
+    ["control", "--target-speed", "nan"], ["control", "--target-speed", "5.5"],
+    ["control", "--target-speed", "-5.5"]])
 def test_cli_refuses_values_the_simulation_cannot_run_at_parse_time(argv, model, tmp_path, capsys) -> None:
     """A negative seed, an empty or impossibly long run and a push to infinite speed ended in a ValueError or
     IndexError traceback; a nan set-point or push was accepted, and a set-point the MPC node refuses (beyond +-5

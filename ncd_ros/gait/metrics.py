@@ -49,8 +49,9 @@ def match_events(emitted: np.ndarray, truth: np.ndarray, tolerance_s: float) -> 
         cols_in = [i - n_emitted for i in block if i >= n_emitted]
         if not rows_in or not cols_in:
             continue
-        if len(block) == 2:  # the usual block: one event near one truth event, within the tolerance (the gap)
-            pairs.append((rows_in[0], cols_in[0]))
+        if len(block) == 2:  # the usual block: one event near one truth event, no assignment problem
+            if abs(emitted[rows_in[0]] - truth[cols_in[0]]) <= tolerance_s:  # false for a NaN, as below
+                pairs.append((rows_in[0], cols_in[0]))
             continue
         distance = np.abs(emitted[rows_in, None] - truth[None, cols_in])
         feasible = distance <= tolerance_s
