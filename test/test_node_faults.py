@@ -38,6 +38,7 @@ from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimat
 from ncd_ros.gait.model import GaitModel
 from ncd_ros.ros.gait_phase_node import DEFAULT_NAMESPACE
 from ncd_ros.ros.messages import INPUT_QOS, MODE_QOS, stamp_seconds, time_message
+from ncd_ros.vocabulary import NS_PER_S
 
 NO_STALE = 60000  # ms: tests that are not about staleness keep the stale timer out of the way
 
@@ -303,7 +304,7 @@ def test_fuzzed_joint_states_each_get_one_valid_answer_and_the_node_goes_on(star
 
     def twin_answer(msg: JointState) -> int:
         try:
-            if msg.header.stamp.nanosec >= 10**9:
+            if msg.header.stamp.nanosec >= NS_PER_S:  # the node refuses it before its estimator
                 return UNKNOWN_MODE
             return twin.update(stamp_seconds(msg.header.stamp), *harness.node._pipeline.select(msg)).mode
         except InvalidSample:

@@ -3,8 +3,8 @@
 Subscribes ``/slip/state`` (``sensor_msgs/JointState``, ``position`` = [x_m, xdot_m, z_m, zdot_m, x_t]) and
 publishes ``/slip/control`` (``sensor_msgs/JointState``: ``effort`` = [u_s, u_t] named ``u_s, u_t``,
 ``header.stamp`` = that of the state it answers). A state not newer than the last one answered is ignored.
-Parameters (read at start, read-only): ``model_path`` (from ``ncd slip train``), ``target_speed`` (0.4 m/s, within +-5),
-``controller`` (``sampling``, the sampling MPC, or ``sac``, Sequential Action Control).
+Parameters (read at start, read-only): ``model_path`` (from ``ncd slip train``), ``target_speed`` (0.4 m/s,
+within +-5), ``controller`` (``sampling``, the sampling MPC, or ``sac``, Sequential Action Control).
 """
 
 from __future__ import annotations
