@@ -57,7 +57,7 @@ def test_a_model_save_that_fails_midway_keeps_the_old_model(existing, dev_model,
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_a_bag_write_that_fails_midway_leaves_no_bag(storage, dev_recordings, tmp_path):
-    joints = dev_recordings[0].joints.window(10, 12)
+    joints = dev_recordings[0].joints.between(10, 12)
     complete = write_recording_bag(joints, tmp_path / "complete", storage=storage)
     messages = [(topic, message, t) for topic, message, t in _messages(complete)]
 
@@ -159,7 +159,7 @@ def test_a_model_save_killed_midway_leaves_the_old_model_and_only_a_hidden_tempo
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_a_bag_write_killed_midway_leaves_no_bag(storage, dev_recordings, tmp_path):
-    source = write_recording_bag(dev_recordings[0].joints.window(10, 12), tmp_path / "source")
+    source = write_recording_bag(dev_recordings[0].joints.between(10, 12), tmp_path / "source")
     kill_when_writing(BAG_WRITER, str(source), str(tmp_path / "half"), storage)
     assert not (tmp_path / "half").exists()
     assert all(name.startswith(".half.") and name.endswith(".partial")

@@ -167,6 +167,10 @@ def test_cli_training_window_flags_and_the_summary_line_per_method(tmp_path, wal
 
     bad = _cli(["benchmark", "--data", str(folder), "--train-duration", "0"], REPO, timeout=60)
     assert bad.returncode == 2 and "--train-duration" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+    # every recording skipped (the window past its end): an empty table exited 0
+    none = _cli(["benchmark", "--data", str(folder), "--methods", "kinematic", "--train-start", "500"], REPO)
+    assert none.returncode == 2 and none.stderr.strip().splitlines()[-1].startswith("ncd benchmark: error: "), none
+    assert f"{folder}: no recording can be scored" in none.stderr and "shorter than" in none.stderr
 
 
 def test_cli_defaults_come_from_the_working_directory_not_the_installed_files(tmp_path):

@@ -6,7 +6,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from conftest import NCD, REPO, ncd
+from conftest import NCD, REPO, assert_one_line_exit_2, ncd
 
 from ncd_ros.data.bag_io import read_recording
 from ncd_ros.data.walking_csv import read_walking_csv
@@ -148,3 +148,6 @@ def test_a_bag_whose_metadata_is_cut_short_is_one_line_exit_2(walking_dir, tmp_p
     result = ncd("bag-info", bag)
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert "metadata.yaml" in result.stderr and "Traceback" not in result.stderr
+    metadata.unlink()  # rosbags named the folder as the missing metadata file
+    for result in (ncd("bag-info", bag), ncd("replay", bag, "--wait", 0)):
+        assert_one_line_exit_2(result, f"{bag}: a folder without metadata.yaml, so not a rosbag2 bag")

@@ -2,7 +2,7 @@
 
 import json
 
-from conftest import REPO, ncd
+from conftest import REPO, assert_one_line_exit_2, ncd
 
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S
 
@@ -47,6 +47,10 @@ def test_errors_are_one_line_with_exit_status_2(walking_dir, tmp_path):
     for result in cases:
         assert result.returncode == 2, result.stderr
         assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert "another kind of file, or a truncated one" in cases[0].stderr
+    # an end before the start was blamed on the recording's length ("of a 22.0 s recording")
+    assert_one_line_exit_2(ncd("evaluate", walking_dir / "moore2015_s15_pre.csv", "--model", "m.npz", "--start", 30,
+                               "--end", 20), "--end 20 is not after --start 30")
     assert not (tmp_path / "m.npz").exists()
 
 
@@ -82,6 +86,26 @@ def test_train_says_when_no_truth_was_available(walking_dir, tmp_path):
     assert trained.returncode == 0, trained.stderr
     assert "no contact truth in the training window" in trained.stderr  # a warning, on stderr like the others
     assert "regularity of its switch cycle" in trained.stderr and "cycle cost" in trained.stdout
+    assert "foot force or contact signals" not in trained.stderr  # there are none
+
+
+def test_train_and_evaluate_say_what_is_wrong_with_a_force_in_kilonewtons(walking_dir, dev_model_path, tmp_path):
+    """A force in kN never crosses 50 N: training said only "train on a recording with contact truth" (it has
+    force columns), and evaluate printed "FP 44 4400.0%" for 44 events against no truth event."""
+    from ncd_ros.data.walking_csv import WalkingTable, read_walking_table, write_walking_csv
+
+    table = read_walking_table(walking_dir / "moore2015_s15_pre.csv")
+    kilonewtons = tmp_path / "kN.csv"
+    write_walking_csv(WalkingTable(kilonewtons, table.joints, {side: f / 1000 for side, f in table.force.items()},
+                                   None), kilonewtons)
+    trained = ncd("train", kilonewtons, "-o", tmp_path / "model.npz", "--start", 5, "--duration", 20, "--quiet")
+    assert trained.returncode == 0, trained.stderr
+    assert "foot force or contact signals, but they make no heel strike or toe-off" in trained.stderr
+    assert "in N, positive upward, and cross 50 N" in trained.stderr
+    scored = ncd("evaluate", kilonewtons, "--model", dev_model_path, "--start", 25)
+    assert scored.returncode == 0, scored.stderr
+    rows = [line.split() for line in scored.stdout.splitlines() if line.startswith(("left_", "right_"))]
+    assert rows and all(cells[1] == "0" and cells[3] == "-" and cells[5] == "-" for cells in rows), scored.stdout
 
 
 def test_a_csv_is_read_in_the_models_joint_order_as_a_bag_is(walking_dir, tmp_path):
@@ -133,6 +157,23 @@ def test_an_output_that_is_an_input_or_another_output_is_refused_even_with_force
         assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
         assert "also an input" in result.stderr or "two outputs" in result.stderr
     assert model.read_bytes() == before and not (tmp_path / "same.png").exists()
+
+
+def test_an_output_inside_an_input_bag_folder_is_refused_even_with_force(dev_model_path, tmp_path):
+    """A bag is a folder: `-o bag/bag_0.mcap --force` or `--events-csv bag/metadata.yaml --force` replaced the
+    recording's data or metadata with a model or a CSV and exited 0."""
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    files = {bag / "metadata.yaml": b"rosbag2_bagfile_information: {}\n", bag / "bag_0.mcap": b"\x89MCAP0\r\n"}
+    for path, content in files.items():
+        path.write_bytes(content)
+    for arguments in (("train", bag, "-o", bag / "bag_0.mcap", "--force"),
+                      ("evaluate", bag, "--model", dev_model_path, "--events-csv", bag / "metadata.yaml", "--force"),
+                      ("evaluate", bag, "--model", dev_model_path, "--plot", bag / "p.png")):
+        result = ncd(*arguments)
+        assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+        assert "inside the input bag" in result.stderr, result.stderr
+    assert {path: path.read_bytes() for path in bag.iterdir()} == files
 
 
 def test_info_lays_out_a_deeply_nested_training_record_without_recursing_away(dev_model, tmp_path):

@@ -145,7 +145,7 @@ def test_a_valid_csv_survives_the_round_trip_to_a_bag(table, storage, scratch):
 @pytest.fixture(scope="module")
 def bag_files(dev_recordings, scratch) -> dict[str, Path]:
     """The storage file of a 1 s real bag (joints and foot forces) in each storage format."""
-    joints = dev_recordings[0].joints.window(10, 11)
+    joints = dev_recordings[0].joints.between(10, 11)
     force = {side: (joints.stamps, np.full(len(joints), 400.0)) for side in ("left", "right")}
     files = {}
     for storage, suffix in (("mcap", ".mcap"), ("sqlite3", ".db3")):
@@ -270,7 +270,7 @@ def assert_usable(model: GaitModel, stream: JointSeries) -> None:
 
 @pytest.fixture(scope="module")
 def stream(dev_recordings) -> JointSeries:
-    return dev_recordings[1].joints.window(12, 12.3)
+    return dev_recordings[1].joints.between(12, 12.3)
 
 
 @fuzz(120)

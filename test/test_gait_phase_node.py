@@ -12,12 +12,13 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-from conftest import REPO
+from conftest import REPO, assert_one_line_exit_2
 from diagnostic_msgs.msg import DiagnosticStatus
 from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_context)
     TIMEOUT_S,
@@ -34,7 +35,7 @@ from ncd_ros.gait.model import GaitModel
 from ncd_ros.gait.phase import stride_phases
 from ncd_ros.ros.bag_player import BagPlayer
 from ncd_ros.ros.gait_phase_node import DESCRIPTORS
-from ncd_ros.vocabulary import event_source
+from ncd_ros.vocabulary import JOINT_NAMES, event_source
 
 DIAGNOSTICS_PERIOD_S = 0.1  # the shortest allowed, so tests see a status soon
 # Lock-step tests pair each sample with the next mode; a stale 255 in between (a stall of the loaded test
@@ -326,9 +327,7 @@ def test_the_node_refuses_to_start_without_a_usable_model_with_one_line_and_stat
     result = subprocess.run(
         [sys.executable, "-m", "ncd_ros.ros.gait_phase_node", "--ros-args", "-p", f"model_path:={missing}"],
         cwd=REPO, capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2
-    assert str(missing) in result.stderr
-    assert "Traceback" not in result.stderr
+    assert_one_line_exit_2(result, f"gait_phase_node: error: {missing}: No such file or directory")
 
 
 def _bench_node(model: Path, recording: Path, *options: str) -> dict:
@@ -342,8 +341,12 @@ def _bench_node(model: Path, recording: Path, *options: str) -> dict:
 
 @pytest.mark.parametrize("baseline", [False, True])
 def test_bench_node_sends_a_real_recording_to_the_node_process_and_counts_what_comes_back(
-        dev_model_path, walking_dir, baseline):
-    report = _bench_node(dev_model_path, walking_dir / "moore2015_s15_pre.csv",
+        dev_model, walking_dir, tmp_path, baseline):
+    """The node's model names its joints otherwise than the recording: ``--joint-names`` maps them (the node
+    computes only on samples it accepts, so a measured compute time shows they fitted)."""
+    model = tmp_path / "renamed.npz"
+    replace(dev_model, joint_names=("hip_l", "knee_l", "hip_r", "knee_r")).save(model)
+    report = _bench_node(model, walking_dir / "moore2015_s15_pre.csv", "--joint-names", *JOINT_NAMES,
                          "--rate", "200", "--seconds", "1", "--no-ramp", *(["--baseline"] if baseline else []))
     assert report["node"] == ("bench_relay" if baseline else "gait_phase_node")
     assert (report["compute_us"] is None) == baseline  # the relay computes nothing
@@ -356,6 +359,28 @@ def test_bench_node_sends_a_real_recording_to_the_node_process_and_counts_what_c
     text = "\n".join(bench_lines(report))
     assert not re.search(r"None|[{}\[\]]", text), text  # no Python containers or None in the text report
     assert " us" in text and " MB" in text and "no ramp run" in text
+
+
+def test_bench_node_refuses_a_recording_that_does_not_fit_before_starting_any_process(dev_model_path, walking_dir,
+                                                                                       tmp_path):
+    """Degrees were sent and rejected by the node sample by sample (exit 0, "lost 0"); joints the recording does
+    not have ended in a traceback."""
+    from ncd_ros.data.walking_csv import WalkingTable, read_walking_table, write_walking_csv
+
+    table = read_walking_table(walking_dir / "moore2015_s15_pre.csv")
+    degrees = tmp_path / "degrees.csv"
+    write_walking_csv(WalkingTable(degrees, replace(table.joints, positions=np.degrees(table.joints.positions)),
+                                   table.force, None), degrees)
+    for recording, options, words in (
+            (degrees, (), ("look like degrees", "multiply by pi/180")),
+            (walking_dir / "moore2015_s15_pre.csv", ("--joint-names", "hip_l", "knee_l", "hip_r", "knee_r"),
+             ("no joint hip_l, knee_l, hip_r, knee_r", "its joints: left_hip")),
+            (walking_dir / "moore2015_s15_pre.csv", ("--joint-names", "left_hip"), ("the model needs 4 joints",))):
+        result = subprocess.run(
+            [sys.executable, "-m", "ncd_ros.cli", "bench-node", "--model", str(dev_model_path), "--recording",
+             str(recording), "--seconds", "1", "--no-ramp", *options], cwd=REPO, capture_output=True, text=True,
+            timeout=120)
+        assert_one_line_exit_2(result, *words)  # one line: not even the "starting the node" progress line
 
 
 def _children(pid: int) -> list[int]:

@@ -49,9 +49,15 @@ def test_truncated_file_is_reported(dev_model_path, tmp_path):
 
 
 def test_other_format_version_is_reported_with_what_to_do(dev_model_path, tmp_path):
+    """A newer file needs a newer ncd_ros (the message said only "re-train"); a version that is no number cannot
+    be newer."""
     other = tmp_path / "v99.npz"
     rewrite(dev_model_path, other, header_edit(format_version=99))
-    with pytest.raises(ModelFileError, match=r"version 99.*re-train"):
+    with pytest.raises(ModelFileError, match=r"version 99 but this ncd_ros reads version 4; upgrade ncd_ros to "
+                                             r"read it, or re-train"):
+        GaitModel.load(other)
+    rewrite(dev_model_path, other, header_edit(format_version="5"))
+    with pytest.raises(ModelFileError, match=r"version '5' but this ncd_ros reads version 4; re-train"):
         GaitModel.load(other)
 
 

@@ -59,3 +59,18 @@ def test_dependencies_declared_are_the_dependencies_used():
               if "==" in line}
     missing = [DECLARED[name][0] for name in third_party if DECLARED[name][0].lower() not in pinned]
     assert missing == []
+
+
+def _pins(name: str) -> dict[str, str]:
+    lines = (REPO / name).read_text().splitlines()
+    return dict(line.lower().split("==") for line in lines if "==" in line and not line.startswith("#"))
+
+
+def test_the_robot_pins_hold_every_non_ros_import_at_the_pins_of_the_tested_set_but_numpy():
+    """On a robot the ROS packages come from the ROS install and numpy stays at Ubuntu's 1.26.4 (ROS's message code
+    is built against numpy 1): every other package there is the version the suite runs with."""
+    robot, tested = _pins("requirements-robot.txt"), _pins("requirements.txt")
+    needed = {requirement.lower() for requirement, key in DECLARED.values() if not requirement.startswith("ros-")}
+    assert needed <= set(robot) and not any(name.startswith("ros-") for name in robot)
+    assert robot.pop("numpy") == "1.26.4"
+    assert {name: tested.get(name) for name in robot} == robot

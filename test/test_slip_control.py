@@ -74,7 +74,7 @@ def test_cli_train_control_evaluate(tmp_path: Path) -> None:
     ["train", "--seconds", "5", "--seed", "-1"], ["train", "--seconds", "0.001"], ["train", "--seconds", "1e308"],
     ["control", "--seconds", "0.001"], ["control", "--push", "0.5:inf"], ["control", "--push", "nan:1"],
     ["control", "--target-speed", "nan"], ["control", "--target-speed", "5.5"],
-    ["control", "--target-speed", "-5.5"]])
+    ["control", "--target-speed", "-5.5"], ["control", "--push", "0.5:1e308"], ["control", "--push", "0.5:-6"]])
 def test_cli_refuses_values_the_simulation_cannot_run_at_parse_time(argv, model, tmp_path, capsys) -> None:
     """A negative seed, an empty or impossibly long run and a push to infinite speed ended in a ValueError or
     IndexError traceback; a nan set-point or push was accepted, and a set-point the MPC node refuses (beyond +-5
@@ -88,6 +88,16 @@ def test_cli_refuses_values_the_simulation_cannot_run_at_parse_time(argv, model,
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and f"argument {argv[-2]}:" in error and argv[-1] in error
     assert not output.exists()
+
+
+def test_control_refuses_a_push_after_the_end_of_the_run(model, tmp_path, capsys) -> None:
+    """A push at 100 s of a 2 s run was silently never applied."""
+    model_path = tmp_path / "slip.npz"
+    model.save(model_path)
+    assert main(["slip", "control", "--model", str(model_path), "--seconds", "2", "--push", "1:0.2",
+                 "--push", "100:0.5"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "--push 100:0.5: after the run's end (--seconds 2)" in error
 
 
 def test_train_refuses_a_bag_it_cannot_write_before_any_work(tmp_path, capsys) -> None:

@@ -62,8 +62,8 @@ def add_force(parser: argparse.ArgumentParser) -> None:
 
 def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Path | None] = ()) -> None:
     """Refuse, before any work, an output file that exists (without ``--force``), that is a folder, whose folder
-    does not exist or cannot be written, or that is one of the command's ``inputs`` (with ``--force`` it would be
-    written over while, or after, it is read)."""
+    does not exist or cannot be written, or that is one of the command's ``inputs`` or inside one (a bag folder's
+    metadata or data file: with ``--force`` it would be written over while, or after, it is read)."""
     if path is None:
         return
     path = Path(path)
@@ -71,8 +71,11 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
         raise InputDataError(f"{path}: folder {path.parent} does not exist")
     if not os.access(path.parent, os.W_OK):
         raise InputDataError(f"{path}: folder {path.parent} is not writable")
-    if any(path.resolve() == Path(source).resolve() for source in inputs if source is not None):
-        raise InputDataError(f"{path}: is also an input of this command; write the output to another file")
+    for source in (Path(source).resolve() for source in inputs if source is not None):
+        if path.resolve() == source:
+            raise InputDataError(f"{path}: is also an input of this command; write the output to another file")
+        if source.is_dir() and path.resolve().is_relative_to(source):
+            raise InputDataError(f"{path}: is inside the input bag {source}; write the output outside it")
     if path.is_dir():
         raise InputDataError(f"{path}: is a folder; give the output a file name")
     if path.exists() and not force:

@@ -7,7 +7,6 @@ import inspect
 import json
 import math
 import sys
-from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -29,27 +28,6 @@ if TYPE_CHECKING:
 
 def _is_csv(path: str) -> bool:
     return Path(path).suffix.lower() == ".csv"
-
-
-def _recording(path: str, joint_names: list[str] | None, joint_topic: str, start: float = 0.0,
-               duration: float | None = None, names_from: str = "--joint-names"):
-    """The recording, or only its window [start, start + duration) s (a bag then reads no more than that), its
-    joints ``joint_names`` (given by ``names_from``, for the error) in that order, refused if its angles or times
-    cannot be radians and seconds."""
-    from ncd_ros.data.bag_io import load_recording
-    from ncd_ros.data.recording import check_joint_names
-    from ncd_ros.data.units import check_units
-
-    check_joint_names(joint_names or [], names_from)  # before the recording is read
-    if _is_csv(path):
-        recording = load_recording(path, start=start, duration=duration)
-        if joint_names:
-            recording = replace(recording, joints=recording.joints.select(joint_names, path))
-    else:
-        recording = load_recording(path, start=start, duration=duration,
-                                   joint_names=tuple(joint_names or JOINT_NAMES), joint_topic=joint_topic)
-    check_units(recording.joints, path)
-    return recording
 
 
 def _warn(command: str, message: str) -> None:
@@ -83,6 +61,8 @@ def _config(path: str | None) -> dict:
 
 
 def run_train(args: argparse.Namespace) -> int:
+    from ncd_ros.data.bag_io import load_joint_recording
+    from ncd_ros.data.truth import FORCE_THRESHOLD_N
     from ncd_ros.gait.training import GaitNCD, unusable_channels
 
     check_output(args.output, args.force, inputs=(args.bag, args.config))
@@ -100,7 +80,7 @@ def run_train(args: argparse.Namespace) -> int:
     except InputDataError as error:
         raise InputDataError(f"{args.config or 'ncd train'}: {error}") from None
     names_from = "--joint-names" if args.joint_names else f"{args.config}: joint_names"
-    window = _recording(args.bag, joint_names, joint_topic, args.start, args.duration, names_from)
+    window = load_joint_recording(args.bag, joint_names, joint_topic, args.start, args.duration, names_from)
     if len(window.joints) < 3:
         end = "the end" if args.duration is None else f"{args.start + args.duration:g} s"
         raise InputDataError(f"{args.bag}: {len(window.joints)} samples in the training window "
@@ -125,10 +105,14 @@ def run_train(args: argparse.Namespace) -> int:
               + ", ".join(f"{needed} ({name})" for name, needed in model.votes_needed.items())
               + " of its transitions agree")
     if blind:
-        _warn("train", f"{args.bag}: no contact truth in the training window: the decomposition was chosen by the "
-                       "regularity of its switch cycle, not by event scores, and no transition is named after a gait "
-                       "event (the node publishes them as mode_a->mode_b); name them with transition_names in "
-                       "--config, or train on a recording with contact truth to name and score them")
+        # foot signals that make no event: a force in kN, or negative upward, never crosses the newton threshold
+        signals = ("" if window.truth is None else
+                   " (the recording has foot force or contact signals, but they make no heel strike or toe-off "
+                   f"here: a force must be in N, positive upward, and cross {FORCE_THRESHOLD_N:g} N)")
+        _warn("train", f"{args.bag}: no contact truth in the training window{signals}: the decomposition was chosen "
+                       "by the regularity of its switch cycle, not by event scores, and no transition is named after "
+                       "a gait event (the node publishes them as mode_a->mode_b); name them with transition_names "
+                       "in --config, or train on a recording with contact truth to name and score them")
     for chosen in unusable_channels(model):
         _warn("train", f"{args.bag}: channel {chosen['channel']}: scored on the folds of the window, the best "
                        "candidate's missed and false events are at least as many as the truth events (fold "
@@ -139,16 +123,15 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from ncd_ros.data.bag_io import WINDOW_MARGIN_S, BagRecordingStream
+    from ncd_ros.data.bag_io import WINDOW_MARGIN_S, BagRecordingStream, load_joint_recording
     from ncd_ros.data.units import UnitCheckedChunks, rate_mismatch, sample_rate_hz
     from ncd_ros.evaluation.evaluation import evaluate, evaluate_chunks, phase_line, table_rows, write_events_csv
     from ncd_ros.gait.model import GaitModel
 
+    if args.end is not None and args.end <= args.start:
+        raise InputDataError(f"--end {args.end:g} is not after --start {args.start:g}")
     model = GaitModel.load(args.model)
-    joint_names = args.joint_names or list(model.joint_names)
-    if len(joint_names) != len(model.joint_names):
-        raise InputDataError(f"--joint-names: the model needs {len(model.joint_names)} joints "
-                             f"({', '.join(model.joint_names)}), got {len(joint_names)}")
+    joint_names = model.data_joint_names(args.joint_names)
     check_outputs(args.force, (args.plot, args.events_csv), inputs=(args.bag, args.model))
     check_figure(args.plot)
     joint_topic = args.joint_topic or JOINT_TOPIC
@@ -163,7 +146,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     if args.plot or _is_csv(args.bag):  # the figure needs every sample: the fed span is read into memory
         # past --end by the stream's truth margin: the truth phase of the last stride needs the next heel strike
         span = None if args.end is None else args.end + WINDOW_MARGIN_S
-        recording = _recording(args.bag, joint_names, joint_topic, 0.0, span)
+        recording = load_joint_recording(args.bag, joint_names, joint_topic, 0.0, span)
         warn_rate(sample_rate_hz(recording.joints.stamps))
         result = evaluate(model, recording, **options)
         if args.plot:
@@ -257,9 +240,9 @@ def _info_lines(key: str, value: object, indent: str = "", depth: int = 0) -> li
 
 def _data_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--joint-names", nargs="+", metavar="NAME",
-                        help="the recording's names of the joints (a bag's JointState names, a CSV's columns), "
-                             "in the model's order (default: the model's own names; for training "
-                             f"{' '.join(JOINT_NAMES)})")
+                        help="the recording's names of the joints, in the model's order: a bag's JointState "
+                             f"names, or which of a CSV's joint columns ({' '.join(JOINT_NAMES)}, the only ones "
+                             "it has) feed them (default: the model's own names; for training those four)")
     parser.add_argument("--joint-topic", help=f"JointState topic in the bag (default: {JOINT_TOPIC})")
 
 

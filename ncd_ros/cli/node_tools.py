@@ -39,7 +39,8 @@ def run_bench_node(args: argparse.Namespace) -> int:
 
     report = run_bench(args.model, args.recording, args.rate, args.seconds, ramp=not args.no_ramp,
                        ramp_seconds=args.ramp_seconds, executor=args.executor, baseline=args.baseline,
-                       progress=lambda line: print(f"ncd bench-node: {line}", file=sys.stderr, flush=True))
+                       progress=lambda line: print(f"ncd bench-node: {line}", file=sys.stderr, flush=True),
+                       recording_joints=args.joint_names)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -101,6 +102,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bench.add_argument("--model", required=True, help="gait model file (`ncd train` output)")
     bench.add_argument("--recording", required=True, metavar="BAG_OR_CSV",
                        help="recording whose joint positions are sent (bag or canonical CSV)")
+    bench.add_argument("--joint-names", nargs="+", metavar="NAME",
+                       help="the recording's names of the model's joints, in the model's order (default: the "
+                            "model's names); they are sent under the model's names")
     bench.add_argument("--rate", type=positive, default=500.0, help="JointState rate in Hz (default 500)")
     bench.add_argument("--seconds", type=positive, default=20.0, help="measured duration (default 20)")
     bench.add_argument("--no-ramp", action="store_true", help="skip the rate ramp (e.g. for a memory soak)")

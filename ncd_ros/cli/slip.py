@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ncd_ros.cli.arguments import add_force, check_output, check_outputs, finite, positive
 from ncd_ros.cli.text import number
+from ncd_ros.errors import InputDataError
 from ncd_ros.vocabulary import SLIP_CONTROLLER_NAMES, SLIP_MAX_TARGET_SPEED, SLIP_STEP_S
 
 
@@ -95,12 +96,16 @@ def _seed(text: str) -> int:
 
 
 def _push(text: str) -> tuple[float, float]:
-    """``T:DV``: at time T (s) add DV (m/s), two finite numbers."""
+    """``T:DV``: at time T >= 0 (s) add DV (m/s), no larger than the largest set-point: a push of 1e308 m/s
+    overflowed the simulation into a "did not fall" summary."""
     try:
         when, delta = (finite(part) for part in text.split(":"))
     except (argparse.ArgumentTypeError, ValueError):  # ValueError: not two parts
         raise argparse.ArgumentTypeError(f"expected TIME:DELTA_SPEED, two finite numbers (e.g. 20:0.5), "
                                          f"not {text!r}") from None
+    if when < 0 or not abs(delta) <= SLIP_MAX_TARGET_SPEED:
+        raise argparse.ArgumentTypeError(f"{text}: the time must be >= 0 s and the speed change within "
+                                         f"+-{SLIP_MAX_TARGET_SPEED:g} m/s")
     return when, delta
 
 
@@ -128,6 +133,8 @@ def run_control(args: argparse.Namespace) -> int:
 
     check_output(args.plot, args.force, inputs=(args.model,))
     pushes = tuple(args.push)
+    if late := [f"{when:g}:{delta:g}" for when, delta in pushes if when >= args.seconds]:
+        raise InputDataError(f"--push {' '.join(late)}: after the run's end (--seconds {args.seconds:g})")
     model = HybridKoopmanModel.load(args.model)
     weights = CostWeights.for_speed(args.target_speed)
     run = run_closed_loop(CONTROLLERS[args.controller](model, weights), args.seconds, pushes=pushes)

@@ -50,6 +50,7 @@ from ncd_ros.data.bag_stream import (
 )
 from ncd_ros.data.recording import ContactTruth, JointSeries, Recording, check_joint_names, check_magnitude
 from ncd_ros.data.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact
+from ncd_ros.data.units import check_units
 from ncd_ros.data.walking_csv import read_walking_csv, read_walking_table
 from ncd_ros.errors import InputDataError, NcdError
 from ncd_ros.vocabulary import JOINT_NAMES, JOINT_TOPIC, NS_PER_S, SIDES, seconds_to_ns, stamp_parts, stamp_to_seconds
@@ -271,6 +272,9 @@ def _open(path: Path) -> Iterator[Reader]:
     """An open Reader; a file that is not a bag, or is damaged anywhere, becomes an InputDataError naming it."""
     if not path.exists():
         raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        raise InputDataError(f"{path}: a folder without metadata.yaml, so not a rosbag2 bag (`ros2 bag reindex` "
+                             "rebuilds a lost one)")
     try:
         reader = Reader(path)
         reader.open()
@@ -352,8 +356,10 @@ class _JointStateDecoder(TemplateDecoder):
     def _columns(self, names: tuple[str, ...], sizes: dict[str, int], when: float) -> np.ndarray:
         missing = [joint for joint in self.joint_names if joint not in names]
         if missing:
+            hint = ("; --joint-names gives the bag's names of the model's joints, in the model's order"
+                    if len(missing) == len(self.joint_names) and names else "")
             raise InputDataError(f"{self.path}: topic {self.topic}: joint {', '.join(missing)} missing at "
-                                 f"t={when:.6f} s; names present: {', '.join(names) or 'none'}")
+                                 f"t={when:.6f} s; names present: {', '.join(names) or 'none'}{hint}")
         for field, size in sizes.items():
             if size != len(names) and (field == "position" or size):
                 raise InputDataError(f"{self.path}: topic {self.topic}: {size} {field} values for {len(names)} "
@@ -727,7 +733,7 @@ def read_recording(path: str | Path, *, joint_topic: str = JOINT_TOPIC, joint_na
         collector.check_complete()
         truth = _truth(path, chosen, signals, force_threshold, hysteresis, min_duration)
     if windowed and truth is not None:
-        truth = truth.window(begin, end)
+        truth = truth.between(begin, end)
     return Recording(_join(parts, tuple(joint_names)), truth, str(path))
 
 
@@ -763,3 +769,21 @@ def load_recording(path: str | Path, *, start: float = 0.0, duration: float | No
         recording = read_walking_csv(path, **truth_options)
         return recording if start == 0.0 and duration is None else recording.window(start, duration)
     return read_recording(path, start=start, duration=duration, **options)
+
+
+def load_joint_recording(path: str | Path, joint_names: Sequence[str] | None = None, joint_topic: str = JOINT_TOPIC,
+                         start: float = 0.0, duration: float | None = None,
+                         names_from: str = "--joint-names") -> Recording:
+    """:func:`load_recording` with its joints ``joint_names`` (given by ``names_from``, for the error; default the
+    canonical names), in that order, refused if its angles or times cannot be radians and seconds: what every
+    command that feeds a recording to a model reads (``ncd train``, ``evaluate``, ``bench-node``)."""
+    check_joint_names(joint_names or [], names_from)  # before the recording is read
+    if Path(path).suffix.lower() == ".csv":
+        recording = load_recording(path, start=start, duration=duration)
+        if joint_names:
+            recording = Recording(recording.joints.select(joint_names, str(path)), recording.truth, recording.source)
+    else:
+        recording = load_recording(path, start=start, duration=duration,
+                                   joint_names=tuple(joint_names or JOINT_NAMES), joint_topic=joint_topic)
+    check_units(recording.joints, str(path))
+    return recording

@@ -98,9 +98,13 @@ def read_model_file(path: str | os.PathLike, kind: ModelKind) -> tuple[dict[str,
                                  f"give a {kind.title} file here (from {kind.writer})")
         raise ModelFileError(f"{path}: not an ncd_ros {kind.title} file (format {found!r}); "
                              f"give a file written by {kind.writer}")
-    if header.get("format_version") != kind.version:
-        raise ModelFileError(f"{path}: {kind.title} format version {header.get('format_version')!r} but this "
-                             f"ncd_ros reads version {kind.version}; re-train the model with {kind.writer}")
+    version = header.get("format_version")
+    if version != kind.version:
+        newer = isinstance(version, int) and not isinstance(version, bool) and version > kind.version
+        raise ModelFileError(f"{path}: {kind.title} format version {version!r} but this ncd_ros reads version "
+                             f"{kind.version}; " + ("upgrade ncd_ros to read it, or re-train the model with "
+                                                    f"{kind.writer}" if newer
+                                                    else f"re-train the model with {kind.writer}"))
     stored = members.pop("checksum", None)
     if (stored is None or stored.dtype != np.uint8 or stored.ndim != 1
             or checksum(raw, members) != stored.tobytes().decode("ascii", "replace")):
@@ -161,8 +165,8 @@ def _read_members(path: Path, data: bytes) -> dict[str, np.ndarray]:
     # or tokenize.TokenError from numpy's second parse (of headers Python 2 wrote)
     except (zipfile.BadZipFile, zlib.error, lzma.LZMAError, EOFError, OSError, ValueError, RuntimeError,
             NotImplementedError, OverflowError, SyntaxError, tokenize.TokenError) as error:
-        raise ModelFileError(f"{path}: not a readable ncd_ros model file ({error}); it may be truncated: "
-                             "re-train or copy it again") from None
+        raise ModelFileError(f"{path}: not a readable ncd_ros model file ({error}): another kind of file, or a "
+                             "truncated one; give a model file, or re-train or copy it again") from None
     return members
 
 

@@ -89,15 +89,15 @@ class JointSeries:
         check_joint_names(names, where)
         missing = [name for name in names if name not in self.joint_names]
         if missing:
-            raise InputDataError(f"{where}: no joint {', '.join(missing)} (it has {', '.join(self.joint_names)}); "
-                                 "--joint-names gives its names for the model's joints, in the model's order")
+            raise InputDataError(f"{where}: no joint {', '.join(missing)} (its joints: {', '.join(self.joint_names)}); "
+                                 "--joint-names names which of them feed the model's joints, in the model's order")
         columns = [self.joint_names.index(name) for name in names]
         return JointSeries(self.stamps, tuple(names), self.positions[:, columns],
                            None if self.velocities is None else self.velocities[:, columns],
                            None if self.efforts is None else self.efforts[:, columns])
 
-    def window(self, start: float, end: float) -> JointSeries:
-        """The samples with absolute stamps in [start, end)."""
+    def between(self, start: float, end: float) -> JointSeries:
+        """The samples with absolute stamps in [start, end) (``Recording.window`` takes relative times)."""
         mask = _time_mask(self.stamps, start, end)
         return JointSeries(self.stamps[mask], self.joint_names, self.positions[mask],
                            _optional_rows(self.velocities, mask), _optional_rows(self.efforts, mask))
@@ -115,8 +115,8 @@ class ContactTruth:
     contact: Mapping[str, tuple[np.ndarray, np.ndarray]]
     events: Mapping[str, np.ndarray]
 
-    def window(self, start: float, end: float) -> ContactTruth:
-        """Contact samples and events with absolute times in [start, end)."""
+    def between(self, start: float, end: float) -> ContactTruth:
+        """Contact samples and events with absolute times in [start, end) (``Recording.window``: relative)."""
         contact = {}
         for side, (stamps, in_contact) in self.contact.items():
             mask = _time_mask(stamps, start, end)
@@ -152,8 +152,8 @@ class Recording:
         """
         begin = self.start_time + start
         end = np.inf if duration is None else begin + duration
-        truth = None if self.truth is None else self.truth.window(begin, end)
-        return Recording(self.joints.window(begin, end), truth, self.source)
+        truth = None if self.truth is None else self.truth.between(begin, end)
+        return Recording(self.joints.between(begin, end), truth, self.source)
 
 
 class RecordingChunks(Protocol):

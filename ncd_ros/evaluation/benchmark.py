@@ -174,6 +174,8 @@ def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], Peer
     methods = METHODS if methods is None else methods
     recordings, unreadable = load_recordings(recording_paths(folder), progress=say)
     protocols, skipped = plan_protocols(recordings, train_start=train_start, train_duration=train_duration)
+    if not protocols:  # an empty table is no result: a script must not read it as one
+        raise InputDataError(f"{folder}: no recording can be scored ({'; '.join(unreadable + skipped)})")
     result = BenchmarkResult(skipped=unreadable + skipped, protocols=protocols)
     for method_index, (method, make) in enumerate(methods.items(), 1):
         fitted: dict[str, tuple[PeerDetector, float]] = {}

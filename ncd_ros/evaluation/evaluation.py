@@ -241,12 +241,14 @@ def table_rows(report: dict) -> list[str]:
 
     lines = [f"{'event':18s} {'truth':>5s} {'FP':>4s} {'FP%':>6s} {'FN':>4s} {'FN%':>6s} "
              f"{'offset mean':>11s} {'std':>6s} {'MAE':>6s} {'delay mean':>10s} {'p95':>6s}  (ms)"]
+    def percent(count: int, truth: int) -> str:
+        return f"{100 * count / truth:5.1f}%" if truth else "    - "  # a rate of no truth event is undefined
+
     for name, score in report["events"].items():
-        truth = score["truth"] or 1
         lines.append(
             f"{name:18s} {score['truth']:5d} {score['false_positives']:4d} "
-            f"{100 * score['false_positives'] / truth:5.1f}% {score['false_negatives']:4d} "
-            f"{100 * score['false_negatives'] / truth:5.1f}% {ms(score['offset_ms_mean']):>11s} "
+            f"{percent(score['false_positives'], score['truth'])} {score['false_negatives']:4d} "
+            f"{percent(score['false_negatives'], score['truth'])} {ms(score['offset_ms_mean']):>11s} "
             f"{ms(score['offset_ms_std'])} {ms(score['offset_ms_mae'])} {ms(score['delay_ms_mean']):>10s} "
             f"{ms(score['delay_ms_p95'])}" + ("" if score["emitted"] else "  (model names no such event)")
         )

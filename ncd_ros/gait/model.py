@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from functools import cached_property
 from operator import mul
@@ -33,7 +33,7 @@ from ncd_ros.data.model_file import (
     read_model_file,
     write_model_file,
 )
-from ncd_ros.errors import ModelFileError
+from ncd_ros.errors import InputDataError, ModelFileError
 from ncd_ros.gait.features import OffsetTracker
 from ncd_ros.method.basis import Basis, feature_count
 from ncd_ros.method.indicator import LinearIndicator
@@ -232,6 +232,16 @@ class GaitModel:
         if not self.position_reference:
             return OffsetTracker((0.0,) * len(self.joint_names), self.sample_rate_hz, 0.0)
         return OffsetTracker(self.position_reference, self.sample_rate_hz, self.offset_time_constant_s)
+
+    def data_joint_names(self, names: Sequence[str] | None, where: str = "--joint-names") -> tuple[str, ...]:
+        """The data's names of the model's joints: ``names`` (one per model joint, in the model's order) or, if
+        None, the model's own; InputDataError naming ``where`` when the count differs."""
+        if names is None:
+            return self.joint_names
+        if len(names) != len(self.joint_names):
+            raise InputDataError(f"{where}: the model needs {len(self.joint_names)} joints "
+                                 f"({', '.join(self.joint_names)}), got {len(names)}")
+        return tuple(names)
 
     @property
     def channel_joint_names(self) -> list[list[str]]:

@@ -297,7 +297,8 @@ class GaitNCD(BaseEstimator):
         if len(joints) < 3 or joints.duration < longest:
             raise InputDataError(
                 f"{recording.source}: the training window holds {len(joints)} samples ({joints.duration:.3f} s), "
-                f"shorter than one analysis window ({longest * 1000:.0f} ms); give a longer window (--duration)"
+                f"shorter than one analysis window ({longest * 1000:.0f} ms); train on a longer window or "
+                "recording"
             )
         for column, name in enumerate(joints.joint_names):
             if not np.isfinite(joints.positions[:, column]).any():

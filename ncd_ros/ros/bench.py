@@ -31,7 +31,6 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import rclpy
@@ -45,7 +44,7 @@ from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8
 
-from ncd_ros.data.bag_io import load_recording
+from ncd_ros.data.bag_io import load_joint_recording
 from ncd_ros.data.resample import positions_at
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.model import GaitModel
@@ -66,17 +65,15 @@ RELAY_NAME = "bench_relay"
 
 def resampled_positions(recording_path: str | Path, joint_names: Sequence[str], rate_hz: float,
                         seconds: float) -> np.ndarray:
-    """``seconds`` of the recording's joint positions at ``rate_hz`` (the resampler's spline, looped). Only that much
-    of a bag is read (plus a second, so a recording longer than ``seconds`` never loops)."""
-    options: dict[str, Any] = ({} if Path(recording_path).suffix.lower() == ".csv"
-                               else {"joint_names": tuple(joint_names)})
-    joints = load_recording(recording_path, duration=seconds + 1.0, **options).joints
+    """``seconds`` of the recording's joints ``joint_names`` (in that order) at ``rate_hz`` (the resampler's
+    spline, looped), read and checked as ``ncd evaluate`` reads a recording. Only that much of a bag is read (plus
+    a second, so a recording longer than ``seconds`` never loops)."""
+    joints = load_joint_recording(recording_path, joint_names, duration=seconds + 1.0).joints
     if len(joints) < 2:  # the spline, and a loop, need a span of time
         raise InputDataError(f"{recording_path}: {len(joints)} sample(s) of joint positions; bench-node replays "
                              "a recording of at least 2")
-    columns = [joints.joint_names.index(name) for name in joint_names]
     times = (np.arange(int(np.ceil(seconds * rate_hz))) / rate_hz) % joints.duration
-    return positions_at(joints, joints.stamps[0] + times)[:, columns]
+    return positions_at(joints, joints.stamps[0] + times)
 
 
 def _publisher_process(domain_id: int, topic: str, names: list[str], commands, results) -> None:
@@ -222,11 +219,13 @@ def _period_summary(diagnostics: list[dict[str, str]], kind: str) -> dict[str, f
 class NodeBench:
     """One node process, one publisher process and the probe; :meth:`phase` measures one rate."""
 
-    def __init__(self, model_path: str, recording_path: str, executor: str = "events", baseline: bool = False
-                 ) -> None:
+    def __init__(self, model_path: str, recording_path: str, executor: str = "events", baseline: bool = False,
+                 recording_joints: Sequence[str] | None = None) -> None:
         self.model = GaitModel.load(model_path)
         self.model_path = model_path
         self.recording_path = recording_path
+        # the recording's names of the model's joints; sent under the model's own names
+        self.recording_joints = tuple(recording_joints or self.model.joint_names)
         self.domain_id = int(os.environ.get("ROS_DOMAIN_ID", 101 + os.getpid() % 100))
         namespace = f"/bench_{os.getpid()}"
         self.topic = f"{namespace}/joint_states"
@@ -307,7 +306,7 @@ class NodeBench:
 
     def phase(self, rate_hz: float, seconds: float) -> dict:
         """Send ``seconds`` at ``rate_hz``; sent/received counts, latency, callback compute, CPU, memory."""
-        positions = resampled_positions(self.recording_path, self.model.joint_names, rate_hz, seconds)
+        positions = resampled_positions(self.recording_path, self.recording_joints, rate_hz, seconds)
         pid = self.node_process.pid
         modes_before = len(self.probe.mode_ns)
         received_before = int(self.probe.diagnostics[-1][1]["received"])
@@ -364,13 +363,17 @@ class NodeBench:
 
 def run_bench(model_path: str, recording_path: str, rate_hz: float, seconds: float, *, ramp: bool,
               ramp_seconds: float, executor: str, baseline: bool = False,
-              progress: Callable[[str], None] | None = None) -> dict:
+              progress: Callable[[str], None] | None = None, recording_joints: Sequence[str] | None = None) -> dict:
     """The ``ncd bench-node`` report: the main phase at ``rate_hz`` and, with ``ramp``, the highest rate
     (from ``RAMP_RATES_HZ``) held with no lost sample; with ``baseline``, of the ``RelayNode`` instead.
-    ``progress`` gets one line as each phase starts (and ends)."""
+    ``recording_joints``: the recording's names of the model's joints (default the model's). ``progress`` gets
+    one line as each phase starts (and ends)."""
     say = progress or (lambda _line: None)
+    model = GaitModel.load(model_path)  # model and recording refused before any process starts
+    recording_joints = model.data_joint_names(recording_joints)
+    resampled_positions(recording_path, recording_joints, rate_hz, WARMUP_S)
     say(f"starting the {RELAY_NAME if baseline else NODE_NAME} process and the publisher")
-    bench = NodeBench(model_path, recording_path, executor, baseline)
+    bench = NodeBench(model_path, recording_path, executor, baseline, recording_joints)
     try:
         say(f"warm-up: {WARMUP_S:g} s at {rate_hz:g} Hz")
         bench.phase(rate_hz, WARMUP_S)

@@ -6,8 +6,8 @@ A thin ROS layer: every mode and event comes from :class:`~ncd_ros.gait.estimato
 scores the phase with. This module only maps messages and parameters onto them, and guards the input so that a
 bad sample costs one ``255`` on ``mode``, a count and a throttled log line, never the node.
 
-Start: ``ros2 run ncd_ros gait_phase_node --ros-args --params-file config/gait_phase.yaml`` (or the
-``gait_phase_node`` console script with the same arguments). The namespace defaults to ``/gait``; a
+Start: ``ros2 run ncd_ros gait_phase_node --ros-args --params-file config/gait_phase.yaml -p
+model_path:=MODEL`` (or the ``gait_phase_node`` console script with the same arguments). The namespace defaults to ``/gait``; a
 ``-r __ns:=/other`` remap replaces it, as for any node.
 """
 
@@ -40,7 +40,7 @@ from sensor_msgs.msg import JointState, TimeReference
 from std_msgs.msg import Float32, Header, UInt8
 
 from ncd_ros.data.units import rate_mismatch
-from ncd_ros.errors import InputDataError, ModelFileError, NcdError
+from ncd_ros.errors import InputDataError, ModelFileError, NcdError, os_error_line
 from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
 from ncd_ros.gait.model import GaitModel
 from ncd_ros.gait.phase import UNKNOWN_PHASE, StridePhases
@@ -306,7 +306,7 @@ class GaitPhaseNode(Node):
             self._pending = build_pipeline(values, model)
         except Exception as error:  # a parameter call must never stop the node: refuse it with the reason
             if isinstance(error, OSError):
-                reason = f"{error.filename}: {error.strerror}"
+                reason = os_error_line(error)
             elif isinstance(error, NcdError):
                 reason = str(error)
             else:
