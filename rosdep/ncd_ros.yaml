@@ -1,6 +1,8 @@
-# rosdep has no keys for hdbscan and hmmlearn; add this file to your rosdep sources
+# rosdep has no keys for these seven PyPI packages (hdbscan, hmmlearn, mcap, zstandard, lz4, apsw, threadpoolctl);
+# add this file to your rosdep sources
 # (echo "yaml file://$PWD/rosdep/ncd_ros.yaml" | sudo tee /etc/ros/rosdep/sources.list.d/50-ncd-ros.list
-#  && rosdep update) so `rosdep install --from-paths src` installs it from PyPI.
+#  && rosdep update) so `rosdep install --from-paths src` installs them from PyPI. The README's robot install
+# uses a venv and requirements-robot.txt instead (pinned, and allowed on Ubuntu 24.04, which refuses system pip).
 python3-hdbscan-pip:
   ubuntu:
     pip:
