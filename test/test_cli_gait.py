@@ -161,19 +161,25 @@ def test_an_output_that_is_an_input_or_another_output_is_refused_even_with_force
 
 def test_an_output_inside_an_input_bag_folder_is_refused_even_with_force(dev_model_path, tmp_path):
     """A bag is a folder: `-o bag/bag_0.mcap --force` or `--events-csv bag/metadata.yaml --force` replaced the
-    recording's data or metadata with a model or a CSV and exited 0."""
+    recording's data or metadata with a model or a CSV and exited 0. A symlink inside the bag is its entry that a
+    write would replace; a plain folder given as input is no bag and keeps its own error."""
+    import shutil
+
     bag = tmp_path / "bag"
-    bag.mkdir()
-    files = {bag / "metadata.yaml": b"rosbag2_bagfile_information: {}\n", bag / "bag_0.mcap": b"\x89MCAP0\r\n"}
-    for path, content in files.items():
-        path.write_bytes(content)
-    for arguments in (("train", bag, "-o", bag / "bag_0.mcap", "--force"),
+    shutil.copytree(REPO / "bags" / "synth_walk", bag)
+    (bag / "link.npz").symlink_to(tmp_path / "elsewhere.npz")
+    before = {path: path.read_bytes() for path in bag.iterdir() if not path.is_symlink()}
+    data = next(bag.glob("*.mcap"))
+    for arguments in (("train", bag, "-o", data, "--force"),
+                      ("train", bag, "-o", bag / "link.npz", "--force"),
                       ("evaluate", bag, "--model", dev_model_path, "--events-csv", bag / "metadata.yaml", "--force"),
                       ("evaluate", bag, "--model", dev_model_path, "--plot", bag / "p.png")):
-        result = ncd(*arguments)
-        assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
-        assert "inside the input bag" in result.stderr, result.stderr
-    assert {path: path.read_bytes() for path in bag.iterdir()} == files
+        assert_one_line_exit_2(ncd(*arguments), "inside the input bag", str(bag))
+    assert {path: path.read_bytes() for path in bag.iterdir() if not path.is_symlink()} == before
+    assert not (tmp_path / "elsewhere.npz").exists() and not (bag / "p.png").exists()
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    assert_one_line_exit_2(ncd("train", plain, "-o", plain / "m.npz"), "a folder without metadata.yaml")
 
 
 def test_info_lays_out_a_deeply_nested_training_record_without_recursing_away(dev_model, tmp_path):
@@ -200,3 +206,21 @@ def test_flags_win_over_the_same_data_keys_in_the_config(walking_dir, tmp_path):
                  "--joint-names", "left_hip", "left_knee", "right_hip", "right_knee", "--joint-topic", "/joint_states")
     assert result.returncode == 0, result.stderr
     assert json.loads(ncd("info", model, "--json").stdout)["joint_names"][0] == "left_hip"
+
+
+def test_a_bag_whose_joints_have_other_names_is_refused_with_the_option_that_maps_them(walking_dir, dev_model_path,
+                                                                                        tmp_path):
+    from dataclasses import replace
+
+    from ncd_ros.data.bag_io import write_recording_bag
+    from ncd_ros.data.walking_csv import read_walking_table
+
+    joints = read_walking_table(walking_dir / "moore2015_s15_post.csv").joints.between(0.0, 12.0)
+    robot_names = ("hip_l", "knee_l", "hip_r", "knee_r")
+    bag = write_recording_bag(replace(joints, joint_names=robot_names), tmp_path / "robot")
+    refused = ncd("evaluate", bag, "--model", dev_model_path)
+    assert_one_line_exit_2(refused, "names present: hip_l, knee_l, hip_r, knee_r",
+                           "take them with --joint-names, in the model's order")
+    mapped = ncd("evaluate", bag, "--model", dev_model_path, "--joint-names", *robot_names)
+    assert mapped.returncode == 0, mapped.stderr
+    assert "no contact truth to score against" in mapped.stdout

@@ -54,3 +54,16 @@ def test_ncd_says_so_when_there_are_no_modes_or_too_few_windows():
     still = np.cumsum(rng.normal(scale=1e-3, size=(2000, 2)), axis=0)
     with pytest.raises(InputDataError, match=r"single cluster|no modes|separates"):
         NCD(window=10, step=5, min_cluster_size=50).fit(still)
+
+
+def test_a_scikit_learn_without_the_pca_solver_is_named_with_the_fix(monkeypatch):
+    """Ubuntu 24.04's scikit-learn 1.4 ended `ncd train` in its own parameter-validation traceback."""
+    import ncd_ros.method.ncd as ncd_module
+    from ncd_ros.errors import NcdError
+
+    states, _ = switched_oscillator()
+    monkeypatch.setattr(ncd_module, "SKLEARN_VERSION", "1.4.1.post1")
+    with pytest.raises(NcdError, match=r"scikit-learn 1\.4\.1\.post1 is older than 1\.5.*requirements-robot\.txt"):
+        NCD(window=10, step=5).fit(states)
+    monkeypatch.setattr(ncd_module, "SKLEARN_VERSION", "1.5.0")
+    assert NCD(window=10, step=5).fit(states).n_modes_ >= 1

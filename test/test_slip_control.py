@@ -91,13 +91,14 @@ def test_cli_refuses_values_the_simulation_cannot_run_at_parse_time(argv, model,
 
 
 def test_control_refuses_a_push_after_the_end_of_the_run(model, tmp_path, capsys) -> None:
-    """A push at 100 s of a 2 s run was silently never applied."""
+    """A push at 100 s, or in the last step, of a 2 s run was silently never applied."""
     model_path = tmp_path / "slip.npz"
     model.save(model_path)
     assert main(["slip", "control", "--model", str(model_path), "--seconds", "2", "--push", "1:0.2",
-                 "--push", "100:0.5"]) == 2
+                 "--push", "100:0.5", "--push", "1.995:0.1"]) == 2
     error = capsys.readouterr().err
-    assert error.count("\n") == 1 and "--push 100:0.5: after the run's end (--seconds 2)" in error
+    assert error.count("\n") == 1
+    assert "push 100:0.5 1.995:0.1 (time:speed): after the run's last step (1.99 s of a 2 s run)" in error
 
 
 def test_train_refuses_a_bag_it_cannot_write_before_any_work(tmp_path, capsys) -> None:

@@ -71,10 +71,12 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
         raise InputDataError(f"{path}: folder {path.parent} does not exist")
     if not os.access(path.parent, os.W_OK):
         raise InputDataError(f"{path}: folder {path.parent} is not writable")
-    for source in (Path(source).resolve() for source in inputs if source is not None):
-        if path.resolve() == source:
+    # what the path names and the entry a write replaces (a symlink itself, not its target)
+    targets = (path.resolve(), path.parent.resolve() / path.name)
+    for source in (Path(source) for source in inputs if source is not None):
+        if source.resolve() in targets:
             raise InputDataError(f"{path}: is also an input of this command; write the output to another file")
-        if source.is_dir() and path.resolve().is_relative_to(source):
+        if (source / "metadata.yaml").is_file() and any(t.is_relative_to(source.resolve()) for t in targets):
             raise InputDataError(f"{path}: is inside the input bag {source}; write the output outside it")
     if path.is_dir():
         raise InputDataError(f"{path}: is a folder; give the output a file name")

@@ -8,7 +8,6 @@ from pathlib import Path
 
 from ncd_ros.cli.arguments import add_force, check_output, check_outputs, finite, positive
 from ncd_ros.cli.text import number
-from ncd_ros.errors import InputDataError
 from ncd_ros.vocabulary import SLIP_CONTROLLER_NAMES, SLIP_MAX_TARGET_SPEED, SLIP_STEP_S
 
 
@@ -46,7 +45,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     control.add_argument("--target-speed", type=_target_speed, default=0.4, metavar="M_PER_S",
                          help=f"forward speed to reach, m/s, within +-{SLIP_MAX_TARGET_SPEED:g} (default 0.4)")
     control.add_argument("--push", type=_push, action="append", default=[], metavar="T:DV",
-                         help="at time T (s) add DV (m/s) to the forward speed; repeatable (default: no push)")
+                         help="at time T >= 0 (s, within --seconds) add DV (m/s, within +-5) to the forward speed; "
+                              "repeatable (default: no push)")
     control.add_argument("--controller", choices=SLIP_CONTROLLER_NAMES, default=SLIP_CONTROLLER_NAMES[0],
                          help="sampling MPC (default) or discrete Sequential Action Control, both on the model")
     control.add_argument("--json", action="store_true", help="print the figures as one JSON object")
@@ -133,8 +133,6 @@ def run_control(args: argparse.Namespace) -> int:
 
     check_output(args.plot, args.force, inputs=(args.model,))
     pushes = tuple(args.push)
-    if late := [f"{when:g}:{delta:g}" for when, delta in pushes if when >= args.seconds]:
-        raise InputDataError(f"--push {' '.join(late)}: after the run's end (--seconds {args.seconds:g})")
     model = HybridKoopmanModel.load(args.model)
     weights = CostWeights.for_speed(args.target_speed)
     run = run_closed_loop(CONTROLLERS[args.controller](model, weights), args.seconds, pushes=pushes)

@@ -273,8 +273,10 @@ def _open(path: Path) -> Iterator[Reader]:
     if not path.exists():
         raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
     if path.is_dir() and not (path / "metadata.yaml").is_file():
-        raise InputDataError(f"{path}: a folder without metadata.yaml, so not a rosbag2 bag (`ros2 bag reindex` "
-                             "rebuilds a lost one)")
+        storage = sorted(str(file) for pattern in ("*.mcap", "*.db3") for file in path.glob(pattern))
+        raise InputDataError(f"{path}: a folder without metadata.yaml, so not a rosbag2 bag; "
+                             + (f"give its storage file ({', '.join(storage)}) instead, or " if storage else "")
+                             + "`ros2 bag reindex` rebuilds a lost metadata.yaml")
     try:
         reader = Reader(path)
         reader.open()
@@ -356,7 +358,8 @@ class _JointStateDecoder(TemplateDecoder):
     def _columns(self, names: tuple[str, ...], sizes: dict[str, int], when: float) -> np.ndarray:
         missing = [joint for joint in self.joint_names if joint not in names]
         if missing:
-            hint = ("; --joint-names gives the bag's names of the model's joints, in the model's order"
+            hint = ("; if these are the same joints under other names, `ncd train` / `evaluate` / `bench-node` "
+                    "take them with --joint-names, in the model's order"
                     if len(missing) == len(self.joint_names) and names else "")
             raise InputDataError(f"{self.path}: topic {self.topic}: joint {', '.join(missing)} missing at "
                                  f"t={when:.6f} s; names present: {', '.join(names) or 'none'}{hint}")

@@ -168,8 +168,9 @@ def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], Peer
                   train_start: float = TRAIN_START_S, train_duration: float = TRAIN_DURATION_S,
                   tolerance_s: float = DEFAULT_TOLERANCE_S,
                   progress: Callable[[str], None] | None = None) -> BenchmarkResult:
-    """Every method on every protocol of ``folder``; each method is fitted once per training window.
-    ``progress`` gets a line per recording read and per (method, protocol) run."""
+    """Every method on every protocol of ``folder``; each method is fitted once per training window (an
+    InputDataError with every skip reason when no recording has a protocol). ``progress`` gets a line per
+    recording read and per (method, protocol) run."""
     say = progress or (lambda _line: None)
     methods = METHODS if methods is None else methods
     recordings, unreadable = load_recordings(recording_paths(folder), progress=say)

@@ -239,11 +239,11 @@ def table_rows(report: dict) -> list[str]:
         # rounded first, so a small negative delay prints 0.0, not -0.0
         return "   -  " if value is None else f"{round(value, 1) + 0.0:6.1f}"
 
-    lines = [f"{'event':18s} {'truth':>5s} {'FP':>4s} {'FP%':>6s} {'FN':>4s} {'FN%':>6s} "
-             f"{'offset mean':>11s} {'std':>6s} {'MAE':>6s} {'delay mean':>10s} {'p95':>6s}  (ms)"]
     def percent(count: int, truth: int) -> str:
         return f"{100 * count / truth:5.1f}%" if truth else "    - "  # a rate of no truth event is undefined
 
+    lines = [f"{'event':18s} {'truth':>5s} {'FP':>4s} {'FP%':>6s} {'FN':>4s} {'FN%':>6s} "
+             f"{'offset mean':>11s} {'std':>6s} {'MAE':>6s} {'delay mean':>10s} {'p95':>6s}  (ms)"]
     for name, score in report["events"].items():
         lines.append(
             f"{name:18s} {score['truth']:5d} {score['false_positives']:4d} "

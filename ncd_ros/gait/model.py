@@ -233,13 +233,13 @@ class GaitModel:
             return OffsetTracker((0.0,) * len(self.joint_names), self.sample_rate_hz, 0.0)
         return OffsetTracker(self.position_reference, self.sample_rate_hz, self.offset_time_constant_s)
 
-    def data_joint_names(self, names: Sequence[str] | None, where: str = "--joint-names") -> tuple[str, ...]:
-        """The data's names of the model's joints: ``names`` (one per model joint, in the model's order) or, if
-        None, the model's own; InputDataError naming ``where`` when the count differs."""
+    def data_joint_names(self, names: Sequence[str] | None) -> tuple[str, ...]:
+        """The data's names of the model's joints (``--joint-names``): ``names``, one per model joint in the model's
+        order, or, if None, the model's own; InputDataError when the count differs."""
         if names is None:
             return self.joint_names
         if len(names) != len(self.joint_names):
-            raise InputDataError(f"{where}: the model needs {len(self.joint_names)} joints "
+            raise InputDataError(f"--joint-names: the model needs {len(self.joint_names)} joints "
                                  f"({', '.join(self.joint_names)}), got {len(names)}")
         return tuple(names)
 

@@ -9,19 +9,34 @@ controlled state, ``slip.learn``).
 
 from __future__ import annotations
 
+import re
+
 import hdbscan
 import numpy as np
+import sklearn
 from sklearn.base import BaseEstimator
 from sklearn.decomposition import PCA
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import LinearSVC
 
-from ncd_ros.errors import InputDataError
+from ncd_ros.errors import InputDataError, NcdError
 from ncd_ros.method.basis import Basis
 from ncd_ros.method.indicator import LinearIndicator
 from ncd_ros.method.koopman import fit_operator, window_operators, window_starts
 
 NOISE = -1
+# PCA's covariance_eigh solver, which the clustering uses (the fastest on its tall summaries), came with
+# scikit-learn 1.5; Ubuntu 24.04's python3-sklearn is 1.4.
+MIN_SKLEARN = (1, 5)
+SKLEARN_VERSION = sklearn.__version__
+
+
+def check_sklearn() -> None:
+    """NcdError with the fix when the installed scikit-learn is too old, instead of its parameter error."""
+    if tuple(int(part) for part in re.findall(r"\d+", SKLEARN_VERSION)[:2]) < MIN_SKLEARN:
+        raise NcdError(f"scikit-learn {SKLEARN_VERSION} is older than {'.'.join(map(str, MIN_SKLEARN))}, which "
+                       "ncd_ros needs to cluster: install the pins of requirements.txt (requirements-robot.txt on "
+                       "a robot)")
 
 
 def pair_mask(segments: np.ndarray | None, n_samples: int) -> np.ndarray:
@@ -72,6 +87,7 @@ class NCD(BaseEstimator):
     # --- fitting -------------------------------------------------------------------------------------------
     def fit(self, X: np.ndarray, U: np.ndarray | None = None, segments: np.ndarray | None = None) -> NCD:
         """Segment ``X`` (T, n); ``segments`` (T,) ids keep windows and pairs from crossing gaps."""
+        check_sklearn()
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or not np.isfinite(X).all():
             raise InputDataError("NCD needs a finite 2-D array of samples (time x state)")

@@ -220,12 +220,15 @@ class NodeBench:
     """One node process, one publisher process and the probe; :meth:`phase` measures one rate."""
 
     def __init__(self, model_path: str, recording_path: str, executor: str = "events", baseline: bool = False,
-                 recording_joints: Sequence[str] | None = None) -> None:
+                 recording_joints: Sequence[str] | None = None,
+                 progress: Callable[[str], None] | None = None) -> None:
         self.model = GaitModel.load(model_path)
         self.model_path = model_path
         self.recording_path = recording_path
         # the recording's names of the model's joints; sent under the model's own names
-        self.recording_joints = tuple(recording_joints or self.model.joint_names)
+        self.recording_joints = self.model.data_joint_names(recording_joints)
+        # refused here, before any process starts: a recording the phases could not send
+        resampled_positions(recording_path, self.recording_joints, 100.0, WARMUP_S)
         self.domain_id = int(os.environ.get("ROS_DOMAIN_ID", 101 + os.getpid() % 100))
         namespace = f"/bench_{os.getpid()}"
         self.topic = f"{namespace}/joint_states"
@@ -234,6 +237,8 @@ class NodeBench:
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [package_root, env.get("PYTHONPATH")]))
         module, source = (("ncd_ros.ros.bench", RELAY_NAME) if baseline
                           else ("ncd_ros.ros.gait_phase_node", NODE_NAME))
+        if progress is not None:
+            progress(f"starting the {source} process and the publisher")
         self.publisher: multiprocessing.process.BaseProcess | None = None
         self.context: Context | None = None
         self.executor: Executor | None = None
@@ -369,11 +374,7 @@ def run_bench(model_path: str, recording_path: str, rate_hz: float, seconds: flo
     ``recording_joints``: the recording's names of the model's joints (default the model's). ``progress`` gets
     one line as each phase starts (and ends)."""
     say = progress or (lambda _line: None)
-    model = GaitModel.load(model_path)  # model and recording refused before any process starts
-    recording_joints = model.data_joint_names(recording_joints)
-    resampled_positions(recording_path, recording_joints, rate_hz, WARMUP_S)
-    say(f"starting the {RELAY_NAME if baseline else NODE_NAME} process and the publisher")
-    bench = NodeBench(model_path, recording_path, executor, baseline, recording_joints)
+    bench = NodeBench(model_path, recording_path, executor, baseline, recording_joints, say)
     try:
         say(f"warm-up: {WARMUP_S:g} s at {rate_hz:g} Hz")
         bench.phase(rate_hz, WARMUP_S)

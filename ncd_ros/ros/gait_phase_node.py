@@ -6,8 +6,8 @@ A thin ROS layer: every mode and event comes from :class:`~ncd_ros.gait.estimato
 scores the phase with. This module only maps messages and parameters onto them, and guards the input so that a
 bad sample costs one ``255`` on ``mode``, a count and a throttled log line, never the node.
 
-Start: ``ros2 run ncd_ros gait_phase_node --ros-args --params-file config/gait_phase.yaml -p
-model_path:=MODEL`` (or the ``gait_phase_node`` console script with the same arguments). The namespace defaults to ``/gait``; a
+Start: ``ros2 run ncd_ros gait_phase_node --ros-args --params-file config/gait_phase.yaml -p model_path:=MODEL``
+(or the ``gait_phase_node`` console script with the same arguments). The namespace defaults to ``/gait``; a
 ``-r __ns:=/other`` remap replaces it, as for any node.
 """
 

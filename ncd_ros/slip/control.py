@@ -245,12 +245,16 @@ def run_closed_loop(
     """Hop the true hopper for ``seconds`` with ``controller`` (which knows only its learned model).
 
     ``pushes`` are (time s, added forward speed m/s) impulses. Stops early if the hopper falls. A run that
-    rounds to no step is refused: it has no figures.
+    rounds to no step is refused (it has no figures), and so is a push after its last step (never applied).
     """
     simulator = SlipSimulator(controller.params, controller.model.dt, initial_state() if start is None else start)
     n = round(seconds / simulator.dt)
     if n < 1:
         raise InputDataError(f"a {seconds:g} s run rounds to no control step of the model ({simulator.dt:g} s each)")
+    last_step_s = (n - 1) * simulator.dt
+    if late := [f"{when:g}:{delta:g}" for when, delta in pushes if when > last_step_s + 1e-9]:
+        raise InputDataError(f"push {' '.join(late)} (time:speed): after the run's last step ({last_step_s:g} s "
+                             f"of a {seconds:g} s run), it would never be applied")
     pending = sorted(pushes)
     states, controls, modes, step_seconds, step_cpu_seconds = [], [], [], [], []
     for _ in range(n):
