@@ -197,6 +197,22 @@ def test_info_lays_out_a_deeply_nested_training_record_without_recursing_away(de
     assert '{"a": {"a":' in result.stdout and "Traceback" not in result.stderr
 
 
+def test_a_crafted_file_cannot_write_control_characters_to_the_terminal(dev_model, tmp_path):
+    """`ncd info` printed a training record's strings and keys raw (an escape sequence clears the screen or
+    rewrites what is shown); names with control characters loaded, and reached topics and logs."""
+    from dataclasses import replace
+
+    path = tmp_path / "escape.npz"
+    replace(dev_model, training={**dev_model.training, "source": "\x1b[2Jgood.csv", "\x1b]0;title\x07": 1}).save(path)
+    result = ncd("info", path)
+    assert result.returncode == 0, result.stderr[-300:]
+    assert "\x1b" not in result.stdout and "\x07" not in result.stdout
+    assert "source: \\x1b[2Jgood.csv" in result.stdout and "\\x1b]0;title\\x07: 1" in result.stdout
+    renamed = tmp_path / "renamed.npz"
+    replace(dev_model, joint_names=("left_hip\x1b[1A", *dev_model.joint_names[1:])).save(renamed)
+    assert_one_line_exit_2(ncd("info", renamed), "joint_names must be 1 to")
+
+
 def test_flags_win_over_the_same_data_keys_in_the_config(walking_dir, tmp_path):
     """`--joint-names` beside a config with `joint_names` left the key in the config: a TypeError from GaitNCD."""
     config = tmp_path / "config.yaml"

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ncd_ros.cli.arguments import add_force, check_figure, check_output, check_outputs, non_negative, positive
-from ncd_ros.cli.text import number
+from ncd_ros.cli.text import number, printable
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.presets import PRESETS
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, JOINT_NAMES, JOINT_TOPIC
@@ -214,7 +214,7 @@ def run_info(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
         return 0
     for key, value in summary.items():
-        print("\n".join(_info_lines(key, value)))
+        print("\n".join(printable(line) for line in _info_lines(key, value)))
     return 0
 
 

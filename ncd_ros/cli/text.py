@@ -30,3 +30,9 @@ def fixed(value: float | None, decimals: int = 1) -> str:
     if value is None:
         return "-"
     return f"{round(value, decimals) + 0.0:.{decimals}f}"
+
+
+def printable(text: str) -> str:
+    """``text`` with every control character escaped (``\\x1b``, ``\\n``): a crafted model file's training record
+    must not move the cursor, recolour or rewrite the user's terminal."""
+    return "".join(char if char.isprintable() else repr(char)[1:-1] for char in text)

@@ -236,7 +236,9 @@ def is_number(value: Any, low: float, high: float) -> bool:
 
 
 def is_text(value: Any, max_length: int, allow_empty: bool = False) -> TypeGuard[str]:
-    return isinstance(value, str) and (allow_empty or value != "") and len(value) <= max_length
+    """A name a model file may hold: a string, printable (no control character reaches a terminal or a topic)."""
+    return (isinstance(value, str) and (allow_empty or value != "") and len(value) <= max_length
+            and value.isprintable())
 
 
 def array_problems(arrays: dict[str, np.ndarray], shapes: dict[str, tuple[int, ...]]) -> list[str]:

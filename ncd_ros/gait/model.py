@@ -381,7 +381,7 @@ def _header_problems(header: dict[str, Any]) -> list[str]:
     problems = []
     if not (isinstance(names, list) and 0 < len(names) <= MAX_JOINTS and all(is_text(n, MAX_NAME) for n in names)
             and len(set(names)) == len(names)):
-        problems.append(f"joint_names must be 1 to {MAX_JOINTS} distinct names")
+        problems.append(f"joint_names must be 1 to {MAX_JOINTS} distinct printable names")
     if not is_number(header.get("sample_rate_hz"), *SAMPLE_RATE_RANGE_HZ):
         problems.append(f"sample_rate_hz must be a number in {list(SAMPLE_RATE_RANGE_HZ)}")
     if not is_int(header.get("velocity_taps"), 2, MAX_VELOCITY_TAPS):
