@@ -101,3 +101,14 @@ def test_ragged_row_and_empty_file(tmp_path):
     (tmp_path / "empty.csv").write_text("")
     assert "missing column" in error_of(tmp_path / "empty.csv")
     assert "no data rows" in error_of(write_csv(tmp_path / "header_only.csv", HEADER, []))
+
+
+def test_a_file_separated_by_semicolons_or_tabs_is_named_as_such(tmp_path):
+    """A spreadsheet export in a locale with decimal commas separates with ';': the message listed one long column."""
+    for separator, name in ((";", "semicolons"), ("\t", "tabs")):
+        path = tmp_path / "export.csv"
+        path.write_text(separator.join(HEADER[:5]) + "\n" + separator.join(["0", "1", "2", "3", "4"]) + "\n")
+        message = error_of(path)
+        assert "line 1: missing column time, left_hip" in message and f"the columns are separated by {name}" in message
+    comma = error_of(write_csv(tmp_path / "w.csv", ["time", "left_hip"], [[0, 1]]))
+    assert "missing column left_knee" in comma and "separated by" not in comma

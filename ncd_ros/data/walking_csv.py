@@ -83,8 +83,12 @@ def _columns(path: Path, header: list[str]) -> dict[str, tuple[str, ...] | None]
     required = (TIME_COLUMN, *JOINT_NAMES)
     missing = [name for name in required if name not in header]
     if missing:
+        # a spreadsheet's export in a locale that separates with ';' (or a tab-separated file) is one column here
+        separator = next((name for mark, name in ((";", "semicolons"), ("\t", "tabs"))
+                          if len(header) == 1 and mark in header[0]), None)
+        fix = f"; the columns are separated by {separator}: export with commas" if separator else ""
         raise InputDataError(f"{path}: line 1: missing column {', '.join(missing)} "
-                             f"(required: {', '.join(required)}; found: {', '.join(header) or 'nothing'})")
+                             f"(required: {', '.join(required)}; found: {', '.join(header) or 'nothing'}){fix}")
     return {
         "velocity": _optional_group(path, header, tuple(j + VELOCITY_SUFFIX for j in JOINT_NAMES),
                                     "velocity"),
