@@ -240,3 +240,26 @@ def test_a_bag_whose_joints_have_other_names_is_refused_with_the_option_that_map
     mapped = ncd("evaluate", bag, "--model", dev_model_path, "--joint-names", *robot_names)
     assert mapped.returncode == 0, mapped.stderr
     assert "no contact truth to score against" in mapped.stdout
+
+
+def test_evaluate_warns_of_a_joint_whose_sign_or_zero_is_not_the_trainings(walking_dir, dev_model_path, tmp_path):
+    """A knee encoder of the opposite sign gave 100 % missed events on one leg and no hint; the drift the offset
+    tracker removes by the end (the node's diagnostics report it too) names the joint."""
+    from dataclasses import replace
+
+    from ncd_ros.data.walking_csv import WalkingTable, read_walking_table, write_walking_csv
+
+    table = read_walking_table(walking_dir / "moore2015_s15_post.csv")
+    positions = table.joints.positions.copy()
+    positions[:, table.joints.joint_names.index("left_knee")] *= -1
+    flipped = tmp_path / "flipped.csv"
+    write_walking_csv(WalkingTable(flipped, replace(table.joints, positions=positions, velocities=None), table.force,
+                                   None), flipped)
+    warned = ncd("evaluate", flipped, "--model", dev_model_path, "--json")
+    assert warned.returncode == 0, warned.stderr
+    drift = json.loads(warned.stdout)["offset_drift_deg"]
+    assert drift["left_knee"] < -30 and all(abs(drift[name]) < 15 for name in drift if name != "left_knee")
+    assert "warning" in warned.stderr and "left_knee -" in warned.stderr and "right_knee" not in warned.stderr
+    assert "check those joints' sign and zero" in warned.stderr
+    clean = ncd("evaluate", walking_dir / "moore2015_s15_post.csv", "--model", dev_model_path)
+    assert clean.returncode == 0 and "drifted" not in clean.stderr, clean.stderr

@@ -14,7 +14,7 @@ from ncd_ros.cli.arguments import add_force, check_figure, check_output, check_o
 from ncd_ros.cli.text import number, printable
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.presets import PRESETS
-from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, JOINT_NAMES, JOINT_TOPIC
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, JOINT_NAMES, JOINT_TOPIC, OFFSET_DRIFT_WARN_DEG
 
 DATA_KEYS = ("joint_names", "joint_topic")
 # `ncd info` lays out this many levels of a model's header; deeper ones (no model of ours has them, a crafted file
@@ -159,6 +159,13 @@ def run_evaluate(args: argparse.Namespace) -> int:
     events = result.scored_events
     if args.events_csv:
         write_events_csv(events, args.events_csv)
+    drifted = {name: value for name, value in result.report["offset_drift_deg"].items()
+               if abs(value) > OFFSET_DRIFT_WARN_DEG}
+    if drifted:
+        _warn("evaluate", f"{args.bag}: joint offsets drifted from the training's by "
+                          + ", ".join(f"{name} {value:+.0f} deg" for name, value in drifted.items())
+                          + " (compensated, as in the node): beyond a sensor shift, check those joints' sign and "
+                          "zero, and that --joint-names gives the model's joints in its order")
     if args.json:
         print(json.dumps(result.report, indent=2))
         return 0

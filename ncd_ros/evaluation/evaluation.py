@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import os
 from dataclasses import dataclass, replace
 
@@ -71,12 +72,21 @@ def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", st
     fed = scored if cold_start else recording.window(0.0, None if end is None else end)
     joints = fed.joints
     estimator = StreamingEstimator(model, min_dwell_s=min_dwell_s)
-    output = estimator.run(joints.stamps, joints.positions, joints.velocities)
+    # a new estimator fed once is ``run``, which would forget the tracked offsets the report gives at the end
+    output = estimator.feed(joints.stamps, joints.positions, joints.velocities)
     report = score_window(output.events, recording, scored, model_path=model_path, n_modes=model.n_modes,
                           model_events=model.event_names, tolerance_s=tolerance_s)
     phases = stride_phases(joints.stamps, output.events, model.event_names, max_gap_s=estimator.max_gap_s)
     report["phase"] = score_phase(phases, joints.stamps, recording, scored)
+    report["offset_drift_deg"] = offset_drift_deg(model, estimator)
     return Evaluation(fed, output, report, phases)
+
+
+def offset_drift_deg(model: GaitModel, estimator: StreamingEstimator) -> dict[str, float]:
+    """The joint-offset drift the estimator removes at the end of its run, per joint, in degrees: what the node's
+    diagnostics report, and a check of the data against the training's (sign, zero, which joint)."""
+    return {name: round(math.degrees(value), 2)
+            for name, value in zip(model.joint_names, estimator.offset_drift, strict=True)}
 
 
 def score_phase(phases: dict[str, np.ndarray], stamps: np.ndarray, recording: Recording, scored: Recording
@@ -172,6 +182,7 @@ def evaluate_chunks(model: GaitModel, recording: RecordingChunks, *, model_path:
         emitted=events, truth=truth, start=first, end=float(np.nextafter(last, np.inf)), tolerance_s=tolerance_s,
         model_events=model.event_names)
     report["phase"] = _chunked_phase_scores(kept_phases, phaser.sides, recording.truth, first, last)
+    report["offset_drift_deg"] = offset_drift_deg(model, estimator)
     return StreamedEvaluation(events, report)
 
 

@@ -63,7 +63,7 @@ from ncd_ros.ros.runtime import (
     recent_percentiles_us,
     spin,
 )
-from ncd_ros.vocabulary import JOINT_TOPIC, NS_PER_S, SIDES, event_source
+from ncd_ros.vocabulary import JOINT_TOPIC, NS_PER_S, OFFSET_DRIFT_WARN_DEG, SIDES, event_source
 
 DEFAULT_NAMESPACE = "/gait"
 MODEL_DEFAULT = -1.0  # min_dwell_ms / max_gap_ms: "use the model's (estimator's) own value"
@@ -72,8 +72,6 @@ MODEL_DEFAULT = -1.0  # min_dwell_ms / max_gap_ms: "use the model's (estimator's
 MAX_LAYOUTS = 16
 MAX_NAMES_SHOWN = 10  # of a refused message's names in its log line (a message may carry thousands)
 MIN_RATE_SAMPLES = 10  # samples in a diagnostics period before their stamps' rate is compared with the model's
-# A tracked joint-offset drift this large (the estimator compensates it) is worth a look at the sensor mounting.
-OFFSET_DRIFT_WARN_DEG = 15.0
 
 # Parameters that define the model pipeline: setting any of them builds (and validates) a new one first.
 PIPELINE_PARAMETERS = ("model_path", "joint_names", "min_dwell_ms", "max_gap_ms", "forecast_history")
