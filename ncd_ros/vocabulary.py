@@ -17,7 +17,7 @@ EVENT_NAMES = tuple(f"{side}_{kind}" for side in SIDES for kind in EVENT_KINDS)
 JOINT_TOPIC = "/joint_states"
 OFFSET_DRIFT_WARN_DEG = 15.0
 """A tracked joint-offset drift this large (the estimator compensates it) is worth a look at the sensor: the node's
-diagnostics WARN and ``ncd evaluate`` warns beyond it (a flipped sign or another joint drifts by tens of degrees)."""
+diagnostics WARN and ``ncd evaluate`` warns beyond it (a flipped sign drifts by twice the joint's mean angle)."""
 # The choices the `ncd` parser lists, here so that `ncd --help` starts without numpy, scipy or scikit-learn;
 # the tables behind them (data.bag_io.STORAGES, data.synth.WALKER_PRESETS, evaluation.benchmark.METHODS,
 # slip.control.CONTROLLERS, ros.runtime.EXECUTORS) stay beside their code, and a test checks that their keys are

@@ -139,6 +139,12 @@ def test_bad_training_parameters_are_refused_before_the_recording_is_read(tmp_pa
     path.write_text("joint_names: [left_hip, left_hip, right_hip, right_knee]\n")  # blamed on the config
     repeated = ncd("train", missing, "-o", tmp_path / "m.npz", "--config", path)
     assert repeated.returncode == 2 and f"{path}: joint_names: joint names left_hip given twice" in repeated.stderr
+    # names a model file may not hold: they were trained on, written, and refused when the model was read
+    invisible = ncd("train", missing, "-o", tmp_path / "m.npz", "--joint-names", "left\u00a0hip", "left_knee")
+    assert_one_line_exit_2(invisible, "--joint-names: joint names 'left\\xa0hip' hold a control character")
+    path.write_text('transition_names: {all1->all2: "left\\theel"}\n')
+    assert_one_line_exit_2(ncd("train", missing, "-o", tmp_path / "m.npz", "--config", path),
+                           "transition_names must be a mapping of transitions to printable event names")
     assert not (tmp_path / "m.npz").exists()
 
 
@@ -242,7 +248,8 @@ def test_a_bag_whose_joints_have_other_names_is_refused_with_the_option_that_map
     assert "no contact truth to score against" in mapped.stdout
 
 
-def test_evaluate_warns_of_a_joint_whose_sign_or_zero_is_not_the_trainings(walking_dir, dev_model_path, tmp_path):
+def test_evaluate_warns_of_a_joint_whose_sign_or_zero_is_not_the_trainings(walking_dir, dev_model, dev_model_path,
+                                                                          tmp_path):
     """A knee encoder of the opposite sign gave 100 % missed events on one leg and no hint; the drift the offset
     tracker removes by the end (the node's diagnostics report it too) names the joint."""
     from dataclasses import replace
@@ -263,3 +270,7 @@ def test_evaluate_warns_of_a_joint_whose_sign_or_zero_is_not_the_trainings(walki
     assert "check those joints' sign and zero" in warned.stderr
     clean = ncd("evaluate", walking_dir / "moore2015_s15_post.csv", "--model", dev_model_path)
     assert clean.returncode == 0 and "drifted" not in clean.stderr, clean.stderr
+    untracked = tmp_path / "untracked.npz"  # a model that tracks no offsets has no drift to report, not a 0
+    replace(dev_model, offset_time_constant_s=0.0).save(untracked)
+    blind = ncd("evaluate", flipped, "--model", untracked, "--json")
+    assert blind.returncode == 0 and json.loads(blind.stdout)["offset_drift_deg"] is None, blind.stderr

@@ -159,13 +159,13 @@ def run_evaluate(args: argparse.Namespace) -> int:
     events = result.scored_events
     if args.events_csv:
         write_events_csv(events, args.events_csv)
-    drifted = {name: value for name, value in result.report["offset_drift_deg"].items()
+    drifted = {name: value for name, value in (result.report["offset_drift_deg"] or {}).items()
                if abs(value) > OFFSET_DRIFT_WARN_DEG}
     if drifted:
         _warn("evaluate", f"{args.bag}: joint offsets drifted from the training's by "
                           + ", ".join(f"{name} {value:+.0f} deg" for name, value in drifted.items())
                           + " (compensated, as in the node): beyond a sensor shift, check those joints' sign and "
-                          "zero, and that --joint-names gives the model's joints in its order")
+                          "zero")
     if args.json:
         print(json.dumps(result.report, indent=2))
         return 0

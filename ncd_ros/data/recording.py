@@ -30,11 +30,16 @@ def check_magnitude(where: str, stamps: np.ndarray, values: np.ndarray, joint_na
 
 
 def check_joint_names(names: Sequence[str], where: str) -> None:
-    """InputDataError naming ``where`` if a joint is named twice: each name is one column, and the same joint fed
-    into two model columns gives events that are wrong, not an error."""
+    """InputDataError naming ``where`` if a joint is named twice (each name is one column, and the same joint fed
+    into two model columns gives events that are wrong, not an error), or with a character a model file may not
+    hold (a control character or an invisible space: the model would be written, then refused when read)."""
     repeated = sorted({name for name in names if list(names).count(name) > 1})
     if repeated:
         raise InputDataError(f"{where}: joint names {', '.join(repeated)} given twice (each joint is one column)")
+    unprintable = [name for name in names if not name.isprintable()]
+    if unprintable:
+        raise InputDataError(f"{where}: joint names {', '.join(map(repr, unprintable))} hold a control character "
+                             "or an invisible space; name the joints in printable characters")
 
 
 def _time_mask(stamps: np.ndarray, start: float, end: float) -> np.ndarray:

@@ -82,9 +82,12 @@ def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", st
     return Evaluation(fed, output, report, phases)
 
 
-def offset_drift_deg(model: GaitModel, estimator: StreamingEstimator) -> dict[str, float]:
+def offset_drift_deg(model: GaitModel, estimator: StreamingEstimator) -> dict[str, float] | None:
     """The joint-offset drift the estimator removes at the end of its run, per joint, in degrees: what the node's
-    diagnostics report, and a check of the data against the training's (sign, zero, which joint)."""
+    diagnostics report, and a check of the data's angles against the training's (a flipped sign, another zero).
+    None for a model that tracks no offsets (its drift would read 0 whatever the data)."""
+    if not (model.position_reference and model.offset_time_constant_s > 0):
+        return None
     return {name: round(math.degrees(value), 2)
             for name, value in zip(model.joint_names, estimator.offset_drift, strict=True)}
 

@@ -208,8 +208,9 @@ class GaitNCD(BaseEstimator):
             ("tolerance_s", _in_range(self.tolerance_s, 0, 1, open_low=True), "a tolerance in (0, 1] s"),
             ("transition_names", self.transition_names is None or (
                 isinstance(self.transition_names, dict)
-                and all(isinstance(k, str) and isinstance(v, str) for k, v in self.transition_names.items())),
-             'a mapping of transitions to event names, such as {"left0->left1": "left_heel_strike"}'),
+                and all(isinstance(k, str) and isinstance(v, str) and v.isprintable()
+                        for k, v in self.transition_names.items())),
+             'a mapping of transitions to printable event names, such as {"left0->left1": "left_heel_strike"}'),
             ("random_state", isinstance(self.random_state, int | np.integer)
              and _in_range(self.random_state, 0, 2**32 - 1), "an integer seed in [0, 2**32 - 1]"),
         )
