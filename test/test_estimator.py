@@ -126,6 +126,30 @@ def test_a_gap_resets_the_estimator_and_it_recovers(dev_model, dev_recordings):
     assert all(o.mode != UNKNOWN_MODE for o in outputs[500 + dev_model.velocity_taps:])
 
 
+def test_one_stray_stamp_far_ahead_costs_a_restart_not_the_samples_after_it(dev_model, dev_recordings):
+    """The samples after a stray stamp (+1000 s) were all rejected as not increasing until the old time base had
+    run on for max_gap_s (0.1 s: 10 samples here), then the estimator restarted again; now the first of them is
+    that time base at once. A real jump that the stream goes on from is unchanged (a restart, then on)."""
+    joints = dev_recordings[1].window(0, 10).joints
+    stamps = joints.stamps.copy()
+    stray = 500
+    stamps[stray] += 1000.0
+    estimator = StreamingEstimator(dev_model, max_gap_s=0.1)
+    outputs = []
+    for stamp, row in zip(stamps, joints.positions, strict=True):
+        outputs.append(estimator.update(float(stamp), row))  # nothing is rejected: InvalidSample would raise
+    assert outputs[stray].reset and outputs[stray + 1].reset
+    back = stray + 1 + dev_model.velocity_taps - 1  # the first sample with a full velocity window again
+    assert all(o.mode == UNKNOWN_MODE for o in outputs[stray:back])
+    assert all(o.mode != UNKNOWN_MODE for o in outputs[back:])
+    # as if the stray sample were a gap of a second: the same modes after it
+    gap = np.concatenate([joints.stamps[:stray], joints.stamps[stray + 1:] + 1.0])
+    positions = np.delete(joints.positions, stray, axis=0)
+    clean = StreamingEstimator(dev_model, max_gap_s=0.1)
+    modes = [clean.update(float(t), q).mode for t, q in zip(gap, positions, strict=True)]
+    assert [o.mode for o in outputs[stray + 1:]] == modes[stray:]
+
+
 def test_an_offset_follows_the_stride_within_a_factor_of_one_and_a_half():
     transition = Transition(0, 0, 1, "left_heel_strike", offset_s=0.1, period_s=1.0)
     assert transition.event_time(5.0, None) == pytest.approx(5.1)  # no previous switch: the training offset

@@ -167,6 +167,23 @@ def test_stamps_jumping_forward_or_back_recover_within_a_stride(
     assert recovered <= stride
 
 
+def test_one_stray_stamp_far_ahead_costs_only_a_warm_up(start_node, dev_model_path, dev_model, walk):
+    """The samples after it were rejected for max_gap_s (255 on every one), then the estimator restarted."""
+    stamps, names, positions, stride = walk
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE)
+    jumped = stamps.copy()
+    stray = len(stamps) // 3
+    jumped[stray] += 1000.0
+    modes = send_all(harness, jumped, names, positions)
+
+    assert modes == mirror(dev_model, jumped, positions)
+    back = stray + dev_model.velocity_taps  # the stray sample, then a warm-up of the velocity window
+    assert UNKNOWN_MODE not in modes[back:] and modes[stray:back] == [UNKNOWN_MODE] * (back - stray)
+    recovered = samples_to_recover(modes, mirror(dev_model, stamps, positions), stray)
+    print(f"one stray stamp +1000 s: back on the undisturbed modes after {recovered} samples")
+    assert recovered <= stride
+
+
 def test_rate_changing_between_100_hz_and_1_khz(start_node, dev_model_path, dev_model, walking_dir, walk):
     """The stamps say 100 Hz, then 1 kHz (the same walk resampled), then 100 Hz again."""
     stamps, names, positions, stride = walk

@@ -318,6 +318,7 @@ class StreamingEstimator:
         self._positions: deque[list[float]] = deque(maxlen=self._taps)
         self._last_stamp: float | None = None
         self._backward_run: tuple[float, float] | None = None  # first and last stamp of samples before the last
+        self._before_jump: float | None = None  # the last stamp before the last sample, if that one jumped forward
         self._clock = EventClock()
         self._offsets = model.offset_tracker()
         self._previous: tuple[float, list[float]] | None = None  # stamp and state of the last sample with a state
@@ -338,6 +339,7 @@ class StreamingEstimator:
         self._offsets.restart()
         self._last_stamp = None
         self._backward_run = None
+        self._before_jump = None
         self._fed = 0
 
     def _restart(self) -> None:
@@ -377,6 +379,7 @@ class StreamingEstimator:
         reset = step is not None and not 0 < step <= self.max_gap_s
         if reset:
             self._restart()
+        self._before_jump = self._last_stamp if step is not None and step > self.max_gap_s else None
         self._last_stamp = stamp
         self._backward_run = None
         self._stamps.append(stamp)
@@ -429,7 +432,13 @@ class StreamingEstimator:
         has lasted longer than ``max_gap_s`` in its own time. A stray stamp is rejected; a run that long means
         the publisher's clock was reset (or it restarted), and rejecting until the old time came back would
         give 255 for as long as the clock went back, so the estimator starts over on the new time base instead.
+
+        Right after a forward jump, a stamp that goes on from just before it (within ``max_gap_s``) is that time
+        base at once: the jump was one stray stamp far ahead, and waiting ``max_gap_s`` for the run would reject
+        every sample meanwhile.
         """
+        if self._before_jump is not None and self._before_jump < stamp <= self._before_jump + self.max_gap_s:
+            return True
         if self._backward_run is None or stamp <= self._backward_run[1]:
             self._backward_run = (stamp, stamp)
             return False
