@@ -15,11 +15,9 @@ class ModelFileError(NcdError):
 
 def one_line(message: object) -> str:
     """A message as one line, its lines joined: a library's error inside ours (a YAML parser's, rclpy's name
-    check drawing a caret under the name) may span several."""
+    check drawing a caret under the name) may span several. An OSError reads ``FILE: problem``, the form of our
+    own errors (not Python's ``[Errno 2] ...: 'FILE'``)."""
+    if isinstance(message, OSError):
+        where = f"{message.filename}: " if message.filename else ""
+        message = f"{where}{message.strerror or message}"
     return " / ".join(line.strip() for line in str(message).splitlines() if line.strip())
-
-
-def os_error_line(error: OSError) -> str:
-    """An OSError as ``FILE: problem``, the form of our own errors (not Python's ``[Errno 2] ...: 'FILE'``)."""
-    where = f"{error.filename}: " if error.filename else ""
-    return f"{where}{one_line(error.strerror or error)}"

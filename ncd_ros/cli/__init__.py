@@ -11,7 +11,7 @@ import warnings
 from collections.abc import Sequence
 
 from ncd_ros import __version__
-from ncd_ros.errors import NcdError, one_line, os_error_line
+from ncd_ros.errors import NcdError, one_line
 
 
 class OneLineArgumentParser(argparse.ArgumentParser):
@@ -65,7 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit flush must not fail again
         return 0
     except OSError as error:
-        print(f"ncd {args.command}: error: {os_error_line(error)}", file=sys.stderr)
+        print(f"ncd {args.command}: error: {one_line(error)}", file=sys.stderr)
     except KeyboardInterrupt:
         print(f"ncd {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -205,7 +205,7 @@ def run_info(args: argparse.Namespace) -> int:
         "min_dwell_s": model.min_dwell_s,
         "offset_tracking": (f"time constant {model.offset_time_constant_s:g} s, from the training means "
                             + " ".join(f"{math.degrees(v):.1f}" for v in model.position_reference) + " deg"
-                            if model.position_reference and model.offset_time_constant_s > 0 else "off"),
+                            if model.tracks_offsets else "off"),
         "n_modes": model.n_modes,
         "channels": [describe(c) for c in model.channels],
         "transitions": [{"name": model.transition_name(t), "channel": model.channels[t.channel].name,

@@ -45,8 +45,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     control.add_argument("--target-speed", type=_target_speed, default=0.4, metavar="M_PER_S",
                          help=f"forward speed to reach, m/s, within +-{SLIP_MAX_TARGET_SPEED:g} (default 0.4)")
     control.add_argument("--push", type=_push, action="append", default=[], metavar="T:DV",
-                         help="at time T >= 0 (s, within --seconds) add DV (m/s, within +-5) to the forward speed; "
-                              "repeatable (default: no push)")
+                         help=f"at time T >= 0 (s, within --seconds) add DV (m/s, within +-{SLIP_MAX_TARGET_SPEED:g}) "
+                              "to the forward speed; repeatable (default: no push)")
     control.add_argument("--controller", choices=SLIP_CONTROLLER_NAMES, default=SLIP_CONTROLLER_NAMES[0],
                          help="sampling MPC (default) or discrete Sequential Action Control, both on the model")
     control.add_argument("--json", action="store_true", help="print the figures as one JSON object")

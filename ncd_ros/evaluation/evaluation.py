@@ -86,7 +86,7 @@ def offset_drift_deg(model: GaitModel, estimator: StreamingEstimator) -> dict[st
     """The joint-offset drift the estimator removes at the end of its run, per joint, in degrees: what the node's
     diagnostics report, and a check of the data's angles against the training's (a flipped sign, another zero).
     None for a model that tracks no offsets (its drift would read 0 whatever the data)."""
-    if not (model.position_reference and model.offset_time_constant_s > 0):
+    if not model.tracks_offsets:
         return None
     return {name: round(math.degrees(value), 2)
             for name, value in zip(model.joint_names, estimator.offset_drift, strict=True)}

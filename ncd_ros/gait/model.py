@@ -227,6 +227,11 @@ class GaitModel:
         named = [t.event for t in (*self.transitions, *self.voter_transitions) if t.event]
         return {name: named.count(name) // 2 + 1 for name in dict.fromkeys(named)}
 
+    @property
+    def tracks_offsets(self) -> bool:
+        """Whether the estimator follows the joint offsets (a reference to start from, a time constant to do it)."""
+        return bool(self.position_reference) and self.offset_time_constant_s > 0
+
     def offset_tracker(self) -> OffsetTracker:
         """A tracker that starts at the training offsets (none without a reference)."""
         if not self.position_reference:

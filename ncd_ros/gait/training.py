@@ -24,6 +24,7 @@ from sklearn.base import BaseEstimator
 from sklearn.model_selection import ParameterGrid
 from threadpoolctl import threadpool_limits
 
+from ncd_ros.data.model_file import is_text
 from ncd_ros.data.recording import Recording
 from ncd_ros.data.units import sample_rate_hz
 from ncd_ros.errors import InputDataError
@@ -43,7 +44,7 @@ from ncd_ros.gait.features import (
     velocity_taps,
 )
 from ncd_ros.gait.metrics import calibrated_offset, score_event_name
-from ncd_ros.gait.model import ALL_JOINTS, MAX_TIME_CONSTANT_S, Channel, GaitModel, Transition, channel_events
+from ncd_ros.gait.model import ALL_JOINTS, MAX_NAME, MAX_TIME_CONSTANT_S, Channel, GaitModel, Transition, channel_events
 from ncd_ros.gait.naming import ALL_EDGES, ModeTrack, event_cost, learn_transitions, transition_events
 from ncd_ros.gait.presets import PRESETS
 from ncd_ros.method.basis import feature_count
@@ -208,9 +209,9 @@ class GaitNCD(BaseEstimator):
             ("tolerance_s", _in_range(self.tolerance_s, 0, 1, open_low=True), "a tolerance in (0, 1] s"),
             ("transition_names", self.transition_names is None or (
                 isinstance(self.transition_names, dict)
-                and all(isinstance(k, str) and isinstance(v, str) and v.isprintable()
-                        for k, v in self.transition_names.items())),
-             'a mapping of transitions to printable event names, such as {"left0->left1": "left_heel_strike"}'),
+                and all(isinstance(k, str) and is_text(v, MAX_NAME) for k, v in self.transition_names.items())),
+             f"a mapping of transitions to printable event names (up to {MAX_NAME} characters, as a model file "
+             'holds them), such as {"left0->left1": "left_heel_strike"}'),
             ("random_state", isinstance(self.random_state, int | np.integer)
              and _in_range(self.random_state, 0, 2**32 - 1), "an integer seed in [0, 2**32 - 1]"),
         )

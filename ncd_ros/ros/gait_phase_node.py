@@ -40,7 +40,7 @@ from sensor_msgs.msg import JointState, TimeReference
 from std_msgs.msg import Float32, Header, UInt8
 
 from ncd_ros.data.units import rate_mismatch
-from ncd_ros.errors import InputDataError, ModelFileError, NcdError, os_error_line
+from ncd_ros.errors import InputDataError, ModelFileError, NcdError, one_line
 from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
 from ncd_ros.gait.model import GaitModel
 from ncd_ros.gait.phase import UNKNOWN_PHASE, StridePhases
@@ -304,7 +304,7 @@ class GaitPhaseNode(Node):
             self._pending = build_pipeline(values, model)
         except Exception as error:  # a parameter call must never stop the node: refuse it with the reason
             if isinstance(error, OSError):
-                reason = os_error_line(error)
+                reason = one_line(error)
             elif isinstance(error, NcdError):
                 reason = str(error)
             else:

@@ -27,7 +27,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
-from ncd_ros.errors import NcdError, one_line, os_error_line
+from ncd_ros.errors import NcdError, one_line
 
 EXECUTORS = {"events": EventsExecutor, "single": SingleThreadedExecutor}
 NodeType = TypeVar("NodeType", bound=Node)
@@ -106,8 +106,7 @@ def create_node_or_exit(name: str, factory: Callable[[], NodeType]) -> NodeType:
     try:
         return factory()
     except (NcdError, OSError, ParameterException, NameValidationException) as error:
-        print(f"{name}: error: {os_error_line(error) if isinstance(error, OSError) else one_line(error)}",
-              file=sys.stderr)
+        print(f"{name}: error: {one_line(error)}", file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(2)
     except Exception:
