@@ -42,6 +42,9 @@ DEFAULT_TOLERANCE_S = 0.150
 """How far (s) an emitted event may be from its truth event and still match it (the paper's Table I)."""
 
 NS_PER_S = 1_000_000_000
+MAX_STAMP_S = 2**31
+"""The first second a stamp cannot hold: ``builtin_interfaces/Time.sec`` is an int32 (2038-01-19 in system
+time), a bag's log time an unsigned count of nanoseconds."""
 
 
 def event_source(name: str) -> str:

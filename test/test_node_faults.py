@@ -25,6 +25,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_context)
     TIMEOUT_S,
+    diagnostic_values,
     joint_state,
     ros_test_context_fixture,
     start_node_fixture,
@@ -184,6 +185,41 @@ def test_one_stray_stamp_far_ahead_costs_only_a_warm_up(start_node, dev_model_pa
     assert recovered <= stride
 
 
+def test_stamps_up_to_the_end_of_builtin_time_publish_no_time_beyond_it(start_node, dev_model_path, dev_model, walk):
+    """Forecasts past 2**31 s (2038 in system time) were published wrapped around to -2**31 s, and with rclpy's
+    field checks on (ROS_PYTHON_CHECK_FIELDS) the assertion escaped the callback and ended the node."""
+    stamps, names, positions, _ = walk
+    late = stamps - stamps[-1] + (2**31 - 0.3)
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE)
+    modes = send_all(harness, late, names, positions)
+    harness.spin_until(lambda: False, timeout_s=0.2)  # the last events and forecasts on their way
+
+    assert modes == mirror(dev_model, late, positions)
+    published = [(stamp_seconds(m.time_ref), stamp_seconds(m.header.stamp))
+                 for m in harness.probe.events + harness.probe.forecasts]
+    assert len(harness.probe.events) > 10 and harness.probe.forecasts
+    assert all(abs(time_ref - stamp) < 10.0 for time_ref, stamp in published)
+
+
+def test_messages_without_a_stamp_are_timed_at_receipt(start_node, dev_model_path, dev_model, walk):
+    """A driver that leaves header.stamp at 0: every sample after the first was rejected as not increasing (mode
+    255 for good), although `ncd evaluate` times such a bag by its log time and scores it."""
+    stamps, names, positions, _ = walk
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE, diagnostics_period_s=0.2)
+    period = float(np.median(np.diff(stamps)))
+    count = round(3.0 / period)
+    started = time.monotonic()
+    modes = []
+    for k, row in enumerate(positions[:count]):  # at the recording's rate, so that the receipt times are a clock
+        time.sleep(max(0.0, started + k * period - time.monotonic()))
+        modes.append(harness.send(joint_state(0.0, names, row)))
+    assert harness.spin_until(lambda: any(diagnostic_values(status).get("stamped_at_receipt") == str(count)
+                                          for status in harness.probe.diagnostics))
+
+    assert sum(mode != UNKNOWN_MODE for mode in modes) >= 0.9 * count
+    assert harness.probe.events and all(stamp_seconds(event.header.stamp) > 0 for event in harness.probe.events)
+
+
 def test_rate_changing_between_100_hz_and_1_khz(start_node, dev_model_path, dev_model, walking_dir, walk):
     """The stamps say 100 Hz, then 1 kHz (the same walk resampled), then 100 Hz again."""
     stamps, names, positions, stride = walk
@@ -304,8 +340,10 @@ def joint_state_messages(draw, names: list[str], rows: np.ndarray) -> JointState
                                 st.lists(FLOATS, max_size=3)))
     msg = JointState(name=message_names, position=positions, velocity=velocities,
                      effort=draw(st.lists(FLOATS, max_size=3)))
-    msg.header.stamp.sec = draw(st.integers(-2**31, 2**30))  # leaves room (int32) for the clean streams after
-    msg.header.stamp.nanosec = draw(st.integers(0, 2**32 - 1))
+    # sec up to 2**30 leaves room (int32) for the clean streams after; (0, 0) is no stamp, timed at receipt
+    # (test_messages_without_a_stamp_are_timed_at_receipt)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = draw(st.tuples(
+        st.integers(-2**31, 2**30), st.integers(0, 2**32 - 1)).filter(lambda stamp: stamp != (0, 0)))
     return msg
 
 

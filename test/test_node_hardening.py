@@ -37,7 +37,7 @@ from sensor_msgs.msg import JointState
 from test_model_safety import crafted, npy_bytes, zip_model
 
 from ncd_ros.gait.estimator import StreamingEstimator
-from ncd_ros.ros.gait_phase_node import MAX_LAYOUTS, _Pipeline, build_pipeline
+from ncd_ros.ros.gait_phase_node import MAX_LAYOUT_NAMES, MAX_LAYOUTS, _Pipeline, build_pipeline
 from ncd_ros.ros.messages import INPUT_QOS, stamp_seconds
 from ncd_ros.ros.runtime import FreedHeapReturner
 
@@ -165,6 +165,20 @@ def test_the_input_layout_cache_stays_bounded_under_ever_new_name_tuples(dev_mod
         positions, _ = pipeline.select(message)
         assert positions == [0.0] * len(names)
         assert len(pipeline.layouts) <= MAX_LAYOUTS
+
+
+def test_a_message_of_more_names_than_a_robot_has_joints_is_read_but_not_remembered(dev_model_path, dev_model):
+    """Sixteen messages of 100,000 new names each were remembered whole: RSS +114 MB, kept under normal input."""
+    pipeline: _Pipeline = build_pipeline(
+        {"model_path": str(dev_model_path), "joint_names": list(dev_model.joint_names), "min_dwell_ms": -1.0,
+         "max_gap_ms": -1.0, "forecast_history": 8}, dev_model)
+    names = list(dev_model.joint_names)
+    for size in (MAX_LAYOUT_NAMES, MAX_LAYOUT_NAMES + 1):
+        extra = [f"extra{i}" for i in range(size - len(names))]
+        message = JointState(name=[*extra, *names], position=[9.0] * len(extra) + [0.5] * len(names))
+        positions, _ = pipeline.select(message)
+        assert positions == [0.5] * len(names)
+    assert [len(layout) for layout in pipeline.layouts] == [MAX_LAYOUT_NAMES]
 
 
 class FakeHeap:
@@ -339,15 +353,19 @@ def test_the_slip_nodes_stop_with_exit_0_on_a_signal_while_they_hop(signum, slip
 @pytest.mark.parametrize(("executable", "arguments", "named"), [
     ("slip_sim_node", ["-p", "rate_hz:=0.0"], "rate_hz"), ("slip_sim_node", ["-p", "rate_hz:=1e9"], "rate_hz"),
     ("slip_sim_node", ["-p", "rate_hz:=1e-12"], "rate_hz"),  # inside (0, 10000], yet no timer of that period
+    ("slip_sim_node", ["-p", "rate_hz:=-5.0"], "rate_hz"),
     ("slip_sim_node", ["-p", "rate_hz:=100"], "rate_hz"),  # an integer for a double
     ("slip_sim_node", ["-p", "initial_height:=0.1"], "initial_height"),  # below the fall height: fallen at start
     ("gait_phase_node", ["-p", "stale_timeout_ms:=0"], "stale_timeout_ms"),  # outside the declared range
     ("gait_phase_node", ["-p", "input_topic:=bad//t"], "topic"),
     ("gait_phase_node", ["--params-file", "/nonexistent/params.yaml"], "params file"),
+    ("gait_phase_node", ["-p", "qos_overrides./joint_states.subscription.depth:=-1"], "qos_overrides"),
+    ("gait_phase_node", ["-p", "qos_overrides./joint_states.subscription.depth:=99999999999"], "qos_overrides"),
+    ("gait_phase_node", ["-p", "qos_overrides./joint_states.subscription.reliability:=bogus"], "qos_overrides"),
 ])
 def test_a_node_refuses_a_start_up_parameter_it_cannot_use_in_one_line(executable, arguments, named, dev_model_path):
-    """A wrong type, a value out of the declared range, an invalid topic name or a missing params file were
-    rclpy tracebacks (exit 1)."""
+    """A wrong type, a value out of the declared range, an invalid topic name, a missing params file or a QoS
+    override rclpy cannot apply were rclpy tracebacks (exit 1)."""
     model = ["-p", f"model_path:={dev_model_path}"] if executable == "gait_phase_node" else []
     result = subprocess.run([str(BIN / executable), "--ros-args", *model, *arguments], env=node_environment(),
                             capture_output=True, text=True, timeout=60)
@@ -402,6 +420,79 @@ def test_the_slip_controller_answers_only_newer_states_and_reads_them_by_name(sl
     assert [stamp_seconds(reply.header.stamp) for reply in replies] == pytest.approx([0.05, 0.06])
     in_order = replies_to([(0.05, [], state), (0.06, list(STATE_NAMES), state)])
     assert [reply.effort for reply in replies] == [reply.effort for reply in in_order]
+
+
+def test_the_slip_controller_takes_a_state_far_back_as_a_new_time_base(slip_model_path):
+    """A restarted simulator (time back to 0) or one stray stamp far ahead once left the controller ignoring
+    every state after it: the loop stopped for good, silently."""
+    from std_msgs.msg import Header
+
+    from ncd_ros.ros.messages import time_message as stamp
+    from ncd_ros.ros.slip_mpc_node import SlipMpcNode
+
+    state = [0.0, 0.4, 1.6, 0.0, 0.0]
+    with ros_context() as context:
+        node = SlipMpcNode(context=context, parameter_overrides=[rclpy.parameter.Parameter(
+            "model_path", value=str(slip_model_path))])
+        replies: list[JointState] = []
+        node.control_publisher.publish = replies.append
+        for at in (5.0, 4.99, 2**31 - 1.0, 5.01, 5.02, 0.0):  # late, stray far ahead, back on time, restarted
+            node.on_state(JointState(header=Header(stamp=stamp(at)), position=state))
+        invalid = Header(stamp=stamp(0.5))
+        invalid.stamp.nanosec = 4_000_000_000  # not a time: it would read as 4 s ahead
+        node.on_state(JointState(header=invalid, position=state))
+        node.on_state(JointState(header=Header(stamp=stamp(0.01)), position=state))
+        node.destroy_node()
+    assert [stamp_seconds(reply.header.stamp) for reply in replies] == pytest.approx(
+        [5.0, 2**31 - 1.0, 5.01, 5.02, 0.0, 0.01])
+
+
+def test_the_slip_simulator_ignores_a_control_stamped_after_its_time(slip_model_path):
+    """A control stamped far ahead (or with nanosec >= 1e9) once became the standing control: in lockstep the
+    hopper never moved again, free running it hopped on with that control and fell."""
+    from std_msgs.msg import Header
+
+    from ncd_ros.ros.messages import time_message as stamp
+    from ncd_ros.ros.slip_sim_node import SlipSimNode
+
+    def control(at: float, nanosec: int | None = None) -> JointState:
+        header = Header(stamp=stamp(at))
+        if nanosec is not None:
+            header.stamp.nanosec = nanosec
+        return JointState(header=header, name=["u_s", "u_t"], effort=[1.0, 0.0])
+
+    with ros_context() as context:
+        node = SlipSimNode(context=context, parameter_overrides=[rclpy.parameter.Parameter("lockstep", value=True)])
+        node.publish_state = lambda: None
+        node.on_control(control(0.0))
+        for stray in (control(2**31 - 1.0), control(0.0, nanosec=4_000_000_000), control(0.02)):
+            node.on_control(stray)
+        node.on_control(control(0.01))
+        simulated, ignored = node.simulator.time, node.ignored_controls
+        node.destroy_node()
+    assert simulated == pytest.approx(0.02) and ignored == 3
+
+
+def test_a_slip_controller_fault_costs_one_control_and_the_node_answers_on(slip_model_path):
+    from std_msgs.msg import Header
+
+    from ncd_ros.ros.messages import time_message as stamp
+    from ncd_ros.ros.slip_mpc_node import SlipMpcNode
+
+    def fails(observation: np.ndarray) -> np.ndarray:
+        raise np.linalg.LinAlgError("singular matrix")
+
+    with ros_context() as context:
+        node = SlipMpcNode(context=context, parameter_overrides=[rclpy.parameter.Parameter(
+            "model_path", value=str(slip_model_path))])
+        replies: list[JointState] = []
+        node.control_publisher.publish = replies.append
+        working = node.controller
+        for k, controller in enumerate([fails, lambda observation: np.array([np.nan, 0.0]), working]):
+            node.controller = controller
+            node.on_state(JointState(header=Header(stamp=stamp(0.01 * k)), position=[0.0, 0.4, 1.6, 0.0, 0.0]))
+        node.destroy_node()
+    assert len(replies) == 1 and stamp_seconds(replies[0].header.stamp) == pytest.approx(0.02)
 
 
 def test_the_slip_controller_skips_non_finite_states_and_keeps_answering(slip_model_path):

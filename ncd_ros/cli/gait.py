@@ -211,9 +211,9 @@ def run_info(args: argparse.Namespace) -> int:
         "transitions": [{"name": model.transition_name(t), "channel": model.channels[t.channel].name,
                          "from": model.channels[t.channel].mode_name(t.source),
                          "to": model.channels[t.channel].mode_name(t.target),
-                         "offset_ms": round(t.offset_s * 1000, 2), "count": t.count} for t in model.transitions],
+                         "offset_ms": t.offset_s * 1000, "count": t.count} for t in model.transitions],
         "voters": [describe(c) for c in model.voters],
-        "votes": [{"event": t.event, "voter": t.channel, "offset_ms": round(t.offset_s * 1000, 2), "count": t.count}
+        "votes": [{"event": t.event, "voter": t.channel, "offset_ms": t.offset_s * 1000, "count": t.count}
                   for t in model.voter_transitions if t.event],
         "training": model.training,
     }

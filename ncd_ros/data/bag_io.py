@@ -53,7 +53,16 @@ from ncd_ros.data.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, 
 from ncd_ros.data.units import check_units
 from ncd_ros.data.walking_csv import read_walking_csv, read_walking_table
 from ncd_ros.errors import InputDataError, NcdError
-from ncd_ros.vocabulary import JOINT_NAMES, JOINT_TOPIC, NS_PER_S, SIDES, seconds_to_ns, stamp_parts, stamp_to_seconds
+from ncd_ros.vocabulary import (
+    JOINT_NAMES,
+    JOINT_TOPIC,
+    MAX_STAMP_S,
+    NS_PER_S,
+    SIDES,
+    seconds_to_ns,
+    stamp_parts,
+    stamp_to_seconds,
+)
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}  # keys: vocabulary.BAG_STORAGES
@@ -79,7 +88,6 @@ Bool = TYPESTORE.types[BOOL]
 # .db3 with apsw). Each means "not a readable bag".
 CORRUPT_BAG_ERRORS = (ReaderError, SerdeError, UnicodeDecodeError, struct.error, OverflowError, MemoryError,
                       sqlite3.DatabaseError, apsw.Error)
-MAX_STAMP_S = 2**31  # builtin_interfaces/Time.sec is an int32 and a bag's log time an unsigned count of ns
 
 BagMessage = tuple[str, Any, int]
 """What :func:`write_bag` takes: (topic, rosbags message instance or :class:`RawMessage`, log time in ns)."""

@@ -35,7 +35,8 @@ from rcl_interfaces.msg import (
 from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.qos import QoSProfile
+from rclpy.qos_overriding_options import InvalidQosOverridesError, QosCallbackResult, QoSOverridingOptions
 from sensor_msgs.msg import JointState, TimeReference
 from std_msgs.msg import Float32, Header, UInt8
 
@@ -52,6 +53,7 @@ from ncd_ros.ros.messages import (
     MODE_QOS,
     NODE_NAME,
     PHASE_QOS,
+    fits_time_message,
     stamp_seconds,
     time_message,
 )
@@ -68,8 +70,12 @@ from ncd_ros.vocabulary import JOINT_TOPIC, NS_PER_S, OFFSET_DRIFT_WARN_DEG, SID
 DEFAULT_NAMESPACE = "/gait"
 MODEL_DEFAULT = -1.0  # min_dwell_ms / max_gap_ms: "use the model's (estimator's) own value"
 # Input layouts (JointState name tuple -> model columns) remembered: a publisher sends one or two layouts, so
-# a few suffice; beyond that the cache starts over, so a stream of ever new name tuples costs no memory.
+# a few suffice; beyond that the cache starts over, so a stream of ever new name tuples costs no memory. A
+# message of more names than a robot has joints is resolved but not remembered: sixteen of 100,000 names each
+# would hold 100 MB.
 MAX_LAYOUTS = 16
+MAX_LAYOUT_NAMES = 256
+MAX_QOS_DEPTH = 2**31 - 1  # DDS keeps a history depth in an int32
 MAX_NAMES_SHOWN = 10  # of a refused message's names in its log line (a message may carry thousands)
 MIN_RATE_SAMPLES = 10  # samples in a diagnostics period before their stamps' rate is compared with the model's
 
@@ -175,9 +181,10 @@ class _Pipeline:
             index = {name: column for column, name in enumerate(names)}
             columns = (tuple(index[name] for name in self.input_names)
                        if all(name in index and names.count(name) == 1 for name in self.input_names) else None)
-            if len(self.layouts) >= MAX_LAYOUTS:
-                self.layouts.clear()
-            self.layouts[names] = columns
+            if len(names) <= MAX_LAYOUT_NAMES:
+                if len(self.layouts) >= MAX_LAYOUTS:
+                    self.layouts.clear()
+                self.layouts[names] = columns
         if columns is None:
             self._refuse_layout(names)
         position, velocity = msg.position, msg.velocity
@@ -200,6 +207,13 @@ class _Pipeline:
                                                  f"{shown or 'no names'})")
         repeated = [name for name in self.input_names if names.count(name) > 1]
         raise InvalidSample("duplicate_joint", f"joint {', '.join(repeated)} named twice (message has {shown})")
+
+
+def _check_input_qos(qos: QoSProfile) -> QosCallbackResult:
+    """A depth rmw cannot take (rclpy passes a negative one on as a huge unsigned one) is refused by name."""
+    if not 1 <= qos.depth <= MAX_QOS_DEPTH:
+        return QosCallbackResult(successful=False, reason=f"depth {qos.depth} is outside [1, {MAX_QOS_DEPTH}]")
+    return QosCallbackResult(successful=True)
 
 
 def load_model(path: str) -> GaitModel:
@@ -253,6 +267,7 @@ class GaitPhaseNode(Node):
         self._dropped = 0
         self._rejected: dict[str, int] = {}
         self._resets = 0
+        self._stamped_at_receipt = 0
         self._events = 0
         self._mode = UNKNOWN_MODE
         self._published_forecasts: dict[str, float] = {}
@@ -266,10 +281,15 @@ class GaitPhaseNode(Node):
         self._stale = False
         self._input_topic = values["input_topic"]
 
-        self.create_subscription(
-            JointState, values["input_topic"], self._on_joint_state, INPUT_QOS,
-            event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost),
-            qos_overriding_options=QoSOverridingOptions.with_default_policies())
+        try:
+            self.create_subscription(
+                JointState, values["input_topic"], self._on_joint_state, INPUT_QOS,
+                event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost),
+                qos_overriding_options=QoSOverridingOptions.with_default_policies(callback=_check_input_qos))
+        except (InvalidQosOverridesError, RuntimeError) as error:  # rclpy reads the qos_overrides only here
+            raise NcdError(f"qos_overrides.{values['input_topic']}.subscription: {one_line(error)}; give depth "
+                           f"in [1, {MAX_QOS_DEPTH}], reliability reliable or best_effort, history keep_last or "
+                           "keep_all") from error
         self._stale_timer = self._create_stale_timer(values["stale_timeout_ms"])
         self.create_timer(values["diagnostics_period_s"], self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -342,6 +362,8 @@ class GaitPhaseNode(Node):
         self._last_arrival = time.monotonic()
         self._stale = False
         self._received += 1
+        if msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0:
+            self._time_at_receipt(msg)
         stamp = stamp_seconds(msg.header.stamp)
         pipeline = self._pipeline
         try:
@@ -378,13 +400,23 @@ class GaitPhaseNode(Node):
                 pipeline.strides.restart()
                 self._published_forecasts.clear()
             for event in output.events:
-                self._events_publisher.publish(TimeReference(
-                    header=msg.header, time_ref=time_message(event.time), source=event_source(event.name)))
+                if self._fits(event.name, event.time):
+                    self._events_publisher.publish(TimeReference(
+                        header=msg.header, time_ref=time_message(event.time), source=event_source(event.name)))
             self._events += len(output.events)
             phases, forecasts = pipeline.strides.step(stamp, output.events)
             self._publish_phase(phases)
             self._publish_forecasts(msg, forecasts)
         self._callback_ns.append(time.perf_counter_ns() - started)
+
+    def _time_at_receipt(self, msg: JointState) -> None:
+        """A message without a stamp is timed when it arrives, on the node's clock, as a bag without stamps is
+        timed by its log time: the receipt jitter then counts as sample-time error, so the node says so once."""
+        if not self._stamped_at_receipt:
+            self.get_logger().warning(f"JointState on {self._input_topic} without header.stamp: timing it at "
+                                      "receipt; stamp the messages at the sensor for the model's timing")
+        self._stamped_at_receipt += 1
+        msg.header.stamp = self.get_clock().now().to_msg()
 
     def _on_message_lost(self, info: QoSMessageLostInfo) -> None:
         self._dropped += info.total_count_change
@@ -402,10 +434,18 @@ class GaitPhaseNode(Node):
     def _publish_forecasts(self, msg: JointState, forecasts: dict[str, float]) -> None:
         """Publish the forecasts that changed; an unchanged forecast is not repeated every sample."""
         for name, expected in forecasts.items():
-            if self._published_forecasts.get(name) != expected:
+            if self._published_forecasts.get(name) != expected and self._fits(name, expected):
                 self._published_forecasts[name] = expected
                 self._forecasts_publisher.publish(TimeReference(
                     header=msg.header, time_ref=time_message(expected), source=event_source(name)))
+
+    def _fits(self, name: str, seconds: float) -> bool:
+        """Whether a time can be published: not past 2**31 s, where builtin_interfaces/Time ends (2038)."""
+        if fits_time_message(seconds):
+            return True
+        self.get_logger().warning(f"{name} at t={seconds:.3f} s not published: beyond builtin_interfaces/Time",
+                                  throttle_duration_sec=1.0)
+        return False
 
     # --- stale input and diagnostics ----------------------------------------------------------------------
     def _create_stale_timer(self, timeout_ms: int):
@@ -461,6 +501,7 @@ class GaitPhaseNode(Node):
             "received": self._received,
             "dropped": self._dropped,
             "rejected": rejected,
+            "stamped_at_receipt": self._stamped_at_receipt,
             **{f"rejected_{reason}": count for reason, count in sorted(self._rejected.items())},
             "estimator_resets": self._resets,
             "events": self._events,

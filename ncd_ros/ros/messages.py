@@ -3,6 +3,7 @@ its topics (which the benchmark relay copies, so the two are measured on the sam
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -10,7 +11,7 @@ from builtin_interfaces.msg import Time
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from ncd_ros.data.recording import MAX_JOINT_VALUE
-from ncd_ros.vocabulary import stamp_parts, stamp_to_seconds
+from ncd_ros.vocabulary import MAX_STAMP_S, stamp_parts, stamp_to_seconds
 
 NODE_NAME = "gait_phase_node"
 LATENCY_BUFFER = 8192  # per-sample durations kept for the diagnostics percentiles (> 1 s at 4 kHz)
@@ -28,9 +29,16 @@ PHASE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)  # <sid
 
 
 def time_message(seconds: float) -> Time:
-    """The ``builtin_interfaces/Time`` at ``seconds``."""
+    """The ``builtin_interfaces/Time`` at ``seconds``; ValueError beyond what its int32 ``sec`` holds (rclpy
+    would wrap it around to 1901, or assert with its field checks on)."""
+    if not fits_time_message(seconds):
+        raise ValueError(f"t={seconds} s is outside builtin_interfaces/Time's [-2**31, 2**31) s")
     sec, nanosec = stamp_parts(float(seconds))
     return Time(sec=sec, nanosec=nanosec)
+
+
+def fits_time_message(seconds: float) -> bool:
+    return math.isfinite(seconds) and -MAX_STAMP_S <= stamp_parts(float(seconds))[0] < MAX_STAMP_S
 
 
 def stamp_seconds(stamp: Time) -> float:

@@ -2,7 +2,9 @@
 
 Subscribes ``/slip/state`` (``sensor_msgs/JointState``, ``position`` = [x_m, xdot_m, z_m, zdot_m, x_t]) and
 publishes ``/slip/control`` (``sensor_msgs/JointState``: ``effort`` = [u_s, u_t] named ``u_s, u_t``,
-``header.stamp`` = that of the state it answers). A state not newer than the last one answered is ignored.
+``header.stamp`` = that of the state it answers). A state not newer than the last one answered is ignored
+(a repeat, a late message), unless it is more than ``NEW_TIME_BASE_S`` older: then the simulation has been
+restarted (or the last state answered was a stray stamp far ahead), and it is answered as a new time base.
 Parameters (read at start, read-only): ``model_path`` (from ``ncd slip train``), ``target_speed`` (0.4 m/s,
 within +-5), ``controller`` (``sampling``, the sampling MPC, or ``sac``, Sequential Action Control).
 """
@@ -19,15 +21,16 @@ from sensor_msgs.msg import JointState
 
 from ncd_ros.data.recording import MAX_JOINT_VALUE
 from ncd_ros.errors import NcdError
-from ncd_ros.ros.messages import named_values
+from ncd_ros.ros.messages import named_values, stamp_seconds
 from ncd_ros.ros.runtime import create_node_or_exit, declare_parameters, parse_node_arguments, spin
 from ncd_ros.slip.control import CONTROLLERS, CostWeights
 from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, observation
 from ncd_ros.slip.model import HybridKoopmanModel
 from ncd_ros.slip.recording import CONTROL_TOPIC, STATE_TOPIC
-from ncd_ros.vocabulary import SLIP_MAX_TARGET_SPEED
+from ncd_ros.vocabulary import NS_PER_S, SLIP_MAX_TARGET_SPEED
 
 NODE_NAME = "slip_mpc_node"
+NEW_TIME_BASE_S = 1.0  # 100 periods at 100 Hz: no late message is that late
 DESCRIPTORS = {
     "model_path": ParameterDescriptor(description="SLIP model file written by `ncd slip train` (required)",
                                       type=ParameterType.PARAMETER_STRING, read_only=True),
@@ -56,27 +59,35 @@ class SlipMpcNode(Node):
             raise NcdError(f"parameter controller is {kind!r}: choose one of {', '.join(CONTROLLERS)}")
         weights = CostWeights.for_speed(target_speed)
         self.controller = CONTROLLERS[kind](HybridKoopmanModel.load(model_path), weights)
-        self.last_stamp: tuple[int, int] | None = None
+        self.last_stamp: float | None = None
         self.control_publisher = self.create_publisher(JointState, CONTROL_TOPIC, 10)
         self.create_subscription(JointState, STATE_TOPIC, self.on_state, 10)
 
     def on_state(self, message: JointState) -> None:
         """Answer a new, well-formed state; a bad one is logged and skipped (the hopper keeps its last control)."""
-        key = (message.header.stamp.sec, message.header.stamp.nanosec)
-        if self.last_stamp is not None and key <= self.last_stamp:
+        stamp = stamp_seconds(message.header.stamp)
+        if message.header.stamp.nanosec >= NS_PER_S:
+            self.get_logger().warning(f"ignoring a state stamped with nanosec {message.header.stamp.nanosec}: not "
+                                      "a time", throttle_duration_sec=1.0)
             return
+        if self.last_stamp is not None and stamp <= self.last_stamp:
+            if stamp > self.last_stamp - NEW_TIME_BASE_S:
+                return
+            self.get_logger().info(f"state at t={stamp:.3f} s, {self.last_stamp - stamp:.3f} s before the last "
+                                   "one answered: a new time base (a restarted simulation), answered",
+                                   throttle_duration_sec=1.0)
         state = named_values(message.name, message.position, STATE_NAMES)
         if state is None:
             self.get_logger().warning(f"ignoring state {list(message.name)} = {list(message.position)[:8]}: "
                                       f"expected {', '.join(STATE_NAMES)}, finite and within "
                                       f"+-{MAX_JOINT_VALUE:g}", throttle_duration_sec=1.0)
             return
-        self.last_stamp = key
+        self.last_stamp = stamp
         try:
             u = self.controller(observation(state))
         except Exception as error:  # a controller fault costs one control, never the node
-            self.get_logger().error(f"controller failed on the state at {key}: {type(error).__name__}: {error}",
-                                    throttle_duration_sec=1.0)
+            self.get_logger().error(f"controller failed on the state at t={stamp:.3f} s: "
+                                    f"{type(error).__name__}: {error}", throttle_duration_sec=1.0)
             return
         if not np.isfinite(u).all():
             self.get_logger().error(f"controller gave a non-finite control {u.tolist()}: not sent",
