@@ -174,3 +174,22 @@ def test_a_file_that_is_no_bag(tmp_path):
     (tmp_path / "junk.mcap").write_bytes(b"not an mcap file")
     with pytest.raises(InputDataError, match=r"junk\.mcap"):
         read_recording(tmp_path / "junk.mcap")
+
+
+def test_a_stray_stamp_is_the_same_error_on_every_read_of_the_bag(tmp_path):
+    """One JointState of a 10 s walk stamped 0 (a second publisher without stamps) among stamps from 1.7e9 s: a
+    read of the whole bag, sorted before anything was released, started the recording at 0 (`ncd evaluate
+    --start 25` scored from the first sample, training included), while a windowed read started at 1.7e9 s."""
+    from ncd_ros.data.bag_io import BagRecordingStream
+
+    times = 1.7e9 + 0.01 * np.arange(1000)
+    states = [joint_state(t, JOINT_NAMES, np.full(4, 0.1)) for t in times]
+    states[500] = joint_state(0.0005, JOINT_NAMES, np.full(4, 0.1))
+    bag = joint_bag(tmp_path / "stray", states)
+    reads = (lambda: read_recording(bag), lambda: read_recording(bag, start=2.0, duration=6.0),
+             lambda: list(BagRecordingStream(bag)), lambda: list(BagRecordingStream(bag, end=8.0)))
+    for read in reads:
+        with pytest.raises(InputDataError, match=r"stamped 0\.000500 s is logged after one stamped 1700000004\.99"):
+            read()
+    states[500] = joint_state(times[500] - 0.905, JOINT_NAMES, np.full(4, 0.1))  # late, within the 1 s allowed
+    assert len(read_recording(joint_bag(tmp_path / "late", states)).joints) == 1000

@@ -167,8 +167,9 @@ def test_an_output_that_is_an_input_or_another_output_is_refused_even_with_force
 
 def test_an_output_inside_an_input_bag_folder_is_refused_even_with_force(dev_model_path, tmp_path):
     """A bag is a folder: `-o bag/bag_0.mcap --force` or `--events-csv bag/metadata.yaml --force` replaced the
-    recording's data or metadata with a model or a CSV and exited 0. A symlink inside the bag is its entry that a
-    write would replace; a plain folder given as input is no bag and keeps its own error."""
+    recording's data or metadata with a model or a CSV and exited 0, and so did a bag named by its data file. A
+    symlink inside the bag is its entry that a write would replace; a plain folder given as input is no bag and
+    keeps its own error."""
     import shutil
 
     bag = tmp_path / "bag"
@@ -179,7 +180,9 @@ def test_an_output_inside_an_input_bag_folder_is_refused_even_with_force(dev_mod
     for arguments in (("train", bag, "-o", data, "--force"),
                       ("train", bag, "-o", bag / "link.npz", "--force"),
                       ("evaluate", bag, "--model", dev_model_path, "--events-csv", bag / "metadata.yaml", "--force"),
-                      ("evaluate", bag, "--model", dev_model_path, "--plot", bag / "p.png")):
+                      ("evaluate", bag, "--model", dev_model_path, "--plot", bag / "p.png"),
+                      ("evaluate", data, "--model", dev_model_path, "--events-csv", bag / "metadata.yaml", "--force"),
+                      ("train", data, "-o", bag / "metadata.yaml", "--force")):  # the bag named by its data file
         assert_one_line_exit_2(ncd(*arguments), "inside the input bag", str(bag))
     assert {path: path.read_bytes() for path in bag.iterdir() if not path.is_symlink()} == before
     assert not (tmp_path / "elsewhere.npz").exists() and not (bag / "p.png").exists()
@@ -188,19 +191,22 @@ def test_an_output_inside_an_input_bag_folder_is_refused_even_with_force(dev_mod
     assert_one_line_exit_2(ncd("train", plain, "-o", plain / "m.npz"), "a folder without metadata.yaml")
 
 
-def test_info_lays_out_a_deeply_nested_training_record_without_recursing_away(dev_model, tmp_path):
-    """A crafted file's record nested 500 deep (the loader accepts what JSON nests) ended `ncd info` in a
-    RecursionError; deeper levels are now printed as JSON on one line."""
+def test_a_training_record_nested_hundreds_deep_is_refused_in_one_line(dev_model, tmp_path):
+    """A crafted file's record nested 500 deep ended `ncd info` in a RecursionError, and once its printing was
+    made flat, 980 deep still did (in json.dumps); a model's header nests 4 levels, the loader now refuses 17
+    (a header of 500 is refused the same way, whatever reads it)."""
     from dataclasses import replace
 
-    deep: dict = {}
-    for _ in range(500):
-        deep = {"a": deep}
-    path = tmp_path / "deep.npz"
-    replace(dev_model, training={**dev_model.training, "nested": deep}).save(path)
-    result = ncd("info", path)
-    assert result.returncode == 0, result.stderr[-300:]
-    assert '{"a": {"a":' in result.stdout and "Traceback" not in result.stderr
+    for levels in (13, 500):
+        deep: dict = {}
+        for _ in range(levels):
+            deep = {"a": deep}
+        path = tmp_path / f"deep{levels}.npz"
+        replace(dev_model, training={**dev_model.training, "nested": deep}).save(path)
+        if levels == 13:  # 16 levels with the header, the record and the innermost {}
+            assert ncd("info", path).returncode == 0
+        else:
+            assert_one_line_exit_2(ncd("info", path), "nested more than 16 levels deep")
 
 
 def test_a_crafted_file_cannot_write_control_characters_to_the_terminal(dev_model, tmp_path):
@@ -274,3 +280,12 @@ def test_evaluate_warns_of_a_joint_whose_sign_or_zero_is_not_the_trainings(walki
     replace(dev_model, offset_time_constant_s=0.0).save(untracked)
     blind = ncd("evaluate", flipped, "--model", untracked, "--json")
     assert blind.returncode == 0 and json.loads(blind.stdout)["offset_drift_deg"] is None, blind.stderr
+
+
+def test_a_config_reads_exponent_notation_as_numbers(tmp_path):
+    """`ridge: 1e-6` was the string '1e-6' to PyYAML (YAML 1.1 wants 1.0e-6) and refused as "must be a number"."""
+    from ncd_ros.cli.gait import _config
+
+    config = tmp_path / "train.yaml"
+    config.write_text("ridge: 1e-6\nwindows_s: [5e-2, .1E+1]\ntolerance_s: 1.5e-1\nrandom_state: 3\n")
+    assert _config(str(config)) == {"ridge": 1e-6, "windows_s": [0.05, 1.0], "tolerance_s": 0.15, "random_state": 3}

@@ -623,26 +623,6 @@ def test_a_damaged_compressed_mcap_chunk_is_an_input_data_error(compression, ind
         read_recording(path)
 
 
-def test_a_damaged_lzma_member_is_a_model_file_error(model_bytes, scratch):
-    """zipfile lets lzma's LZMAError through from a damaged ZIP_LZMA member (deflate and bzip2 errors are
-    zlib.error and OSError)."""
-    with zipfile.ZipFile(io.BytesIO(model_bytes)) as archive:
-        members = {info.filename: archive.read(info) for info in archive.infolist()}
-    path = scratch / "lzma.npz"
-    with zipfile.ZipFile(path, "w") as archive:
-        for name, data in members.items():
-            archive.writestr(name, data, compress_type=zipfile.ZIP_LZMA if name == "header.npy" else None)
-    GaitModel.load(path)
-    data = bytearray(path.read_bytes())
-    with zipfile.ZipFile(path) as archive:
-        info = archive.getinfo("header.npy")
-    middle = info.header_offset + 30 + len(info.filename) + len(info.extra) + info.compress_size // 2
-    data[middle: middle + 8] = bytes(byte ^ 0xFF for byte in data[middle: middle + 8])
-    path.write_bytes(bytes(data))
-    with pytest.raises(ModelFileError, match=re.escape(f"{path}: not a readable ncd_ros model file")):
-        GaitModel.load(path)
-
-
 def test_a_damaged_npy_header_is_a_model_file_error(model_bytes, scratch):
     """numpy parses a .npy header that is no Python literal a second time, with tokenize, whose TokenError (an
     unclosed bracket) escaped; the fuzzer found it."""

@@ -99,6 +99,18 @@ def test_a_zip_bomb_is_refused_before_it_is_unpacked(tmp_path):
         GaitModel.load(path)
 
 
+@pytest.mark.parametrize("method", [zipfile.ZIP_BZIP2, zipfile.ZIP_LZMA])
+def test_members_compressed_otherwise_than_numpy_writes_are_refused(method, dev_model_path, tmp_path):
+    """zipfile unpacks a bzip2 block whole, whatever size the directory declares: a 41 kB file whose member claimed
+    100 bytes took 855 MB to load (3.1 GB for a larger payload), the node's parameter callback stalled with it."""
+    path = tmp_path / "recompressed.npz"
+    with zipfile.ZipFile(dev_model_path) as source, zipfile.ZipFile(path, "w", compression=method) as archive:
+        for name in source.namelist():
+            archive.writestr(name, source.read(name))
+    with pytest.raises(ModelFileError, match=r"compressed with (bzip2|lzma)"):
+        GaitModel.load(path)
+
+
 def test_a_bare_npy_array_is_not_a_model(tmp_path):
     path = tmp_path / "array.npy"
     np.save(path, np.arange(4.0))

@@ -76,12 +76,21 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
     for source in (Path(source) for source in inputs if source is not None):
         if source.resolve() in targets:
             raise InputDataError(f"{path}: is also an input of this command; write the output to another file")
-        if (source / "metadata.yaml").is_file() and any(t.is_relative_to(source.resolve()) for t in targets):
-            raise InputDataError(f"{path}: is inside the input bag {source}; write the output outside it")
+        bag = _bag_folder(source)
+        if bag is not None and any(t.is_relative_to(bag.resolve()) for t in targets):
+            raise InputDataError(f"{path}: is inside the input bag {bag}; write the output outside it")
     if path.is_dir():
         raise InputDataError(f"{path}: is a folder; give the output a file name")
     if path.exists() and not force:
         raise InputDataError(f"{path}: already exists; pass --force to overwrite it")
+
+
+def _bag_folder(source: Path) -> Path | None:
+    """The bag folder an input is or is in: the folder itself, or the folder of a storage file given alone."""
+    for folder in (source, source.parent) if source.is_file() else (source,):
+        if (folder / "metadata.yaml").is_file():
+            return folder
+    return None
 
 
 def check_figure(path: str | Path | None) -> None:

@@ -6,6 +6,7 @@ import argparse
 import inspect
 import json
 import math
+import re
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -17,6 +18,8 @@ from ncd_ros.gait.presets import PRESETS
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, JOINT_NAMES, JOINT_TOPIC, OFFSET_DRIFT_WARN_DEG
 
 DATA_KEYS = ("joint_names", "joint_topic")
+# a number with an exponent that YAML 1.1 (PyYAML) reads as a string: 1e-6, -2E+3, .5e3 (it wants 1.0e-6)
+EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9][0-9_]*)[eE][-+]?[0-9]+$")
 # `ncd info` lays out this many levels of a model's header; deeper ones (no model of ours has them, a crafted file
 # may: the loader accepts what JSON nests) are printed as JSON on one line.
 INFO_DEPTH = 8
@@ -42,8 +45,13 @@ def _config(path: str | None) -> dict:
 
     if path is None:
         return {}
+    class ConfigLoader(yaml.SafeLoader):
+        """YAML 1.1 as PyYAML reads it, but ``1e-6`` is a number as in YAML 1.2 (1.1 wants ``1.0e-6``; the
+        string then failed the parameter's check, as if the value were wrong)."""
+
+    ConfigLoader.add_implicit_resolver("tag:yaml.org,2002:float", EXPONENT_FLOAT, list("-+0123456789."))
     try:
-        config = yaml.safe_load(Path(path).read_text()) or {}
+        config = yaml.load(Path(path).read_text(), ConfigLoader) or {}  # a SafeLoader: no objects
     except yaml.YAMLError as error:
         raise InputDataError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
     if not isinstance(config, dict):

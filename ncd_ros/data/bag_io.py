@@ -450,8 +450,9 @@ class _BoolDecoder(TemplateDecoder):
 # --- time order and windows ------------------------------------------------------------------------------------
 REORDER_S = 1.0
 """How far a bag's log order may disagree with its sample times (transport reordering): a message whose sample
-time is more than this before one already read is an error, since a chunked reader has released the samples before
-it (a whole-bag sort would have accepted it)."""
+time is more than this before one logged earlier is an error, whether or not the chunked reader has released the
+samples before it yet: a stray stamp (a second publisher's) then gives the same error on every read of the bag,
+windowed or whole, instead of a different first sample for each."""
 WINDOW_MARGIN_S = 2.0
 """Read this much beyond a window: it covers the reordering, and contact truth computed on the margin gives the
 window's events exactly as a whole-bag read unless the force stays inside the hysteresis band for that long."""
@@ -474,6 +475,7 @@ class _TimeOrder:
         self.path, self.topic, self.begin, self.end = path, topic, begin, end
         self._use_log_time = None if stamped else True
         self._pending: dict[str, np.ndarray] | None = None
+        self._checked = 0  # leading rows of _pending already checked for order (sorted); the rest in log order
         self._last = -np.inf
 
     def push(self, columns: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
@@ -502,22 +504,30 @@ class _TimeOrder:
         if self._use_log_time and "stamp" in pending and np.any(pending["stamp"] != 0):
             raise InputDataError(f"{self.path}: topic {self.topic}: header.stamp is zero in its first messages and "
                                  "set in later ones; stamp every message or none")
-        pending["t"] = pending["log_time"] / 1e9 if self._use_log_time else pending["stamp"]
-        self._pending = _take(pending, np.argsort(pending["t"], kind="stable"))
-        return pending["t"].size > 0
+        times = pending["t"] = pending["log_time"] / 1e9 if self._use_log_time else pending["stamp"]
+        checked, arrived = times[:self._checked], times[self._checked:]
+        if arrived.size:
+            latest = max(self._last, checked[-1]) if checked.size else self._last
+            before = np.maximum.accumulate(np.concatenate([[latest], arrived[:-1]]))  # the latest logged before each
+            late = np.flatnonzero(arrived < before - REORDER_S)
+            if late.size:
+                row = late[0]
+                raise InputDataError(f"{self.path}: topic {self.topic}: a sample stamped {arrived[row]:.6f} s is "
+                                     f"logged after one stamped {before[row]:.6f} s (more than {REORDER_S:g} s out "
+                                     "of order in the bag: a stray stamp, or a second publisher)")
+        self._pending = _take(pending, np.argsort(times, kind="stable"))
+        self._checked = len(times)
+        return times.size > 0
 
     def _release(self, count: int) -> dict[str, np.ndarray] | None:
         assert self._pending is not None  # called with rows pending
         ready, self._pending = _take(self._pending, slice(0, count)), _take(self._pending, slice(count, None))
+        self._checked -= count
         times = ready["t"]
         if times.size == 0:
             return None
-        if times[0] <= self._last:
-            if times[0] == self._last:
-                raise InputDataError(f"{self.path}: topic {self.topic} has two samples stamped {times[0]:.9f} s")
-            raise InputDataError(f"{self.path}: topic {self.topic}: a sample stamped {times[0]:.6f} s comes after "
-                                 f"samples up to {self._last + REORDER_S:.6f} s (more than {REORDER_S:g} s out of "
-                                 "order in the bag)")
+        if times[0] <= self._last:  # equal: an earlier time is out of order by more than REORDER_S (_order)
+            raise InputDataError(f"{self.path}: topic {self.topic} has two samples stamped {times[0]:.9f} s")
         repeated = np.flatnonzero(np.diff(times) == 0)
         if repeated.size:
             raise InputDataError(f"{self.path}: topic {self.topic} has two samples stamped {times[repeated[0]]:.9f} s")

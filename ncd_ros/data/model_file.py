@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import lzma
 import math
 import os
 import stat
@@ -33,7 +32,11 @@ from ncd_ros.errors import ModelFileError
 
 MAX_FILE_BYTES = 16 * 2**20  # a model is a few kB: a file near this is not one (or is a zip bomb)
 MAX_MEMBERS = 256
+# What np.savez / np.savez_compressed write, and the only methods zipfile stops at a member's declared size: one
+# bzip2 block of a kilobyte unpacks to gigabytes in a single call, whatever the directory says.
+READABLE_COMPRESSION = (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED)
 MAX_HEADER_BYTES = 2**20
+MAX_HEADER_DEPTH = 16  # a model's header nests 4 levels (a channel's record in a list in the header)
 NUMERIC_KINDS = "biuf"  # bool, int, unsigned, float: everything else (text, structured, object) is refused
 
 
@@ -156,15 +159,19 @@ def _read_members(path: Path, data: bytes) -> dict[str, np.ndarray]:
                 if not info.filename.endswith(".npy") or info.is_dir():
                     raise ModelFileError(f"{path}: archive member {info.filename!r} is not an .npy array, "
                                          "not an ncd_ros model file")
+                if info.compress_type not in READABLE_COMPRESSION:
+                    method = {zipfile.ZIP_BZIP2: "bzip2", zipfile.ZIP_LZMA: "lzma"}.get(
+                        info.compress_type, f"method {info.compress_type}")
+                    raise ModelFileError(f"{path}: archive member {info.filename!r} is compressed with {method} "
+                                         "(not stored or deflate), not an ncd_ros model file")
                 with archive.open(info) as stream:
                     members[info.filename.removesuffix(".npy")] = _read_array(path, info.filename, stream)
     except ModelFileError:
         raise
-    # RuntimeError: zipfile's "encrypted"; NotImplementedError: "compression method not supported"; a damaged
-    # member: zlib.error (deflate), OSError (bzip2), lzma.LZMAError (lzma); a damaged .npy header: SyntaxError,
-    # or tokenize.TokenError from numpy's second parse (of headers Python 2 wrote)
-    except (zipfile.BadZipFile, zlib.error, lzma.LZMAError, EOFError, OSError, ValueError, RuntimeError,
-            NotImplementedError, OverflowError, SyntaxError, tokenize.TokenError) as error:
+    # RuntimeError: zipfile's "encrypted"; a damaged member: zlib.error (deflate); a damaged .npy header:
+    # SyntaxError, or tokenize.TokenError from numpy's second parse (of headers Python 2 wrote)
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, RuntimeError, OverflowError,
+            SyntaxError, tokenize.TokenError) as error:
         raise ModelFileError(f"{path}: not a readable ncd_ros model file ({error}): another kind of file, or a "
                              "truncated one; give a model file, or re-train or copy it again") from None
     return members
@@ -220,7 +227,23 @@ def _parse_header(path: Path, member: np.ndarray | None) -> tuple[bytes, dict[st
         raise ModelFileError(f"{path}: not an ncd_ros model file (its header is {reason})") from None
     if not isinstance(header, dict):
         raise ModelFileError(f"{path}: not an ncd_ros model file (its header is not a JSON object)")
+    if _nested_beyond(header, MAX_HEADER_DEPTH):
+        raise ModelFileError(f"{path}: not an ncd_ros model file (its header is nested more than "
+                             f"{MAX_HEADER_DEPTH} levels deep)")
     return raw, header
+
+
+def _nested_beyond(value: Any, limit: int) -> bool:
+    """Whether JSON ``value`` nests more than ``limit`` levels, found without recursion (what would read a
+    value nested a thousand deep by recursion, ``json.dumps`` among them, runs out of stack)."""
+    stack = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, dict | list):
+            if depth >= limit:
+                return True
+            stack.extend((child, depth + 1) for child in (item.values() if isinstance(item, dict) else item))
+    return False
 
 
 # --- closed-form checks each kind applies to its fields before building anything --------------------------
