@@ -100,6 +100,15 @@ def test_missing_joint_names_joint_topic_and_present_names(tmp_path):
     assert "right_knee" in message and "/joint_states" in message and "left_hip, left_knee, right_hip" in message
 
 
+def test_a_joint_named_twice_is_refused_as_the_node_refuses_it(tmp_path):
+    """Offline, the first of the two values was taken, while the node rejects the message: the offline score was
+    of samples the robot never gets."""
+    states = [*(joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(5)),
+              *(joint_state(0.01 * n, [*JOINT_NAMES, "left_knee"], [1, 2, 3, 4, 5]) for n in range(5, 10))]
+    with pytest.raises(InputDataError, match=r"/joint_states: joint left_knee named twice at t=0\.050000 s"):
+        read_recording(joint_bag(tmp_path / "b", states))
+
+
 def test_missing_topic_lists_the_topics_of_the_bag(tmp_path):
     bag = joint_bag(tmp_path / "b", [joint_state(0.0, JOINT_NAMES, [1, 2, 3, 4])], topic="/robot/joint_states")
     with pytest.raises(InputDataError, match=r"no topic /joint_states.*it has: /robot/joint_states"):

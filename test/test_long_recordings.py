@@ -50,6 +50,18 @@ def test_evaluating_in_chunks_gives_the_whole_read_events_and_report(dev_model, 
     assert chunked.report == whole.report
 
 
+@pytest.mark.parametrize("end", [None, 40.01])
+def test_too_short_a_window_names_what_was_read_not_the_recording_length(dev_model, dev_bag, end):
+    """A reader given an end stops a little past it: the message said "of a 42.0 s recording" of a longer one."""
+    start = 40.0 if end else read_recording(dev_bag).joints.duration - 0.01
+    expected = r"in \[40 s, 40.01 s\) of the 4\d\.\d s read" if end else r"in \[\S+ s, the end\) of a \S+ s recording"
+    read = read_recording(dev_bag, duration=None if end is None else end + 2.0)
+    with pytest.raises(InputDataError, match=f"\\d samples {expected}: too few to evaluate"):
+        evaluate(dev_model, read, start=start, end=end)
+    with pytest.raises(InputDataError, match=f"\\d samples {expected}: too few to evaluate"):
+        evaluate_chunks(dev_model, BagRecordingStream(dev_bag, end=end), start=start, end=end)
+
+
 def test_an_mcap_without_index_reads_the_same_and_says_so_once(dev_bag, tmp_path):
     if dev_bag.joinpath(f"{dev_bag.name}.mcap").exists() is False:
         pytest.skip("MCAP only")

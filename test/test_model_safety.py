@@ -203,6 +203,19 @@ def test_crafted_arrays_with_a_valid_checksum_are_refused(bad, dev_model_path, t
         GaitModel.load(path)
 
 
+@pytest.mark.parametrize(("array", "value", "field"), [("channel0_weights", 1e300, "channel0_weights"),
+                                                        ("voter0_bias", -1e300, "voter0_bias"),
+                                                        ("channel0_state_scale", 1e-300, "channel0_state_scale")])
+def test_finite_but_absurd_coefficients_are_refused(array, value, field, dev_model_path, tmp_path):
+    """Finite, so the finite check let them through: weights of 1e300 made the channel's mode the same for every
+    state (the scores overflow, or one row swamps the rest) and ``ncd evaluate`` scored the file, exit status 0."""
+    def change(arrays):
+        arrays[array] = np.full_like(arrays[array], value)
+    path = crafted(dev_model_path, tmp_path / "absurd.npz", array_change=change)
+    with pytest.raises(ModelFileError, match=f"{field}.* must lie in"):
+        GaitModel.load(path)
+
+
 # Each of these was accepted with a valid checksum: the node then answered only 255 and its sample buffer grew
 # without bound (velocity_taps), or the dwell and rate arithmetic overflowed.
 RANGE_HEADERS = {
@@ -219,6 +232,18 @@ RANGE_HEADERS = {
     "offset time constant negative": (_set("offset_time_constant_s", -4.0), "offset_time_constant_s"),
     "offset time constant 1e300": (_set("offset_time_constant_s", 1e300), "offset_time_constant_s"),
 }
+
+
+def _feature_count_as(kind):
+    """The channel's own (right) feature count, written as text (the message said "n_features 10, but ... gives
+    10": a string is unequal to the int it prints as) or as a float (accepted, unlike every other count)."""
+    def change(header):
+        header["channels"][0]["n_features"] = kind(header["channels"][0]["n_features"])
+    return change
+
+
+RANGE_HEADERS |= {"feature count as text": (_feature_count_as(str), r"n_features '\d+', but"),
+                  "feature count as a float": (_feature_count_as(float), r"n_features \d+\.0, but")}
 
 
 @pytest.mark.parametrize("case", sorted({**CRAFTED_HEADERS, **RANGE_HEADERS}))

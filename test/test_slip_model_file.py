@@ -138,3 +138,13 @@ def test_slip_control_writes_its_plot_with_the_umask_permissions(slip_path, tmp_
     os.umask(umask)
     assert plot.stat().st_mode & 0o777 == 0o666 & ~umask and plot.read_bytes()[:4] == b"\x89PNG"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.png"]
+
+
+@pytest.mark.parametrize(("array", "value"), [("operators", 1e300), ("indicator_weights", -1e300), ("scale", 1e-300)])
+def test_finite_but_absurd_arrays_are_refused(array, value, slip_path, tmp_path):
+    """Finite, so the finite check let them through, though no trained hopper has numbers beyond a few dozen."""
+    header, arrays = parts(slip_path)
+    arrays[array] = np.full_like(arrays[array], value)
+    path = signed(tmp_path / "absurd.npz", header, arrays)
+    with pytest.raises(ModelFileError, match=f"array {array} must lie in"):
+        HybridKoopmanModel.load(path)

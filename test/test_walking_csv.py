@@ -112,3 +112,12 @@ def test_a_file_separated_by_semicolons_or_tabs_is_named_as_such(tmp_path):
         assert "line 1: missing column time, left_hip" in message and f"the columns are separated by {name}" in message
     comma = error_of(write_csv(tmp_path / "w.csv", ["time", "left_hip"], [[0, 1]]))
     assert "missing column left_knee" in comma and "separated by" not in comma
+
+
+def test_a_quote_that_does_not_close_is_named_by_the_line_it_opens_on(tmp_path):
+    """It reads the rest of the file as one cell: the message gave csv's "field larger than field limit" alone."""
+    rows = [[f"{0.01 * i:.2f}", "0.1", "0.2", "0.3", "0.4", "0", "0"] for i in range(20_000)]
+    rows[500][2] = '"0.2'
+    message = error_of(write_csv(tmp_path / "w.csv", HEADER, rows))
+    assert "w.csv: line 502: not readable as CSV (field larger than field limit" in message
+    assert "a quote that does not close" in message

@@ -371,6 +371,10 @@ class _JointStateDecoder(TemplateDecoder):
                     if len(missing) == len(self.joint_names) and names else "")
             raise InputDataError(f"{self.path}: topic {self.topic}: joint {', '.join(missing)} missing at "
                                  f"t={when:.6f} s; names present: {', '.join(names) or 'none'}{hint}")
+        repeated = [joint for joint in self.joint_names if names.count(joint) > 1]
+        if repeated:  # which of the two is the joint? (the node refuses such a message too)
+            raise InputDataError(f"{self.path}: topic {self.topic}: joint {', '.join(repeated)} named twice at "
+                                 f"t={when:.6f} s")
         for field, size in sizes.items():
             if size != len(names) and (field == "position" or size):
                 raise InputDataError(f"{self.path}: topic {self.topic}: {size} {field} values for {len(names)} "

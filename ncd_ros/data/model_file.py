@@ -37,6 +37,11 @@ MAX_MEMBERS = 256
 READABLE_COMPRESSION = (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED)
 MAX_HEADER_BYTES = 2**20
 MAX_HEADER_DEPTH = 16  # a model's header nests 4 levels (a channel's record in a list in the header)
+# A trained model's numbers are of a few units (weights and biases on standardised features, operators, means and
+# scales in radians or metres, per second): far beyond that, finite values overflow a lift, and the scores turn
+# inf or NaN or one mode's swamps the rest, whatever the state.
+MAX_MAGNITUDE = 1e6
+SCALE_RANGE = (1e-6, 1e6)
 NUMERIC_KINDS = "biuf"  # bool, int, unsigned, float: everything else (text, structured, object) is refused
 
 
@@ -265,7 +270,7 @@ def is_text(value: Any, max_length: int, allow_empty: bool = False) -> TypeGuard
 
 
 def array_problems(arrays: dict[str, np.ndarray], shapes: dict[str, tuple[int, ...]]) -> list[str]:
-    """What is wrong with the named float arrays: missing, another shape, not finite floats."""
+    """What is wrong with the named float arrays: missing, another shape, not finite floats, beyond MAX_MAGNITUDE."""
     problems = []
     for name, shape in shapes.items():
         array = arrays.get(name)
@@ -275,4 +280,13 @@ def array_problems(arrays: dict[str, np.ndarray], shapes: dict[str, tuple[int, .
             problems.append(f"array {name} has shape {array.shape}, expected {shape}")
         elif array.dtype.kind != "f" or not np.isfinite(array).all():
             problems.append(f"array {name} must hold finite floats")
+        elif np.abs(array).max(initial=0.0) > MAX_MAGNITUDE:
+            problems.append(f"array {name} must lie in [-{MAX_MAGNITUDE:g}, {MAX_MAGNITUDE:g}]")
     return problems
+
+
+def scale_problems(name: str, arrays: dict[str, np.ndarray]) -> list[str]:
+    """A standardisation scale divides the state: zero or tiny, and the lift overflows."""
+    low, high = SCALE_RANGE
+    scale = arrays[name]
+    return [] if np.all((scale >= low) & (scale <= high)) else [f"array {name} must lie in [{low:g}, {high:g}]"]

@@ -14,7 +14,7 @@ import math
 import os
 from array import array
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -130,17 +130,29 @@ def _parse_rows(path: Path, rows_after_header: Iterable[list[str]], header: list
 def read_walking_table(path: str | os.PathLike[str]) -> WalkingTable:
     """Parse and validate a canonical walking CSV; raise InputDataError naming file, line and column."""
     path = Path(path)
+    ended = 0  # the line the last whole row ended on: a csv.Error is in the row after it
     try:
         with path.open(newline="", encoding="utf-8-sig") as handle:  # a BOM (spreadsheet export) is no column name
             reader = csv.reader(handle)
-            header = [name.strip() for name in next(reader, [])]
+
+            def rows() -> Iterator[list[str]]:
+                nonlocal ended
+                for row in reader:
+                    ended = reader.line_num
+                    yield row
+            records = rows()
+            header = [name.strip() for name in next(records, [])]
             groups = _columns(path, header)
             wanted = [TIME_COLUMN, *JOINT_NAMES]
             for group in groups.values():
                 wanted.extend(group or ())
-            lines, table = _parse_rows(path, reader, header, wanted)
-    except (UnicodeDecodeError, csv.Error) as error:
+            lines, table = _parse_rows(path, records, header, wanted)
+    except UnicodeDecodeError as error:
         raise InputDataError(f"{path}: not a readable CSV text file ({error})") from None
+    except csv.Error as error:
+        # a quote that does not close reads the rest of the file as one cell, up to the field limit
+        cause = ", from a quote that does not close" if "field limit" in str(error) else ""
+        raise InputDataError(f"{path}: line {ended + 1}: not readable as CSV ({error}{cause})") from None
     column = {name: table[:, index] for index, name in enumerate(wanted)}
 
     time = column[TIME_COLUMN]

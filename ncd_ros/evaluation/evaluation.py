@@ -51,6 +51,12 @@ def write_events_csv(events: list[Event], path: str | os.PathLike) -> None:
         writer.writerows((event.name, repr(float(event.time)), repr(float(event.stamp))) for event in events)
 
 
+def _too_few(source: str, count: int, start: float, end: float | None, read_s: float) -> InputDataError:
+    """With an end, a reader stops a little past it: what was read is then not the recording's length."""
+    length = f"of a {read_s:.1f} s recording" if end is None else f"of the {read_s:.1f} s read"
+    return InputDataError(f"{source}: {count} samples in {_span(start, end)} {length}: too few to evaluate")
+
+
 def _span(start: float, end: float | None) -> str:
     """The evaluated window [start, end) as the error messages name it."""
     return f"[{start:g} s, {'the end' if end is None else f'{end:g} s'})"
@@ -67,8 +73,7 @@ def evaluate(model: GaitModel, recording: Recording, *, model_path: str = "", st
     """
     scored = recording.window(start, None if end is None else end - start)
     if len(scored.joints) < model.velocity_taps + 1:
-        raise InputDataError(f"{recording.source}: {len(scored.joints)} samples in {_span(start, end)} of a "
-                             f"{recording.joints.duration:.1f} s recording: too few to evaluate")
+        raise _too_few(recording.source, len(scored.joints), start, end, recording.joints.duration)
     fed = scored if cold_start else recording.window(0.0, None if end is None else end)
     joints = fed.joints
     estimator = StreamingEstimator(model, min_dwell_s=min_dwell_s)
@@ -174,10 +179,7 @@ def evaluate_chunks(model: GaitModel, recording: RecordingChunks, *, model_path:
             last = float(stamps[scored][-1])
             count += int(scored.sum())
     if count < model.velocity_taps + 1:
-        read = 0.0 if origin is None else read_until - origin
-        length = f"of a {read:.1f} s recording" if end is None else f"of the {read:.1f} s read"
-        raise InputDataError(f"{recording.source}: {count} samples in {_span(start, end)} {length}: too few to "
-                             "evaluate")
+        raise _too_few(recording.source, count, start, end, 0.0 if origin is None else read_until - origin)
     # every truth event read, as in score_window: the scorer counts the window's and pairs those at its edges
     truth = {} if recording.truth is None else dict(recording.truth.events)
     report = evaluation_report(

@@ -31,6 +31,7 @@ from ncd_ros.data.model_file import (
     is_number,
     is_text,
     read_model_file,
+    scale_problems,
     write_model_file,
 )
 from ncd_ros.errors import InputDataError, ModelFileError
@@ -452,8 +453,9 @@ def _channel_problems(prefix: str, spec: dict[str, Any], arrays: dict[str, np.nd
     if n_features > MAX_FEATURES:
         return [f"basis {spec['basis']!r} on {n_state} state coordinates lifts to {n_features} features "
                 f"(at most {MAX_FEATURES})"]
-    if spec.get("n_features", n_features) != n_features:
-        return [f"n_features {spec.get('n_features')}, but basis {spec['basis']!r} on a state size of {n_state} "
+    stored = spec.get("n_features", n_features)
+    if not is_int(stored, 1, MAX_FEATURES) or stored != n_features:  # an int: "10" or 10.0 is not 10 here
+        return [f"n_features {stored!r}, but basis {spec['basis']!r} on a state size of {n_state} "
                 f"(positions and velocities of {n_state // 2} joints) gives {n_features}"]
     n_modes = spec["n_modes"]
     shapes = {"state_mean": (n_state,), "state_scale": (n_state,), "weights": (n_modes, n_features),
@@ -461,6 +463,4 @@ def _channel_problems(prefix: str, spec: dict[str, Any], arrays: dict[str, np.nd
     problems = array_problems(arrays, {f"{prefix}_{name}": shape for name, shape in shapes.items()})
     if problems:
         return problems
-    if not np.all(arrays[f"{prefix}_state_scale"] > 0):
-        problems.append("state scale must be > 0")
-    return problems
+    return scale_problems(f"{prefix}_state_scale", arrays)

@@ -27,6 +27,7 @@ from ncd_ros.data.model_file import (
     is_number,
     is_text,
     read_model_file,
+    scale_problems,
     write_model_file,
 )
 from ncd_ros.errors import ModelFileError
@@ -156,8 +157,7 @@ def _array_problems(header: dict[str, Any], arrays: dict[str, np.ndarray]) -> li
         problems.append(f"array stance_modes must be {n_modes} booleans")
     if problems:
         return problems
-    if not np.all(arrays["scale"] > 0):
-        problems.append("scale must be > 0")
+    problems += scale_problems("scale", arrays)
     if not np.all(arrays["observation_low"] <= arrays["observation_high"]):
         problems.append("observation_low must not exceed observation_high")
     return problems
