@@ -4,9 +4,10 @@
 Each case is loaded in a fresh process (so its peak RSS is its own); the table gives wall time, peak RSS, the
 peak over a process that only imported the package (the same baseline process, this run), and the outcome
 (the first words of the error, or "loaded"). The cases are what an attacker or a damaged disk can hand the
-loader: gait and SLIP files with valid checksums and huge declared sizes, a deeply nested header, odd member
-types, a zip bomb, a central directory of 90,000 members, random bytes, a FIFO. The gait and SLIP models the
-crafted files start from are trained here on simulated data (no recording needed).
+loader: gait and SLIP files with valid checksums and huge declared sizes or absurd coefficients, a deeply nested
+header, odd member types, a zip bomb, a bzip2 member that lies about its size, a central directory of 90,000
+members, random bytes, a FIFO. The gait and SLIP models the crafted files start from are trained here on
+simulated data (no recording needed).
 
     .venv/bin/python scripts/bench_model_load.py [--markdown]
 """
@@ -107,6 +108,8 @@ def gait_cases(good: Path, folder: Path) -> dict[str, Path]:
     cases["gait: cubic lift of 128 state coordinates (valid checksum)"] = signed(folder / "g_wide.npz", wide, {})
     cases["gait: velocity_taps 10**9 (valid checksum)"] = signed(
         folder / "g_taps.npz", dict(header, velocity_taps=10**9), arrays)
+    absurd = dict(arrays, channel0_weights=np.full_like(arrays["channel0_weights"], 1e300))
+    cases["gait: weights of 1e300 (valid checksum)"] = signed(folder / "g_weights.npz", header, absurd)
     cases["gait: 8 MB string member"] = archive(folder / "g_text.npz", {
         "header.npy": npy(np.frombuffer(json.dumps(header).encode(), np.uint8)),
         "extra.npy": npy(np.full(2**19, "abcd"))})
@@ -136,6 +139,7 @@ def common_cases(folder: Path) -> dict[str, Path]:
         for _ in range(1024):
             member.write(bytes(2**20))
     cases["any: zip bomb (1 GB unpacked)"] = bomb
+    cases["any: bzip2 member of 512 MB declaring 100 bytes"] = lying_bzip2(folder / "a_bzip2.npz", 2**29, 100)
     cases["any: 90,000 members"] = archive(folder / "a_members.npz", {f"{i}.npy": b"" for i in range(90_000)})
     random = folder / "a_random.npz"
     random.write_bytes(np.random.default_rng(0).bytes(LIMIT_BYTES))
@@ -144,6 +148,17 @@ def common_cases(folder: Path) -> dict[str, Path]:
     os.mkfifo(fifo)
     cases["any: a FIFO"] = fifo
     return cases
+
+
+def lying_bzip2(path: Path, size: int, declared: int) -> Path:
+    """One bzip2 member of ``size`` zero bytes whose local and central headers declare ``declared``: the unpacked
+    total in the directory passes any bound, and zipfile unpacks a bzip2 block whole, whatever it declares."""
+    archive(path, {"header.npy": bytes(size)}, compression=zipfile.ZIP_BZIP2)
+    data = bytearray(path.read_bytes())
+    central = data.index(b"PK\x01\x02")
+    data[22:26] = data[central + 24:central + 28] = declared.to_bytes(4, "little")  # uncompressed size fields
+    path.write_bytes(bytes(data))
+    return path
 
 
 def measure(kind: str, path: Path | str) -> dict:
