@@ -203,7 +203,9 @@ def test_stamps_up_to_the_end_of_builtin_time_publish_no_time_beyond_it(start_no
 
 def test_messages_without_a_stamp_are_timed_at_receipt(start_node, dev_model_path, dev_model, walk):
     """A driver that leaves header.stamp at 0: every sample after the first was rejected as not increasing (mode
-    255 for good), although `ncd evaluate` times such a bag by its log time and scores it."""
+    255 for good), although `ncd evaluate` times such a bag by its log time and scores it. The first is time 0
+    (a stream may start there: test_gait_phase_node's replay of a recording from t = 0); the second in a row
+    shows the stamps are not set."""
     stamps, names, positions, _ = walk
     harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE, diagnostics_period_s=0.2)
     period = float(np.median(np.diff(stamps)))
@@ -213,10 +215,12 @@ def test_messages_without_a_stamp_are_timed_at_receipt(start_node, dev_model_pat
     for k, row in enumerate(positions[:count]):  # at the recording's rate, so that the receipt times are a clock
         time.sleep(max(0.0, started + k * period - time.monotonic()))
         modes.append(harness.send(joint_state(0.0, names, row)))
-    assert harness.spin_until(lambda: any(diagnostic_values(status).get("stamped_at_receipt") == str(count)
+    assert harness.spin_until(lambda: any(diagnostic_values(status).get("stamped_at_receipt") == str(count - 1)
                                           for status in harness.probe.diagnostics))
 
-    assert sum(mode != UNKNOWN_MODE for mode in modes) >= 0.9 * count
+    answered = sum(mode != UNKNOWN_MODE for mode in modes)
+    print(f"without stamps: {answered} of {count} samples with a mode, {len(harness.probe.events)} events")
+    assert answered >= 0.9 * count
     assert harness.probe.events and all(stamp_seconds(event.header.stamp) > 0 for event in harness.probe.events)
 
 
@@ -340,8 +344,8 @@ def joint_state_messages(draw, names: list[str], rows: np.ndarray) -> JointState
                                 st.lists(FLOATS, max_size=3)))
     msg = JointState(name=message_names, position=positions, velocity=velocities,
                      effort=draw(st.lists(FLOATS, max_size=3)))
-    # sec up to 2**30 leaves room (int32) for the clean streams after; (0, 0) is no stamp, timed at receipt
-    # (test_messages_without_a_stamp_are_timed_at_receipt)
+    # sec up to 2**30 leaves room (int32) for the clean streams after; (0, 0) twice in a row is no stamp, timed at
+    # receipt (test_messages_without_a_stamp_are_timed_at_receipt)
     msg.header.stamp.sec, msg.header.stamp.nanosec = draw(st.tuples(
         st.integers(-2**31, 2**30), st.integers(0, 2**32 - 1)).filter(lambda stamp: stamp != (0, 0)))
     return msg

@@ -268,6 +268,7 @@ class GaitPhaseNode(Node):
         self._rejected: dict[str, int] = {}
         self._resets = 0
         self._stamped_at_receipt = 0
+        self._previous_stamp_zero = False
         self._events = 0
         self._mode = UNKNOWN_MODE
         self._published_forecasts: dict[str, float] = {}
@@ -362,8 +363,10 @@ class GaitPhaseNode(Node):
         self._last_arrival = time.monotonic()
         self._stale = False
         self._received += 1
-        if msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0:
+        stamp_zero = msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0
+        if stamp_zero and self._previous_stamp_zero:  # as a bag is read: two zero stamps are not both sample times
             self._time_at_receipt(msg)
+        self._previous_stamp_zero = stamp_zero
         stamp = stamp_seconds(msg.header.stamp)
         pipeline = self._pipeline
         try:
@@ -411,7 +414,9 @@ class GaitPhaseNode(Node):
 
     def _time_at_receipt(self, msg: JointState) -> None:
         """A message without a stamp is timed when it arrives, on the node's clock, as a bag without stamps is
-        timed by its log time: the receipt jitter then counts as sample-time error, so the node says so once."""
+        timed by its log time: the receipt jitter then counts as sample-time error, so the node says so once.
+        One zero stamp alone is time 0 (a recording or a simulation that starts there): the second in a row
+        tells a driver that never stamps."""
         if not self._stamped_at_receipt:
             self.get_logger().warning(f"JointState on {self._input_topic} without header.stamp: timing it at "
                                       "receipt; stamp the messages at the sensor for the model's timing")

@@ -38,6 +38,7 @@ def time_message(seconds: float) -> Time:
 
 
 def fits_time_message(seconds: float) -> bool:
+    """Whether ``time_message`` can carry ``seconds``: a node checks before publishing rather than catch."""
     return math.isfinite(seconds) and -MAX_STAMP_S <= stamp_parts(float(seconds))[0] < MAX_STAMP_S
 
 
