@@ -17,4 +17,4 @@ tolerance_s: 0.15                 # event matching tolerance used for naming and
 random_state: 0
 # joint_names: [left_hip, left_knee, right_hip, right_knee]   # the bag's joint names (left hip/knee, right hip/knee)
 # joint_topic: /joint_states
-# transition_names: {all1->all2: left_heel_strike}            # names when the training window has no contact truth
+# transition_names: {left1->left2: left_heel_strike}          # names when the training window has no contact truth

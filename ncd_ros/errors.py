@@ -1,5 +1,9 @@
 """Typed errors for input the user can fix; the CLI prints them as one line and exits with status 2."""
 
+from __future__ import annotations
+
+import reprlib
+
 
 class NcdError(Exception):
     """Base of every error caused by a file, a recording, an argument or a model the user supplied."""
@@ -21,3 +25,13 @@ def one_line(message: object) -> str:
         where = f"{message.filename}: " if message.filename else ""
         message = f"{where}{message.strerror or message}"
     return " / ".join(line.strip() for line in str(message).splitlines() if line.strip())
+
+
+_BRIEF = reprlib.Repr()
+_BRIEF.maxlevel, _BRIEF.maxlist, _BRIEF.maxtuple, _BRIEF.maxdict, _BRIEF.maxstring, _BRIEF.maxother = 3, 8, 8, 8, 60, 60
+
+
+def brief(value: object, length: int = 60) -> str:
+    """``repr(value)`` cut to ``length`` characters, without spelling out the whole of it first: a YAML alias bomb
+    of a few lines is a list of billions of items, whose full repr took gigabytes before the cut."""
+    return _BRIEF.repr(value)[:length]

@@ -7,12 +7,24 @@ nodes and the CLI alike, so none of them has to import another's module for a na
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 JOINT_NAMES = ("left_hip", "left_knee", "right_hip", "right_knee")
 SIDES = ("left", "right")
 EVENT_KINDS = ("heel_strike", "toe_off")
 EVENT_NAMES = tuple(f"{side}_{kind}" for side in SIDES for kind in EVENT_KINDS)
+
+
+
+def joint_side(name: str) -> str | None:
+    """The leg a joint's name puts it on: a word ``left`` / ``l`` or ``right`` / ``r`` in it, in any case
+    (``left_hip``, ``l_hip_flexion``, ``hip_R``, ``right-knee``); None when it names neither leg, or both. A robot's
+    own joint names then give per-leg channels as the default names do."""
+    words = {word.lower() for word in re.split(r"[^A-Za-z0-9]+", name)}
+    sides = [side for side in SIDES if side in words or side[0] in words]
+    return sides[0] if len(sides) == 1 else None
+
 
 JOINT_TOPIC = "/joint_states"
 OFFSET_DRIFT_WARN_DEG = 15.0

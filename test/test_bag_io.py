@@ -109,6 +109,33 @@ def test_a_joint_named_twice_is_refused_as_the_node_refuses_it(tmp_path):
         read_recording(joint_bag(tmp_path / "b", states))
 
 
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_stamp_with_a_nanosec_of_a_second_or_more_is_refused_as_the_node_refuses_it(tmp_path, storage):
+    """sec - 1, nanosec + 1e9 reads as the same seconds, so it was accepted offline; the node rejects it."""
+    states = [joint_state(1.0 + 0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(10)]
+    stamp = states[6].header.stamp
+    stamp.sec, stamp.nanosec = stamp.sec - 1, stamp.nanosec + 1_000_000_000
+    with pytest.raises(InputDataError, match=r"/joint_states: a header.stamp with nanosec of 1e9 or more \(logged at "
+                                             r"0\.060000 s\): not a time"):
+        read_recording(joint_bag(tmp_path / "b", states, storage=storage))
+
+
+@pytest.mark.parametrize("damage", ["says compressed", "nested deep"])
+def test_a_metadata_yaml_that_lies_or_nests_deep_is_one_clear_error(tmp_path, damage):
+    """A ZstdError or a RecursionError traceback (exit 1) before; in `ncd benchmark --data` it stopped the run."""
+    import re
+
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(10)])
+    metadata = bag / "metadata.yaml"
+    if damage == "says compressed":
+        text = re.sub(r"compression_mode: .*", "compression_mode: FILE", metadata.read_text())
+        metadata.write_text(re.sub(r"compression_format: .*", "compression_format: zstd", text))
+    else:
+        metadata.write_text("rosbag2_bagfile_information: " + "[" * 100_000 + "]" * 100_000)
+    with pytest.raises(InputDataError, match=r"not a readable rosbag2 bag \((ZstdError|RecursionError): "):
+        read_recording(bag)
+
+
 def test_missing_topic_lists_the_topics_of_the_bag(tmp_path):
     bag = joint_bag(tmp_path / "b", [joint_state(0.0, JOINT_NAMES, [1, 2, 3, 4])], topic="/robot/joint_states")
     with pytest.raises(InputDataError, match=r"no topic /joint_states.*it has: /robot/joint_states"):

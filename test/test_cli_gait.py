@@ -1,7 +1,9 @@
 """`ncd train`, `ncd evaluate --json --plot` and `ncd info` as a user runs them, and their one-line errors."""
 
+import itertools
 import json
 
+import pytest
 from conftest import REPO, assert_one_line_exit_2, ncd
 
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S
@@ -254,6 +256,26 @@ def test_a_bag_whose_joints_have_other_names_is_refused_with_the_option_that_map
     assert "no contact truth to score against" in mapped.stdout
 
 
+def test_train_says_when_the_joint_names_allow_no_per_leg_channel(walking_dir, tmp_path):
+    """Joint names that do not say the leg gave a model over all joints alone, silently."""
+    from dataclasses import replace
+
+    from ncd_ros.data.bag_io import write_recording_bag
+    from ncd_ros.data.walking_csv import read_walking_table
+
+    joints = read_walking_table(walking_dir / "moore2015_s15_pre.csv").joints.between(5.0, 25.0)
+    said = {}
+    for names in (("j1", "j2", "j3", "j4"), ("hip_l", "knee_l", "hip_r", "knee_r")):
+        bag = write_recording_bag(replace(joints, joint_names=names), tmp_path / names[0])
+        trained = ncd("train", bag, "-o", tmp_path / f"{names[0]}.npz", "--joint-names", *names, "--quiet")
+        assert trained.returncode == 0, trained.stderr
+        said[names[0]] = trained.stderr
+    assert "no per-leg channel was searched, only one over all joints: joint j1, j2, j3, j4 does not say its leg" \
+        in said["j1"]
+    assert "no per-leg channel" not in said["hip_l"]
+    assert "name=left, joints=hip_l knee_l" in ncd("info", tmp_path / "hip_l.npz").stdout
+
+
 def test_evaluate_warns_of_a_joint_whose_sign_or_zero_is_not_the_trainings(walking_dir, dev_model, dev_model_path,
                                                                           tmp_path):
     """A knee encoder of the opposite sign gave 100 % missed events on one leg and no hint; the drift the offset
@@ -289,3 +311,21 @@ def test_a_config_reads_exponent_notation_as_numbers(tmp_path):
     config = tmp_path / "train.yaml"
     config.write_text("ridge: 1e-6\nwindows_s: [5e-2, .1E+1]\ntolerance_s: 1.5e-1\nrandom_state: 3\n")
     assert _config(str(config)) == {"ridge": 1e-6, "windows_s": [0.05, 1.0], "tolerance_s": 0.15, "random_state": 3}
+
+
+@pytest.mark.parametrize("key", ["windows_s", "joint_names"])
+def test_a_yaml_alias_bomb_in_a_config_is_refused_in_a_short_line(tmp_path, key):
+    """Nine lines of aliases are a list of 9**9 strings: the error message spelled all of it out before cutting it
+    to 60 characters (45 s, 2.6 GB, then a MemoryError traceback)."""
+    from ncd_ros.cli.gait import _config
+    from ncd_ros.errors import InputDataError
+    from ncd_ros.gait.training import GaitNCD
+
+    levels = "abcdefghi"
+    lines = [f"{key}:", f"  - &a [{', '.join(['x'] * 9)}]"]
+    lines += [f"  - &{level} [{', '.join([f'*{below}'] * 9)}]" for below, level in itertools.pairwise(levels)]
+    config = tmp_path / "bomb.yaml"
+    config.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputDataError) as refused:
+        GaitNCD(**_config(str(config))).check_params()  # as `ncd train` checks a config
+    assert f"{key} must be a list of" in str(refused.value) and len(str(refused.value)) < 400

@@ -117,6 +117,47 @@ def test_presets_fix_the_decomposition(dev_recordings):
     assert all(c.n_modes == 2 for c in model.channels)
 
 
+def test_a_robots_own_joint_names_give_the_same_per_leg_channels(dev_recordings):
+    """Only ``left_*`` / ``right_*`` names made per-leg channels: a robot's ``l_hip_flexion`` gave an all-joint model
+    without a word, and ``--preset 2-mode`` an error, though the names say the leg as plainly."""
+    from dataclasses import replace
+
+    window = dev_recordings[0].window(5, 20)
+    robot = ("l_hip_flexion", "L-Knee", "hip_r", "RIGHT_knee")
+    renamed = Recording(replace(window.joints, joint_names=robot), window.truth, "robot")
+    own, theirs = (GaitNCD(preset="2-mode").fit(recording) for recording in (window, renamed))
+    assert [c.name for c in theirs.model_.channels] == ["left", "right"] and theirs.scopes_ == ("legs",)
+    assert theirs.model_.joint_names == robot
+    assert [c.joint_indices for c in theirs.model_.channels] == [c.joint_indices for c in own.model_.channels]
+    assert theirs.model_.transitions == own.model_.transitions
+    unsided = Recording(replace(window.joints, joint_names=("j1", "j2", "j3", "j4")), window.truth, "numbered")
+    with pytest.raises(InputDataError, match=r"needs both legs' joints, each name saying its leg"):
+        GaitNCD(preset="2-mode").fit(unsided)
+    assert GaitNCD(bases=("constant+linear",), windows_s=(0.08,), cluster_fractions=(0.02,)).fit(
+        unsided).scopes_ == ("joint",)
+
+
+def test_joint_names_no_model_file_can_hold_are_refused_before_training(dev_recordings):
+    """A bag naming its joints with 300 characters trained, exit 0, into a model file every loader refused."""
+    from dataclasses import replace
+
+    window = dev_recordings[0].window(5, 20)
+    long_names = tuple(f"{name}_{'x' * 300}" for name in window.joints.joint_names)
+    renamed = Recording(replace(window.joints, joint_names=long_names), window.truth, "long")
+    with pytest.raises(InputDataError, match=r"long: a model holds at most 64 joints with printable names of up to "
+                                             r"256 characters, got 4, among them 'left_hip_xxx"):
+        GaitNCD().fit(renamed)
+
+
+@pytest.mark.parametrize(("name", "side"), [("left_hip", "left"), ("l_hip_flexion", "left"), ("hip_R", "right"),
+                                            ("right-knee", "right"), ("LeftHip", None), ("lr_hip", None),
+                                            ("l_r_knee", None), ("knee", None), ("hipl", None)])
+def test_the_leg_a_joint_name_says(name, side):
+    from ncd_ros.vocabulary import joint_side
+
+    assert joint_side(name) == side
+
+
 def test_clear_errors_for_short_standing_and_dead_joint_windows(dev_recordings):
     pre = dev_recordings[0]
     with pytest.raises(InputDataError, match="shorter than one analysis window"):

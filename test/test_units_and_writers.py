@@ -133,3 +133,45 @@ def test_every_file_writer_refuses_an_existing_file_without_force(walking_dir, d
     forced = ncd("train", data, "-o", existing, "--duration", 10, "--quiet", "--force")
     assert forced.returncode == 0, forced.stderr
     assert existing.read_bytes() != b"keep me"
+
+
+def test_force_never_replaces_a_link_a_device_or_a_fifo(walking_dir, dev_model_path, tmp_path):
+    """The writers rename a finished file over the path: `--plot /dev/null --force` left /dev/null a 222 kB PNG
+    (as root), and a symlink or FIFO became a plain file, its target untouched."""
+    import os
+
+    target = tmp_path / "target.csv"
+    target.write_text("old")
+    link = tmp_path / "link.csv"
+    link.symlink_to(target)
+    fifo = tmp_path / "fifo.csv"
+    os.mkfifo(fifo)
+    data = walking_dir / "moore2015_s15_pre.csv"
+    for path, what in ((link, "a symbolic link"), (fifo, "not a regular file"), (Path("/dev/null"), "not a regular")):
+        refused = ncd("evaluate", data, "--model", dev_model_path, "--events-csv", path, "--force")
+        assert_one_line_exit_2(refused, f"{path}: is {what}", "give a regular file's path")
+    assert link.is_symlink() and target.read_text() == "old" and fifo.is_fifo()
+    assert Path("/dev/null").is_char_device()
+
+
+def test_a_fifo_given_as_an_input_is_refused_without_blocking(walking_dir, dev_model_path, tmp_path):
+    """open() on a FIFO waits for a writer: `ncd evaluate ff.csv` (or a .mcap, or a --config) hung for good."""
+    import os
+
+    for name in ("walk.csv", "walk.mcap", "train.yaml"):
+        os.mkfifo(tmp_path / name)
+    assert_one_line_exit_2(ncd("evaluate", tmp_path / "walk.csv", "--model", dev_model_path),
+                           "walk.csv: a FIFO, not a CSV file")
+    assert_one_line_exit_2(ncd("bag-info", tmp_path / "walk.mcap"), "walk.mcap: a FIFO, not a bag folder")
+    assert_one_line_exit_2(ncd("train", walking_dir / "moore2015_s15_pre.csv", "-o", tmp_path / "m.npz",
+                               "--config", tmp_path / "train.yaml"), "train.yaml: a FIFO, not a YAML file")
+
+
+@pytest.mark.parametrize(("options", "words"), [(("--rate", "1e9"), "--rate 1e+09 Hz: at most 100000 Hz"),
+                                                (("--seconds", "1e9"), "--seconds: 5e+11 samples in one phase"),
+                                                (("--ramp-seconds", "1e6"), "--ramp-seconds: 8e+09 samples")])
+def test_bench_node_refuses_a_phase_too_large_to_hold(options, words, walking_dir, dev_model_path):
+    """`--rate 1e9` ran 222 s to 23.6 GB (SIGTERM did not stop it), `--seconds 1e9` asked numpy for 3.6 TiB."""
+    refused = ncd("bench-node", "--model", dev_model_path, "--recording", walking_dir / "moore2015_s15_pre.csv",
+                  *options)
+    assert_one_line_exit_2(refused, words)

@@ -89,6 +89,16 @@ def test_non_increasing_time(tmp_path, repeated_time):
     assert "line 5" in message and "column time" in message and "line 4" in message
 
 
+def test_times_closer_than_a_nanosecond_are_refused_as_one_stamp(tmp_path):
+    """`import-csv` wrote such a file as a bag that every reader then refused (two samples stamped alike)."""
+    path = write_csv(tmp_path / "w.csv")
+    lines = path.read_text().splitlines()
+    lines[4] = "0.0200000000001" + lines[4][4:]  # 0.1 ns after line 4's 0.02
+    path.write_text("\n".join(lines) + "\n")
+    assert "line 5, column time: 0.02 does not increase (previous line 4: 0.02) by the nanosecond a stamp resolves" \
+        in error_of(path)
+
+
 def test_contact_must_be_zero_or_one(tmp_path):
     header = [*HEADER[:5], "left_contact", "right_contact"]
     rows = [[0, 1, 2, 3, 4, 1, 0], [0.01, 1, 2, 3, 4, 2, 0]]

@@ -61,9 +61,10 @@ def add_force(parser: argparse.ArgumentParser) -> None:
 
 
 def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Path | None] = ()) -> None:
-    """Refuse, before any work, an output file that exists (without ``--force``), that is a folder, whose folder
-    does not exist or cannot be written, or that is one of the command's ``inputs`` or inside one (a bag folder's
-    metadata or data file: with ``--force`` it would be written over while, or after, it is read)."""
+    """Refuse, before any work, an output file that exists (without ``--force``), that is a folder, a link or no
+    regular file, whose folder does not exist or cannot be written, or that is one of the command's ``inputs`` or
+    inside one (a bag folder's metadata or data file: with ``--force`` it would be written over while, or after, it
+    is read)."""
     if path is None:
         return
     path = Path(path)
@@ -81,6 +82,10 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
             raise InputDataError(f"{path}: is inside the input bag {bag}; write the output outside it")
     if path.is_dir():
         raise InputDataError(f"{path}: is a folder; give the output a file name")
+    if path.is_symlink() or (path.exists() and not path.is_file()):
+        # the write renames a new file over the path: a link, device or FIFO would be replaced, not written to
+        what = "a symbolic link" if path.is_symlink() else "not a regular file (a device, FIFO or socket)"
+        raise InputDataError(f"{path}: is {what}, which the output would replace; give a regular file's path")
     if path.exists() and not force:
         raise InputDataError(f"{path}: already exists; pass --force to overwrite it")
 

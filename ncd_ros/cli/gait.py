@@ -13,9 +13,10 @@ from typing import TYPE_CHECKING
 
 from ncd_ros.cli.arguments import add_force, check_figure, check_output, check_outputs, non_negative, positive
 from ncd_ros.cli.text import number, printable
-from ncd_ros.errors import InputDataError
+from ncd_ros.data.paths import check_input_path
+from ncd_ros.errors import InputDataError, brief
 from ncd_ros.gait.presets import PRESETS
-from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, JOINT_NAMES, JOINT_TOPIC, OFFSET_DRIFT_WARN_DEG
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, JOINT_NAMES, JOINT_TOPIC, OFFSET_DRIFT_WARN_DEG, joint_side
 
 DATA_KEYS = ("joint_names", "joint_topic")
 # a number with an exponent that YAML 1.1 (PyYAML) reads as a string: 1e-6, -2E+3, .5e3 (it wants 1.0e-6)
@@ -50,6 +51,7 @@ def _config(path: str | None) -> dict:
         string then failed the parameter's check, as if the value were wrong)."""
 
     ConfigLoader.add_implicit_resolver("tag:yaml.org,2002:float", EXPONENT_FLOAT, list("-+0123456789."))
+    check_input_path(path, "a YAML file")
     try:
         config = yaml.load(Path(path).read_text(), ConfigLoader) or {}  # a SafeLoader: no objects
     except yaml.YAMLError as error:
@@ -62,9 +64,9 @@ def _config(path: str | None) -> dict:
         raise InputDataError(f"{path}: unknown config key(s) {', '.join(unknown)}; known: {', '.join(sorted(allowed))}")
     names, topic = config.get("joint_names"), config.get("joint_topic")
     if not (names is None or (isinstance(names, list) and all(isinstance(name, str) and name for name in names))):
-        raise InputDataError(f"{path}: joint_names must be a list of joint names, got {names!r:.60}")
+        raise InputDataError(f"{path}: joint_names must be a list of joint names, got {brief(names)}")
     if not (topic is None or (isinstance(topic, str) and topic)):
-        raise InputDataError(f"{path}: joint_topic must be a topic name, got {topic!r:.60}")
+        raise InputDataError(f"{path}: joint_topic must be a topic name, got {brief(topic)}")
     return config
 
 
@@ -121,6 +123,11 @@ def run_train(args: argparse.Namespace) -> int:
                        "by the regularity of its switch cycle, not by event scores, and no transition is named after "
                        "a gait event (the node publishes them as mode_a->mode_b); name them with transition_names "
                        "in --config, or train on a recording with contact truth to name and score them")
+    if "legs" in PRESETS[estimator.preset]["scopes"] and "legs" not in estimator.scopes_:
+        unsided = [name for name in model.joint_names if joint_side(name) is None]
+        _warn("train", f"{args.bag}: no per-leg channel was searched, only one over all joints: joint "
+                       f"{', '.join(unsided or model.joint_names)} does not say its leg in its name (a word left or "
+                       "l, right or r, as in left_hip, l_hip_flexion, hip_r), or a leg has no joint")
     for chosen in unusable_channels(model):
         _warn("train", f"{args.bag}: channel {chosen['channel']}: scored on the folds of the window, the best "
                        "candidate's missed and false events are at least as many as the truth events (fold "

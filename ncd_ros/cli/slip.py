@@ -64,11 +64,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate.set_defaults(run=run_evaluate)
 
 
-MAX_SIMULATED_S = 86_400.0  # a day of hopping, far beyond any run; 1e308 s asks numpy for more memory than exists
+# an hour of hopping: training on it takes 6 minutes and 1.2 GB (a day, hours and 24 GB; 1e308 s, more than exists)
+MAX_SIMULATED_S = 3600.0
 
 
 def _simulated_seconds(text: str) -> float:
-    """A simulated duration of at least one step (none gives an empty run) and at most a day."""
+    """A simulated duration of at least one step (none gives an empty run) and at most an hour."""
     value = positive(text)
     if not SLIP_STEP_S <= value <= MAX_SIMULATED_S:
         raise argparse.ArgumentTypeError(f"must be at least one {SLIP_STEP_S:g} s step and at most "

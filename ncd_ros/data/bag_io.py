@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import errno
 import heapq
+import math
 import os
 import sqlite3
 import struct
@@ -29,6 +30,11 @@ import apsw
 import numpy as np
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.errors import ReaderError
+
+try:  # what rosbags unpacks zstd-compressed bags with
+    from compression.zstd import ZstdError  # type: ignore[import-not-found]  # Python 3.14
+except ImportError:
+    from backports.zstd import ZstdError
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
@@ -48,6 +54,7 @@ from ncd_ros.data.bag_stream import (
     slot_values,
     storage_files,
 )
+from ncd_ros.data.paths import check_input_path
 from ncd_ros.data.recording import ContactTruth, JointSeries, Recording, check_joint_names, check_magnitude
 from ncd_ros.data.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact
 from ncd_ros.data.units import check_units
@@ -100,7 +107,9 @@ def make_header(seconds: float, frame_id: str = "") -> Any:
 
 
 def _stamp_seconds(message: Any) -> float:
-    return stamp_to_seconds(message.header.stamp.sec, message.header.stamp.nanosec)
+    """NaN for a nanosec of 1e9 or more: no time, as the node has it (``_TimeOrder`` refuses it by name)."""
+    stamp = message.header.stamp
+    return stamp_to_seconds(stamp.sec, stamp.nanosec) if stamp.nanosec < NS_PER_S else math.nan
 
 
 def check_new_bag(bag_path: str | Path) -> None:
@@ -280,6 +289,7 @@ def _open(path: Path) -> Iterator[Reader]:
     """An open Reader; a file that is not a bag, or is damaged anywhere, becomes an InputDataError naming it."""
     if not path.exists():
         raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
+    check_input_path(path, "a bag folder or storage file")
     if path.is_dir() and not (path / "metadata.yaml").is_file():
         storage = sorted(str(file) for pattern in ("*.mcap", "*.db3") for file in path.glob(pattern))
         raise InputDataError(f"{path}: a folder without metadata.yaml, so not a rosbag2 bag; "
@@ -288,7 +298,9 @@ def _open(path: Path) -> Iterator[Reader]:
     try:
         reader = Reader(path)
         reader.open()
-    except (*CORRUPT_BAG_ERRORS, FileNotFoundError, TypeError) as error:  # TypeError: rosbags on an empty MCAP
+    # TypeError: rosbags on an empty MCAP; ZstdError: metadata.yaml says the files are compressed and they are not;
+    # RecursionError: a metadata.yaml nested thousands deep
+    except (*CORRUPT_BAG_ERRORS, FileNotFoundError, TypeError, ZstdError, RecursionError) as error:
         raise InputDataError(f"{path}: not a readable rosbag2 bag ({type(error).__name__}: {error})") from None
     try:
         yield reader
@@ -321,9 +333,11 @@ def iter_bag_messages(path: str | Path, topics: Iterable[str] | None = None) -> 
 
 # --- decoding: templates for the three message types the recordings use ------------------------------------
 def _header_stamps(batch: RawBatch, rows: np.ndarray, layout: Layout) -> np.ndarray:
-    """The header stamps (s) of a batch's ``rows``, as :func:`ncd_ros.vocabulary.stamp_to_seconds` reads one."""
-    return (slot_values(batch, rows, layout, "sec")[:, 0].astype(np.int64) * NS_PER_S
-            + slot_values(batch, rows, layout, "nanosec")[:, 0]) / 1e9
+    """The header stamps (s) of a batch's ``rows``, as :func:`ncd_ros.vocabulary.stamp_to_seconds` reads one (NaN
+    as ``_stamp_seconds`` has it)."""
+    nanosec = slot_values(batch, rows, layout, "nanosec")[:, 0].astype(np.int64)
+    stamps = (slot_values(batch, rows, layout, "sec")[:, 0].astype(np.int64) * NS_PER_S + nanosec) / 1e9
+    return np.where(nanosec < NS_PER_S, stamps, np.nan)
 
 
 class _JointStateDecoder(TemplateDecoder):
@@ -483,6 +497,11 @@ class _TimeOrder:
         self._last = -np.inf
 
     def push(self, columns: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
+        invalid = np.flatnonzero(np.isnan(columns.get("stamp", np.zeros(0))))  # Bool contact has no header
+        if invalid.size:
+            raise InputDataError(f"{self.path}: topic {self.topic}: a header.stamp with nanosec of 1e9 or more "
+                                 f"(logged at {columns['log_time'][invalid[0]] / 1e9:.6f} s): not a time, which the "
+                                 "node rejects too")
         pending = columns if self._pending is None else _concat([self._pending, columns])
         self._pending = pending
         if self._use_log_time is None:

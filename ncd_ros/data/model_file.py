@@ -28,6 +28,7 @@ from typing import Any, TypeGuard
 import numpy as np
 
 from ncd_ros.data.atomic import atomic_output
+from ncd_ros.data.paths import special_kind
 from ncd_ros.errors import ModelFileError
 
 MAX_FILE_BYTES = 16 * 2**20  # a model is a few kB: a file near this is not one (or is a zip bomb)
@@ -131,8 +132,7 @@ def _read_bounded(path: Path) -> bytes:
     mode = os.fstat(descriptor).st_mode
     if not stat.S_ISREG(mode):
         os.close(descriptor)
-        what = "a directory" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode) else "a device or socket"
-        raise ModelFileError(f"{path}: {what}, not a model file")
+        raise ModelFileError(f"{path}: {special_kind(mode) or 'a directory'}, not a model file")
     with os.fdopen(descriptor, "rb") as stream:
         try:
             data = stream.read(MAX_FILE_BYTES + 1)

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ncd_ros.data.atomic import atomic_output
+from ncd_ros.data.paths import check_input_path
 from ncd_ros.data.recording import MAX_JOINT_VALUE, ContactTruth, JointSeries, Recording
 from ncd_ros.data.truth import (
     FORCE_THRESHOLD_N,
@@ -130,6 +131,7 @@ def _parse_rows(path: Path, rows_after_header: Iterable[list[str]], header: list
 def read_walking_table(path: str | os.PathLike[str]) -> WalkingTable:
     """Parse and validate a canonical walking CSV; raise InputDataError naming file, line and column."""
     path = Path(path)
+    check_input_path(path, "a CSV file")
     ended = 0  # the line the last whole row ended on: a csv.Error is in the row after it
     try:
         with path.open(newline="", encoding="utf-8-sig") as handle:  # a BOM (spreadsheet export) is no column name
@@ -156,11 +158,13 @@ def read_walking_table(path: str | os.PathLike[str]) -> WalkingTable:
     column = {name: table[:, index] for index, name in enumerate(wanted)}
 
     time = column[TIME_COLUMN]
-    backward = np.flatnonzero(np.diff(time) <= 0)
+    # as a bag stamps them (vocabulary.seconds_to_ns): times within a nanosecond are one stamp there and at the node
+    backward = np.flatnonzero(np.diff(np.round(time * 1e9)) <= 0)
     if backward.size:
         row = backward[0] + 1
-        raise InputDataError(f"{path}: line {lines[row]}, column {TIME_COLUMN}: {time[row]:g} does not "
-                             f"increase (previous line {lines[row - 1]}: {time[row - 1]:g})")
+        raise InputDataError(f"{path}: line {lines[row]}, column {TIME_COLUMN}: {time[row]:.10g} does not "
+                             f"increase (previous line {lines[row - 1]}: {time[row - 1]:.10g})"
+                             + (" by the nanosecond a stamp resolves" if time[row] > time[row - 1] else ""))
     contact = None
     if groups["contact"]:
         for name in groups["contact"]:

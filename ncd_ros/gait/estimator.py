@@ -22,7 +22,7 @@ import numpy as np
 
 from ncd_ros.data.recording import MAX_JOINT_VALUE
 from ncd_ros.data.units import MAX_RADIANS
-from ncd_ros.errors import InputDataError
+from ncd_ros.errors import InputDataError, brief
 from ncd_ros.gait.features import causal_velocities, channel_columns, state_vector, window_slope
 from ncd_ros.gait.model import Channel, GaitModel, Transition
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, Event
@@ -271,7 +271,7 @@ def _check_values(values: list[float], what: str, limit: float, stamp: float) ->
         finite = all(map(math.isfinite, values))
         beyond = finite and max(map(abs, values)) > limit
     except TypeError:
-        raise InvalidSample("wrong_length", f"joint {what} must be numbers, got {values!r:.120}") from None
+        raise InvalidSample("wrong_length", f"joint {what} must be numbers, got {brief(values, 120)}") from None
     except OverflowError:  # an integer too large for a float
         finite, beyond = True, True
     if not finite:
@@ -285,7 +285,7 @@ def _stamp(stamp: object) -> float:
     try:
         value = float(stamp)  # type: ignore[arg-type]
     except (TypeError, ValueError, OverflowError):
-        raise InvalidSample("non_finite", f"stamp {stamp!r:.60} is not a number") from None
+        raise InvalidSample("non_finite", f"stamp {brief(stamp)} is not a number") from None
     if not math.isfinite(value):
         raise InvalidSample("non_finite", f"non-finite stamp {value}")
     return value

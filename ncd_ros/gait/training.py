@@ -27,7 +27,7 @@ from threadpoolctl import threadpool_limits
 from ncd_ros.data.model_file import is_text
 from ncd_ros.data.recording import Recording
 from ncd_ros.data.units import sample_rate_hz
-from ncd_ros.errors import InputDataError
+from ncd_ros.errors import InputDataError, brief
 from ncd_ros.gait.cycle import cycle_cost
 from ncd_ros.gait.estimator import (
     ModeFilter,
@@ -44,12 +44,21 @@ from ncd_ros.gait.features import (
     velocity_taps,
 )
 from ncd_ros.gait.metrics import calibrated_offset, score_event_name
-from ncd_ros.gait.model import ALL_JOINTS, MAX_NAME, MAX_TIME_CONSTANT_S, Channel, GaitModel, Transition, channel_events
+from ncd_ros.gait.model import (
+    ALL_JOINTS,
+    MAX_JOINTS,
+    MAX_NAME,
+    MAX_TIME_CONSTANT_S,
+    Channel,
+    GaitModel,
+    Transition,
+    channel_events,
+)
 from ncd_ros.gait.naming import ALL_EDGES, ModeTrack, event_cost, learn_transitions, transition_events
 from ncd_ros.gait.presets import PRESETS
 from ncd_ros.method.basis import feature_count
 from ncd_ros.method.ncd import NCD
-from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, EVENT_KINDS, SIDES
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, EVENT_KINDS, SIDES, joint_side
 
 # Fold cost per truth event (gait.naming.event_cost: miss rate + false-alarm rate + small timing terms) at which a
 # channel's events are at least as many errors as truth events (``unusable_channels``).
@@ -215,7 +224,7 @@ class GaitNCD(BaseEstimator):
             ("random_state", isinstance(self.random_state, int | np.integer)
              and _in_range(self.random_state, 0, 2**32 - 1), "an integer seed in [0, 2**32 - 1]"),
         )
-        problems = [f"{name} must be {what}, got {getattr(self, name)!r:.60}" for name, ok, what in checks if not ok]
+        problems = [f"{name} must be {what}, got {brief(getattr(self, name))}" for name, ok, what in checks if not ok]
         if problems:
             raise InputDataError("GaitNCD: " + "; ".join(problems))
 
@@ -235,6 +244,7 @@ class GaitNCD(BaseEstimator):
         if not data.truth and "legs" in groups:  # without truth, only a leg's own channel tells which leg an event is
             groups = {"legs": groups["legs"]}
 
+        self.scopes_ = tuple(groups)
         results: list[Fitted] = []
         candidates = [Candidate(**point) for point in ParameterGrid(self._search_space())]
         total = sum(len(g) for g in groups.values()) * len(candidates)
@@ -293,8 +303,14 @@ class GaitNCD(BaseEstimator):
             split=stamps[0] + (1.0 - self.validation_fraction) * (stamps[-1] - stamps[0]))
 
     def _check_trainable(self, recording: Recording) -> None:
-        """Errors that name the problem: too short, or a joint with no finite sample."""
+        """Errors that name the problem: joints a model file cannot name, too short, a joint with no finite sample."""
         joints = recording.joints
+        unfit = [name for name in joints.joint_names if not is_text(name, MAX_NAME)]
+        if unfit or len(joints.joint_names) > MAX_JOINTS:  # else a model is saved that no loader takes
+            raise InputDataError(
+                f"{recording.source}: a model holds at most {MAX_JOINTS} joints with printable names of up to "
+                f"{MAX_NAME} characters, got {len(joints.joint_names)}" + (f", among them {brief(unfit[0])}"
+                                                                           if unfit else ""))
         longest = max(self._search_space()["window_s"])
         if len(joints) < 3 or joints.duration < longest:
             raise InputDataError(
@@ -322,7 +338,8 @@ class GaitNCD(BaseEstimator):
             )
 
     def _groups(self, joint_names: Sequence[str], truth: dict[str, np.ndarray]) -> dict[str, list[Group]]:
-        """Channel groupings per scope the preset allows (per-leg needs ``left_*`` / ``right_*`` joints)."""
+        """Channel groupings per scope the preset allows (per-leg needs every joint's leg in its name,
+        ``vocabulary.joint_side``)."""
         groups: dict[str, list[Group]] = {}
         for scope in PRESETS[self.preset]["scopes"]:
             if scope == "joint":
@@ -330,14 +347,15 @@ class GaitNCD(BaseEstimator):
                 continue
             legs = []
             for side in SIDES:
-                columns = tuple(i for i, name in enumerate(joint_names) if name.startswith(f"{side}_"))
+                columns = tuple(i for i, name in enumerate(joint_names) if joint_side(name) == side)
                 if columns:
                     legs.append(Group(side, columns, channel_events(side, truth)))
             if len(legs) == len(SIDES) and sum(len(g.joints) for g in legs) == len(joint_names):
                 groups[scope] = legs
         if not groups:
             raise InputDataError(
-                f"preset {self.preset!r} needs joints named left_* and right_*, got {list(joint_names)}")
+                f"preset {self.preset!r} needs both legs' joints, each name saying its leg (a word left or l, "
+                f"right or r: left_hip, l_hip_flexion, hip_r), got {list(joint_names)}")
         return groups
 
     def _fit_candidate(self, group: Group, candidate: Candidate, data: TrainingData) -> Fitted | None:

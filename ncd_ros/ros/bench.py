@@ -57,6 +57,9 @@ PUBLISH_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)  # li
 # node's reliable writer is acknowledged as soon as a sample is in this queue).
 PROBE_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 RAMP_RATES_HZ = (1000, 2000, 3000, 4000, 6000, 8000)
+# Every sample of a phase is resampled and timed up front: beyond these, a typo (--rate 1e9) asked for tens of GB.
+MAX_RATE_HZ = 100_000.0
+MAX_PHASE_SAMPLES = 4_000_000  # over two hours at 500 Hz; about 130 MB of positions
 WARMUP_S = 2.0
 SETTLE_S = 1.5  # after a phase: remaining modes drain and one more diagnostics period passes
 READY_TIMEOUT_S = 30.0
@@ -373,6 +376,13 @@ def run_bench(model_path: str, recording_path: str, rate_hz: float, seconds: flo
     (from ``RAMP_RATES_HZ``) held with no lost sample; with ``baseline``, of the ``RelayNode`` instead.
     ``recording_joints``: the recording's names of the model's joints (default the model's). ``progress`` gets
     one line as each phase starts (and ends)."""
+    if not rate_hz <= MAX_RATE_HZ:
+        raise InputDataError(f"--rate {rate_hz:g} Hz: at most {MAX_RATE_HZ:g} Hz")
+    phases = {"--seconds": rate_hz * seconds, "--ramp-seconds": max(RAMP_RATES_HZ) * ramp_seconds if ramp else 0}
+    for option, samples in phases.items():
+        if samples > MAX_PHASE_SAMPLES:
+            raise InputDataError(f"{option}: {samples:.3g} samples in one phase, more than {MAX_PHASE_SAMPLES:,}; "
+                                 "measure a shorter phase")
     say = progress or (lambda _line: None)
     bench = NodeBench(model_path, recording_path, executor, baseline, recording_joints, say)
     try:

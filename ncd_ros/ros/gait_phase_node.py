@@ -280,10 +280,9 @@ class GaitPhaseNode(Node):
         self._window_stamps: list[float] = []  # [first, last] stamp of the samples accepted since then
         self._window_accepted = 0
         self._stale = False
-        self._input_topic = values["input_topic"]
 
         try:
-            self.create_subscription(
+            subscription = self.create_subscription(
                 JointState, values["input_topic"], self._on_joint_state, INPUT_QOS,
                 event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost),
                 qos_overriding_options=QoSOverridingOptions.with_default_policies(callback=_check_input_qos))
@@ -291,13 +290,17 @@ class GaitPhaseNode(Node):
             raise NcdError(f"qos_overrides.{values['input_topic']}.subscription: {one_line(error)}; give depth "
                            f"in [1, {MAX_QOS_DEPTH}], reliability reliable or best_effort, history keep_last or "
                            "keep_all") from error
+        self._input_topic = subscription.topic_name  # as resolved: remapped, in the namespace
         self._stale_timer = self._create_stale_timer(values["stale_timeout_ms"])
         self.create_timer(values["diagnostics_period_s"], self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        model = self._pipeline.model
+        gait_events = sorted({transition.event for transition in model.transitions if transition.event})
         self.get_logger().info(
-            f"model {self._pipeline.model.model_id} ({model_path}): {len(self._pipeline.model.mode_names)} "
-            f"modes, events {list(self._pipeline.model.event_names)}; input {values['input_topic']}")
+            f"model {model.model_id} ({model_path}): {len(model.mode_names)} modes, gait events "
+            f"{', '.join(gait_events) or 'none'} and {len(model.event_names) - len(gait_events)} other "
+            f"transitions (as mode_a->mode_b) on events; input {self._input_topic}")
 
     # --- parameters ----------------------------------------------------------------------------------------
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
