@@ -30,11 +30,7 @@ import apsw
 import numpy as np
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.errors import ReaderError
-
-try:  # what rosbags unpacks zstd-compressed bags with
-    from compression.zstd import ZstdError  # type: ignore[import-not-found]  # Python 3.14
-except ImportError:
-    from backports.zstd import ZstdError
+from rosbags.rosbag2.reader import zstd as rosbags_zstd  # the zstd module rosbags unpacks compressed bags with
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
@@ -300,7 +296,7 @@ def _open(path: Path) -> Iterator[Reader]:
         reader.open()
     # TypeError: rosbags on an empty MCAP; ZstdError: metadata.yaml says the files are compressed and they are not;
     # RecursionError: a metadata.yaml nested thousands deep
-    except (*CORRUPT_BAG_ERRORS, FileNotFoundError, TypeError, ZstdError, RecursionError) as error:
+    except (*CORRUPT_BAG_ERRORS, FileNotFoundError, TypeError, rosbags_zstd.ZstdError, RecursionError) as error:
         raise InputDataError(f"{path}: not a readable rosbag2 bag ({type(error).__name__}: {error})") from None
     try:
         yield reader
