@@ -165,6 +165,17 @@ def test_sample_time_is_header_stamp_sorted_else_log_time(tmp_path):
         read_recording(joint_bag(tmp_path / "c", repeated))
 
 
+def test_a_non_finite_foot_force_is_refused_as_in_a_csv(tmp_path):
+    """A NaN force in a bag only looked like no contact (a CSV's force column refuses it)."""
+    stamps = np.arange(100) * 0.01
+    joints = JointSeries(stamps, JOINT_NAMES, np.zeros((100, 4)))
+    force = np.where((stamps >= 0.2) & (stamps < 0.7), 600.0, 0.0)
+    force[40] = np.nan
+    bag = write_recording_bag(joints, tmp_path / "b", force={"left": (stamps, force), "right": (stamps, 600 - force)})
+    with pytest.raises(InputDataError, match=r"/left_foot/wrench: force nan at t=0\.400000 s is not a finite number"):
+        read_recording(bag)
+
+
 def test_bool_contact_topics_give_truth(tmp_path):
     stamps = np.arange(100) * 0.01
     joints = JointSeries(stamps, JOINT_NAMES, np.zeros((100, 4)))

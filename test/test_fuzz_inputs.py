@@ -600,6 +600,16 @@ def test_synth_walk_refuses_sizes_it_cannot_hold_with_one_line(option, scratch, 
     assert not (scratch / "never").exists()
 
 
+@pytest.mark.parametrize("command", ["train", "evaluate"])
+def test_an_empty_joint_topic_is_refused_not_taken_for_the_default(command, scratch, capsys):
+    """`--joint-topic ''` read /joint_states without a word."""
+    with pytest.raises(SystemExit) as exit_:
+        main([command, str(scratch / "walk.csv"), "-o" if command == "train" else "--model", str(scratch / "m.npz"),
+              "--joint-topic", ""])
+    assert exit_.value.code == 2
+    assert "argument --joint-topic: must be a topic name, not ''" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("compression", ["zstd", "lz4"])
 @pytest.mark.parametrize("indexed", [True, False])
 @pytest.mark.filterwarnings("ignore::ncd_ros.data.bag_stream.SequentialReadWarning")  # expected without an index

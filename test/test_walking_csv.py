@@ -67,7 +67,8 @@ def test_half_a_force_pair(tmp_path):
 
 
 @pytest.mark.parametrize(("cell", "problem"), [("nan", "not a finite number"), ("inf", "not a finite number"),
-                                               ("abc", "not a number"), ("", "empty cell")])
+                                               ("abc", "not a number"), ("", "empty cell"),
+                                               ("0_5", "not a number")])  # float() reads it as 5.0
 def test_bad_cell_is_named_by_line_and_column(tmp_path, cell, problem):
     path = write_csv(tmp_path / "w.csv")
     lines = path.read_text().splitlines()

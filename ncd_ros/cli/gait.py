@@ -260,12 +260,19 @@ def _info_lines(key: str, value: object, indent: str = "", depth: int = 0) -> li
     return [f"{indent}{key}: {_inline(value)}"]
 
 
+def _topic(text: str) -> str:
+    """A topic name: an empty one fell back to the default topic without a word."""
+    if not text.strip() or not text.isprintable():
+        raise argparse.ArgumentTypeError(f"must be a topic name, not {text!r}")
+    return text
+
+
 def _data_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--joint-names", nargs="+", metavar="NAME",
                         help="the recording's names of the joints, in the model's order: a bag's JointState "
                              f"names, or which of a CSV's joint columns ({' '.join(JOINT_NAMES)}, the only ones "
                              "it has) feed them (default: the model's own names; for training those four)")
-    parser.add_argument("--joint-topic", help=f"JointState topic in the bag (default: {JOINT_TOPIC})")
+    parser.add_argument("--joint-topic", type=_topic, help=f"JointState topic in the bag (default: {JOINT_TOPIC})")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

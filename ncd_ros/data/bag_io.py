@@ -671,6 +671,10 @@ def _truth(path: Path, chosen: Mapping[str, tuple[str, str]], signals: Mapping[s
         stamps, values = samples["t"], samples["value"]
         force = None
         if msgtype == WRENCH_STAMPED:  # the force times the edges between samples, then it is let go
+            bad = np.flatnonzero(~np.isfinite(values))
+            if bad.size:  # as a CSV's force column: a NaN force would only look like no contact
+                raise InputDataError(f"{path}: topic {topic}: force {values[bad[0]]} at t={stamps[bad[0]]:.6f} s is "
+                                     "not a finite number")
             force, values = {side: values}, contact_from_force(stamps, values, force_threshold, hysteresis, 0.0)
         sides.append(truth_from_contact({side: (stamps, values)}, min_duration, force, force_threshold))
     if not sides:

@@ -113,6 +113,8 @@ def _parse_rows(path: Path, rows_after_header: Iterable[list[str]], header: list
         for name, index in zip(wanted, indices, strict=True):
             cell = row[index].strip()
             try:
+                if "_" in cell:  # float() reads "0_5" as 5.0: a digit separator, never a CSV number
+                    raise ValueError(cell)
                 value = float(cell)
             except ValueError:
                 problem = "empty cell" if not cell else f"not a number: {cell!r}"
