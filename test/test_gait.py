@@ -145,7 +145,7 @@ def test_joint_names_no_model_file_can_hold_are_refused_before_training(dev_reco
     long_names = tuple(f"{name}_{'x' * 300}" for name in window.joints.joint_names)
     renamed = Recording(replace(window.joints, joint_names=long_names), window.truth, "long")
     with pytest.raises(InputDataError, match=r"long: a model holds at most 64 joints with printable names of up to "
-                                             r"256 characters, got 4, among them 'left_hip_xxx"):
+                                             r"256 characters, got 4 joints, 'left_hip_xxx.* among them too long"):
         GaitNCD().fit(renamed)
 
 

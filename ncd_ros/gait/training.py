@@ -160,7 +160,8 @@ class GaitNCD(BaseEstimator):
     search (None: the preset's; one value each means no search); ``dwell_options_s``: candidate minimum dwell times;
     ``transition_names``: names for transitions when the recording has no truth (``{"left0->left1":
     "left_heel_strike"}``); ``offset_time_constant_s``: the joint-offset tracker's time constant
-    (``features.OffsetTracker``; 0: angles as measured).
+    (``features.OffsetTracker``; 0: angles as measured). After ``fit``: ``model_``, ``scopes_`` (the channel
+    scopes searched: ``legs`` needs every joint's name to say its leg), ``search_results_``, ``sample_rate_hz_``.
     """
 
     def __init__(
@@ -309,8 +310,8 @@ class GaitNCD(BaseEstimator):
         if unfit or len(joints.joint_names) > MAX_JOINTS:  # else a model is saved that no loader takes
             raise InputDataError(
                 f"{recording.source}: a model holds at most {MAX_JOINTS} joints with printable names of up to "
-                f"{MAX_NAME} characters, got {len(joints.joint_names)}" + (f", among them {brief(unfit[0])}"
-                                                                           if unfit else ""))
+                f"{MAX_NAME} characters, got {len(joints.joint_names)} joints"
+                + (f", {brief(unfit[0])} among them too long or not printable" if unfit else ""))
         longest = max(self._search_space()["window_s"])
         if len(joints) < 3 or joints.duration < longest:
             raise InputDataError(
