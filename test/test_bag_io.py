@@ -136,6 +136,33 @@ def test_a_metadata_yaml_that_lies_or_nests_deep_is_one_clear_error(tmp_path, da
         read_recording(bag)
 
 
+@pytest.mark.filterwarnings("ignore::ncd_ros.data.bag_stream.SequentialReadWarning")  # what a compressed bag gets
+def test_a_file_compressed_bag_reads_unless_it_would_unpack_beyond_the_free_space(tmp_path, monkeypatch):
+    """rosbags unpacks such a bag whole into the temporary folder first: a 64 kB file of zeros took 2 GB there
+    (and any size more with a larger file) before it was refused as no bag."""
+    import re
+
+    import zstandard
+
+    from ncd_ros.data import bag_io
+
+    states = [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(200)]
+    bag = joint_bag(tmp_path / "b", states)
+    plain = next(bag.glob("*.mcap"))
+    packed = plain.with_name(plain.name + ".zstd")
+    packed.write_bytes(zstandard.ZstdCompressor().compress(plain.read_bytes()))
+    plain.unlink()
+    metadata = bag / "metadata.yaml"
+    text = re.sub(r"compression_mode: .*", "compression_mode: FILE", metadata.read_text())
+    text = re.sub(r"compression_format: .*", "compression_format: zstd", text)
+    metadata.write_text(text.replace(plain.name, packed.name))
+    assert len(read_recording(bag).joints) == 200  # unpacked by rosbags, as rosbag2 writes such bags
+    monkeypatch.setattr(bag_io, "_unpack_budget", lambda: packed.stat().st_size)
+    with pytest.raises(InputDataError, match=r"b: its zstd-compressed files unpack to more than the 0\.0 GiB the "
+                                             r"temporary folder can spare"):
+        read_recording(bag)
+
+
 def test_missing_topic_lists_the_topics_of_the_bag(tmp_path):
     bag = joint_bag(tmp_path / "b", [joint_state(0.0, JOINT_NAMES, [1, 2, 3, 4])], topic="/robot/joint_states")
     with pytest.raises(InputDataError, match=r"no topic /joint_states.*it has: /robot/joint_states"):

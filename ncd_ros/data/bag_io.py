@@ -19,15 +19,19 @@ import errno
 import heapq
 import math
 import os
+import shutil
 import sqlite3
 import struct
+import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from pathlib import Path
+from pathlib import Path, PurePath
 from typing import Any, Literal, NamedTuple
 
 import apsw
 import numpy as np
+import yaml
+import zstandard
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.errors import ReaderError
 from rosbags.rosbag2.reader import zstd as rosbags_zstd  # the zstd module rosbags unpacks compressed bags with
@@ -291,6 +295,7 @@ def _open(path: Path) -> Iterator[Reader]:
         raise InputDataError(f"{path}: a folder without metadata.yaml, so not a rosbag2 bag; "
                              + (f"give its storage file ({', '.join(storage)}) instead, or " if storage else "")
                              + "`ros2 bag reindex` rebuilds a lost metadata.yaml")
+    _check_unpacking(path)
     try:
         reader = Reader(path)
         reader.open()
@@ -304,6 +309,39 @@ def _open(path: Path) -> Iterator[Reader]:
         raise InputDataError(f"{path}: damaged bag ({type(error).__name__}: {error})") from None
     finally:
         reader.close()
+
+
+UNPACK_HEADROOM_BYTES = 2**30
+
+
+def _unpack_budget() -> int:
+    """What a file-compressed bag may unpack to: the temporary folder's free space, less a GiB for everyone else."""
+    return shutil.disk_usage(tempfile.gettempdir()).free - UNPACK_HEADROOM_BYTES
+
+
+def _check_unpacking(path: Path) -> None:
+    """rosbags unpacks a file-compressed bag whole into the temporary folder before its first message is read, and
+    a 64 kB zstd file of zeros is 2 GB there: count what the files unpack to first (streamed, nothing written) and
+    refuse a bag that would fill the disk. Anything unreadable here is left for rosbags to name."""
+    try:
+        info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        compressed = str(info.get("compression_mode", "")).lower() == "file"
+        files = [path / PurePath(name).name for name in info["relative_file_paths"]] if compressed else []
+    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError, RecursionError):
+        return
+    budget, total = _unpack_budget(), 0
+    for file in files:
+        try:
+            with file.open("rb") as stream, \
+                    zstandard.ZstdDecompressor().stream_reader(stream, read_across_frames=True) as unpacked:
+                while chunk := unpacked.read(2**20):
+                    total += len(chunk)
+                    if total > budget:
+                        raise InputDataError(f"{path}: its zstd-compressed files unpack to more than the "
+                                             f"{max(budget, 0) / 2**30:.1f} GiB the temporary folder can spare "
+                                             f"({tempfile.gettempdir()}); decompress the bag elsewhere first")
+        except (OSError, zstandard.ZstdError):
+            return
 
 
 def _topic_connections(path: Path, reader: Reader, topics: Iterable[str]) -> list:
