@@ -131,4 +131,4 @@ def test_a_quote_that_does_not_close_is_named_by_the_line_it_opens_on(tmp_path):
     rows[500][2] = '"0.2'
     message = error_of(write_csv(tmp_path / "w.csv", HEADER, rows))
     assert "w.csv: line 502: not readable as CSV (field larger than field limit" in message
-    assert "a quote that does not close" in message
+    assert "(field larger than field limit (131072): a cell that long, or a quote that does not close)" in message

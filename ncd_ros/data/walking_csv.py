@@ -155,7 +155,7 @@ def read_walking_table(path: str | os.PathLike[str]) -> WalkingTable:
         raise InputDataError(f"{path}: not a readable CSV text file ({error})") from None
     except csv.Error as error:
         # a quote that does not close reads the rest of the file as one cell, up to the field limit
-        cause = ", from a quote that does not close" if "field limit" in str(error) else ""
+        cause = ": a cell that long, or a quote that does not close" if "field limit" in str(error) else ""
         raise InputDataError(f"{path}: line {ended + 1}: not readable as CSV ({error}{cause})") from None
     column = {name: table[:, index] for index, name in enumerate(wanted)}
 
