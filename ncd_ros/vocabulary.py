@@ -16,7 +16,6 @@ EVENT_KINDS = ("heel_strike", "toe_off")
 EVENT_NAMES = tuple(f"{side}_{kind}" for side in SIDES for kind in EVENT_KINDS)
 
 
-
 def joint_side(name: str) -> str | None:
     """The leg a joint's name puts it on: a word ``left`` / ``l`` or ``right`` / ``r`` in it, in any case
     (``left_hip``, ``l_hip_flexion``, ``hip_R``, ``right-knee``); None when it names neither leg, or both. A robot's

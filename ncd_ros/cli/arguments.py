@@ -8,6 +8,7 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
+from ncd_ros.data.paths import special_kind
 from ncd_ros.errors import InputDataError
 
 
@@ -82,9 +83,10 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
             raise InputDataError(f"{path}: is inside the input bag {bag}; write the output outside it")
     if path.is_dir():
         raise InputDataError(f"{path}: is a folder; give the output a file name")
-    if path.is_symlink() or (path.exists() and not path.is_file()):
-        # the write renames a new file over the path: a link, device or FIFO would be replaced, not written to
-        what = "a symbolic link" if path.is_symlink() else "not a regular file (a device, FIFO or socket)"
+    # the write renames a new file over the path: a link, device or FIFO would be replaced, not written to
+    kind = None if path.is_symlink() or not path.exists() else special_kind(path.stat().st_mode)
+    if path.is_symlink() or kind:
+        what = f"not a regular file ({kind})" if kind else "a symbolic link"
         raise InputDataError(f"{path}: is {what}, which the output would replace; give a regular file's path")
     if path.exists() and not force:
         raise InputDataError(f"{path}: already exists; pass --force to overwrite it")

@@ -381,12 +381,18 @@ def _channel_spec(channel: Channel) -> dict[str, Any]:
             "n_modes": channel.n_modes, "n_features": channel.lift.n_features}
 
 
+def holdable_joint_names(names: Sequence[Any]) -> bool:
+    """Whether a model file can hold these joint names: 1 to MAX_JOINTS distinct printable names of up to MAX_NAME
+    characters (the loader's check, which training applies before it works, so that it never saves a model the
+    loader refuses)."""
+    return 0 < len(names) <= MAX_JOINTS and all(is_text(n, MAX_NAME) for n in names) and len(set(names)) == len(names)
+
+
 def _header_problems(header: dict[str, Any]) -> list[str]:
     """Types and ranges of every header field (the checksum proves a file intact, not sensible)."""
     names, channels, voters = (header.get(key) for key in ("joint_names", "channels", "voters"))
     problems = []
-    if not (isinstance(names, list) and 0 < len(names) <= MAX_JOINTS and all(is_text(n, MAX_NAME) for n in names)
-            and len(set(names)) == len(names)):
+    if not (isinstance(names, list) and holdable_joint_names(names)):
         problems.append(f"joint_names must be 1 to {MAX_JOINTS} distinct printable names")
     if not is_number(header.get("sample_rate_hz"), *SAMPLE_RATE_RANGE_HZ):
         problems.append(f"sample_rate_hz must be a number in {list(SAMPLE_RATE_RANGE_HZ)}")

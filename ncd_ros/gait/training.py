@@ -53,6 +53,7 @@ from ncd_ros.gait.model import (
     GaitModel,
     Transition,
     channel_events,
+    holdable_joint_names,
 )
 from ncd_ros.gait.naming import ALL_EDGES, ModeTrack, event_cost, learn_transitions, transition_events
 from ncd_ros.gait.presets import PRESETS
@@ -306,8 +307,8 @@ class GaitNCD(BaseEstimator):
     def _check_trainable(self, recording: Recording) -> None:
         """Errors that name the problem: joints a model file cannot name, too short, a joint with no finite sample."""
         joints = recording.joints
-        unfit = [name for name in joints.joint_names if not is_text(name, MAX_NAME)]
-        if unfit or len(joints.joint_names) > MAX_JOINTS:  # else a model is saved that no loader takes
+        if not holdable_joint_names(joints.joint_names):  # else a model is saved that no loader takes
+            unfit = [name for name in joints.joint_names if not is_text(name, MAX_NAME)]
             raise InputDataError(
                 f"{recording.source}: a model holds at most {MAX_JOINTS} joints with printable names of up to "
                 f"{MAX_NAME} characters, got {len(joints.joint_names)} joints"
