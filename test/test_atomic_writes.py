@@ -215,6 +215,22 @@ def test_an_output_that_cannot_replace_its_target_is_named_as_the_user_gave_it(t
     assert [path.name for path in tmp_path.iterdir()] == ["model.npz"] and target.is_dir()
 
 
+@pytest.mark.parametrize("command", [["slip", "train", "--seconds", "6", "-o"],
+                                     ["slip", "control", "--model", "m.npz", "--seconds", "1", "--plot"],
+                                     ["train", "{csv}", "-o"], ["evaluate", "{csv}", "--model", "{model}", "--plot"],
+                                     ["evaluate", "{csv}", "--model", "{model}", "--events-csv"]])
+def test_an_output_name_ending_in_a_slash_is_refused_not_written_beside_it(command, dev_model_path, walking_dir,
+                                                                           tmp_path, capsys):
+    """`--plot x.png/` names a folder x.png; the slash was dropped and a file x.png written."""
+    from ncd_ros.cli import main
+
+    inputs = {"csv": str(walking_dir / "moore2015_s15_pre.csv"), "model": str(dev_model_path)}
+    assert main([*(word.format(**inputs) for word in command), f"{tmp_path / 'out.npz'}/"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "names a folder (it ends in a slash)" in error
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_command_refuses_a_folder_as_its_output_file_before_any_work(tmp_path, capsys):
     """`--force` does not make a folder a file: refused up front, naming the folder, exit status 2."""
     from ncd_ros.cli import main

@@ -139,6 +139,18 @@ def test_sigterm_during_import_leaves_nothing_behind(walking_dir, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.csv"]
 
 
+def test_bag_info_refuses_metadata_with_counts_or_times_no_bag_has(walking_dir, tmp_path):
+    """bag-info reports metadata.yaml as it stands: a negative message count was printed as the bag's."""
+    bag = tmp_path / "bag"
+    assert ncd("import-csv", walking_dir / "moore2015_s15_pre.csv", bag).returncode == 0
+    metadata = bag / "metadata.yaml"
+    good = metadata.read_text()
+    metadata.write_text(good.replace("- message_count: ", "- message_count: -", 1))
+    assert_one_line_exit_2(ncd("bag-info", bag), f"{bag}: metadata.yaml is damaged (message counts")
+    metadata.write_text(good)
+    assert ncd("bag-info", bag).returncode == 0
+
+
 def test_a_bag_whose_metadata_is_cut_short_is_one_line_exit_2(walking_dir, tmp_path):
     """The YAML parser's own message spans lines; the user still gets one."""
     bag = tmp_path / "bag"

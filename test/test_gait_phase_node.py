@@ -125,6 +125,13 @@ def _velocity_wrong_length(stamp, names, row):
     return joint_state(stamp, names, row, velocities=[0.0])
 
 
+def _effort_wrong_length(stamp, names, row):
+    """Unused by the estimator, but a bag of such messages is refused offline: the node took them."""
+    message = joint_state(stamp, names, row)
+    message.effort = [0.0]
+    return message
+
+
 def _stamp_backwards(stamp, names, row):
     return joint_state(stamp - 0.5, names, row)
 
@@ -132,7 +139,7 @@ def _stamp_backwards(stamp, names, row):
 @pytest.mark.parametrize(("bad_message", "reason"), [
     (_nan, "non_finite"), (_inf, "non_finite"), (_glitch, "out_of_range"), (_missing_joint, "missing_joint"),
     (_duplicate_joint, "duplicate_joint"), (_invalid_stamp, "invalid_stamp"),
-    (_wrong_length, "wrong_length"), (_velocity_wrong_length, "wrong_length"),
+    (_wrong_length, "wrong_length"), (_velocity_wrong_length, "wrong_length"), (_effort_wrong_length, "wrong_length"),
     (_stamp_backwards, "stamp_not_increasing"),
 ])
 def test_a_bad_sample_is_rejected_counted_answered_with_255_and_the_node_goes_on_unchanged(

@@ -59,7 +59,8 @@ def test_a_pickle_that_would_run_code_is_refused_and_runs_nothing(tmp_path):
 
 @pytest.mark.parametrize("member", ["../../escaped.npy", "/tmp/ncd_absolute_escape.npy", "sub/../../up.npy"])
 def test_member_names_that_point_outside_write_nothing_anywhere(member, dev_model_path, tmp_path):
-    """With a valid checksum over every member, the model loads and the extra member is only an array in memory."""
+    """With a valid checksum over every member: refused for the member no header field uses, and nothing is
+    written where its name points (the archive is read in memory)."""
     folder = tmp_path / "a" / "b"
     folder.mkdir(parents=True)
     with np.load(dev_model_path, allow_pickle=False) as archive:
@@ -74,8 +75,8 @@ def test_member_names_that_point_outside_write_nothing_anywhere(member, dev_mode
         for name, array in arrays.items():
             archive.writestr(f"{name}.npy", npy_bytes(array))
     before = tree(tmp_path)
-    model = GaitModel.load(path)
-    assert model.model_id == GaitModel.load(dev_model_path).model_id
+    with pytest.raises(ModelFileError, match=re.escape(f"arrays ['{member.removesuffix('.npy')}'] that no field")):
+        GaitModel.load(path)
     assert tree(tmp_path) == before
     assert not Path("/tmp/ncd_absolute_escape.npy").exists() and not (tmp_path / "escaped.npy").exists()
 
@@ -242,6 +243,19 @@ def _feature_count_as(kind):
     return change
 
 
+def _self_transition(header):
+    """A switch from a mode to itself, which no mode filter makes: an event that can never come, loaded silently."""
+    header["transitions"][0]["target"] = header["transitions"][0]["source"]
+
+
+def _voter_for_an_unnamed_event(header):
+    """Voters second the events of the model's channels; one voting alone emitted events no channel names."""
+    header["voter_transitions"][0]["event"] = "left_hop"
+
+
+RANGE_HEADERS |= {"self-transition": (_self_transition, "two different modes"),
+                  "voter for an event no channel names": (_voter_for_an_unnamed_event,
+                                                          r"vote for \['left_hop'\], which no channel")}
 RANGE_HEADERS |= {"feature count as text": (_feature_count_as(str), r"n_features '\d+', but"),
                   "feature count as a float": (_feature_count_as(float), r"n_features \d+\.0, but")}
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -101,6 +102,14 @@ def test_non_finite_arrays_with_a_valid_checksum_are_refused(array, slip_path, t
     with pytest.raises(ModelFileError, match=f"{array} must hold finite floats"):
         HybridKoopmanModel.load(path)
     assert_one_line_exit_2(ncd("slip", "control", "--model", path, "--seconds", 1), "finite floats")
+
+
+def test_an_array_the_header_does_not_describe_is_refused(slip_path, tmp_path):
+    """A file of ours holds only the arrays its header accounts for; an 8 MB extra member loaded silently."""
+    header, arrays = parts(slip_path)
+    path = signed(tmp_path / "extra.npz", header, {**arrays, "payload": np.zeros(2**20)})
+    with pytest.raises(ModelFileError, match=re.escape("arrays ['payload'] that no field of the header uses")):
+        HybridKoopmanModel.load(path)
 
 
 def test_a_format_1_file_says_to_re_train(slip_path, tmp_path):

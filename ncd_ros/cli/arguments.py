@@ -68,6 +68,8 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
     is read)."""
     if path is None:
         return
+    if str(path).endswith(("/", os.sep)):  # Path() drops the slash, and the file would be written beside it
+        raise InputDataError(f"{path}: names a folder (it ends in a slash); give the output a file name")
     path = Path(path)
     if not path.parent.is_dir():
         raise InputDataError(f"{path}: folder {path.parent} does not exist")
@@ -114,8 +116,8 @@ def check_figure(path: str | Path | None) -> None:
 
 def check_outputs(force: bool, outputs: Sequence[str | Path | None], inputs: Sequence[str | Path | None]) -> None:
     """:func:`check_output` for each of several outputs, which must be distinct files too."""
-    given = [Path(path) for path in outputs if path is not None]
+    given = [path for path in outputs if path is not None]
     for index, path in enumerate(given):
         check_output(path, force, inputs)
-        if any(path.resolve() == other.resolve() for other in given[:index]):
+        if any(Path(path).resolve() == Path(other).resolve() for other in given[:index]):
             raise InputDataError(f"{path}: given for two outputs; each needs its own file")

@@ -25,7 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Simulate SECONDS of hopping under a Raibert-style controller on the true model, with "
                     "exploration noise, and fit the hybrid model: NCD modes, an SVM guard, one Koopman model per "
                     "mode.")
-    train.add_argument("-o", "--output", required=True, type=Path, metavar="MODEL", help="model file to write (.npz)")
+    train.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write (.npz)")
     train.add_argument("--bag", type=Path, metavar="BAG",
                        help="also save the training trajectory as this rosbag2 bag (default: no bag)")
     train.add_argument("--seconds", type=_simulated_seconds, default=30.0,
@@ -50,7 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     control.add_argument("--controller", choices=SLIP_CONTROLLER_NAMES, default=SLIP_CONTROLLER_NAMES[0],
                          help="sampling MPC (default) or discrete Sequential Action Control, both on the model")
     control.add_argument("--json", action="store_true", help="print the figures as one JSON object")
-    control.add_argument("--plot", type=Path, metavar="PNG", help="write a PNG of the trajectory and the controls")
+    control.add_argument("--plot", metavar="PNG", help="write a PNG of the trajectory and the controls")
     add_force(control)
     control.set_defaults(run=run_control)
 

@@ -825,7 +825,12 @@ def bag_summary(path: str | Path) -> dict:
     path = Path(path)
     with _open(path) as reader:
         storage, files, _ = storage_files(path)
+        counts = [reader.message_count, *(connection.msgcount for connection in reader.connections)]
         start, end = (reader.start_time, reader.end_time) if reader.message_count else (0, 0)
+        if min(counts) < 0 or end < start:  # shown as read, these would be figures no bag has
+            raise InputDataError(f"{path}: metadata.yaml is damaged (message counts {counts[0]}, "
+                                 f"{', '.join(map(str, counts[1:])) or 'no topics'}; log time {start / 1e9:.3f} .. "
+                                 f"{end / 1e9:.3f} s); `ros2 bag reindex` rebuilds it")
         try:
             seek = index_used(path)
         except sqlite3.DatabaseError as error:

@@ -21,6 +21,7 @@ import stat
 import tokenize
 import zipfile
 import zlib
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeGuard
@@ -29,7 +30,7 @@ import numpy as np
 
 from ncd_ros.data.atomic import atomic_output
 from ncd_ros.data.paths import special_kind
-from ncd_ros.errors import ModelFileError
+from ncd_ros.errors import ModelFileError, brief
 
 MAX_FILE_BYTES = 16 * 2**20  # a model is a few kB: a file near this is not one (or is a zip bomb)
 MAX_MEMBERS = 256
@@ -283,6 +284,13 @@ def array_problems(arrays: dict[str, np.ndarray], shapes: dict[str, tuple[int, .
         elif np.abs(array).max(initial=0.0) > MAX_MAGNITUDE:
             problems.append(f"array {name} must lie in [-{MAX_MAGNITUDE:g}, {MAX_MAGNITUDE:g}]")
     return problems
+
+
+def unexpected_members(arrays: dict[str, np.ndarray], expected: Iterable[str]) -> list[str]:
+    """Arrays the header does not account for: a file of this writer holds none, so one that does was made
+    otherwise and is not what its header describes."""
+    extra = sorted(set(arrays) - set(expected))
+    return [f"arrays {brief(extra, 120)} that no field of the header uses"] if extra else []
 
 
 def scale_problems(name: str, arrays: dict[str, np.ndarray]) -> list[str]:

@@ -32,9 +32,10 @@ from ncd_ros.data.model_file import (
     is_text,
     read_model_file,
     scale_problems,
+    unexpected_members,
     write_model_file,
 )
-from ncd_ros.errors import InputDataError, ModelFileError
+from ncd_ros.errors import InputDataError, ModelFileError, brief
 from ncd_ros.gait.features import OffsetTracker
 from ncd_ros.method.basis import Basis, feature_count
 from ncd_ros.method.indicator import LinearIndicator
@@ -342,9 +343,11 @@ class GaitModel:
         header, arrays = read_model_file(path, GAIT_MODEL)
         problems = _header_problems(header)
         if not problems:
-            problems = [f"{kind} {i}: {problem}" for kind in ("channel", "voter")
-                        for i, spec in enumerate(header[f"{kind}s"])
+            owners = [(kind, i, spec) for kind in ("channel", "voter") for i, spec in enumerate(header[f"{kind}s"])]
+            problems = [f"{kind} {i}: {problem}" for kind, i, spec in owners
                         for problem in _channel_problems(f"{kind}{i}", spec, arrays)]
+            problems += unexpected_members(arrays, [f"{kind}{i}_{name}" for kind, i, _ in owners
+                                                    for name in CHANNEL_ARRAYS])
         if problems:
             raise ModelFileError(f"{path}: inconsistent model file ({', '.join(problems)}); "
                                  "re-train it with `ncd train`")
@@ -432,8 +435,15 @@ def _header_problems(header: dict[str, Any]) -> list[str]:
     for key, owners in (("transitions", channels), ("voter_transitions", voters)):
         listed = header.get(key)
         if not (isinstance(listed, list) and all(_is_transition(t, owners) for t in listed)):
-            problems.append(f"{key} must name a channel and two of its modes, an event name, an offset within "
-                            f"{MAX_DURATION_S:g} s, a period in [0, {MAX_DURATION_S:g}] s and a count")
+            problems.append(f"{key} must name a channel and two different modes of it, an event name, an offset "
+                            f"within {MAX_DURATION_S:g} s, a period in [0, {MAX_DURATION_S:g}] s and a count")
+    if problems:
+        return problems
+    # a voter only seconds an event its model's channels emit; alone, it would emit events no channel names
+    unseconded = sorted({t.get("event", "") for t in header["voter_transitions"]}
+                        - {t.get("event", "") for t in header["transitions"]} - {""})
+    if unseconded:
+        problems.append(f"voter_transitions vote for {brief(unseconded, 120)}, which no channel transition names")
     return problems
 
 
@@ -443,6 +453,7 @@ def _is_transition(transition: Any, channels: list[dict[str, Any]]) -> bool:
         return False
     n_modes = channels[transition["channel"]]["n_modes"]
     return (is_int(transition.get("source"), 0, n_modes - 1) and is_int(transition.get("target"), 0, n_modes - 1)
+            and transition["source"] != transition["target"]  # a mode filter never switches to the mode it is in
             and is_text(transition.get("event", ""), MAX_NAME, allow_empty=True)
             and is_number(transition.get("offset_s", 0.0), -MAX_DURATION_S, MAX_DURATION_S)
             and is_number(transition.get("period_s", 0.0), 0.0, MAX_DURATION_S)

@@ -28,6 +28,7 @@ from ncd_ros.data.model_file import (
     is_text,
     read_model_file,
     scale_problems,
+    unexpected_members,
     write_model_file,
 )
 from ncd_ros.errors import ModelFileError
@@ -151,7 +152,7 @@ def _array_problems(header: dict[str, Any], arrays: dict[str, np.ndarray]) -> li
         "indicator_bias": (n_modes,), "operators": (n_modes, n_obs, n_features + N_CONTROL_FEATURES),
         "observation_low": (n_obs,), "observation_high": (n_obs,),
     }
-    problems = array_problems(arrays, shapes)
+    problems = array_problems(arrays, shapes) + unexpected_members(arrays, [*shapes, "stance_modes"])
     stance = arrays.get("stance_modes")
     if stance is None or stance.dtype != np.bool_ or stance.shape != (n_modes,):
         problems.append(f"array stance_modes must be {n_modes} booleans")
