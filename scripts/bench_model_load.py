@@ -113,6 +113,8 @@ def gait_cases(good: Path, folder: Path) -> dict[str, Path]:
     cases["gait: 8 MB string member"] = archive(folder / "g_text.npz", {
         "header.npy": npy(np.frombuffer(json.dumps(header).encode(), np.uint8)),
         "extra.npy": npy(np.full(2**19, "abcd"))})
+    cases["gait: 8 MB float member the header does not describe (valid checksum)"] = signed(
+        folder / "g_extra.npz", header, dict(arrays, extra=np.zeros(2**20)))
     cases["gait: header nested 4,000,000 deep"] = archive(folder / "g_nested.npz", {
         "header.npy": npy(np.frombuffer(b"[" * 4_000_000 + b"]" * 4_000_000, np.uint8))})
     return cases

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ncd_ros.data.walking_csv import read_walking_csv, read_walking_table
+from ncd_ros.data.walking_csv import MAX_LINE_CHARS, read_walking_csv, read_walking_table
 from ncd_ros.errors import InputDataError
 from ncd_ros.vocabulary import JOINT_NAMES
 
@@ -123,6 +123,14 @@ def test_a_file_separated_by_semicolons_or_tabs_is_named_as_such(tmp_path):
         assert "line 1: missing column time, left_hip" in message and f"the columns are separated by {name}" in message
     comma = error_of(write_csv(tmp_path / "w.csv", ["time", "left_hip"], [[0, 1]]))
     assert "missing column left_knee" in comma and "separated by" not in comma
+
+
+def test_a_line_longer_than_any_walking_row_is_refused_where_it_is_read(tmp_path):
+    """Read whole, a 300 MB line of commas took 19 s and 2.8 GB before it was refused as 300,000,001 cells."""
+    rows = [[f"{0.01 * i:.2f}", "0.1", "0.2", "0.3", "0.4", "0", "0"] for i in range(100)]
+    rows[50][6] = "0" + "," * MAX_LINE_CHARS
+    message = error_of(write_csv(tmp_path / "w.csv", HEADER, rows))
+    assert f"w.csv: line 52 is longer than {MAX_LINE_CHARS} characters" in message
 
 
 def test_a_quote_that_does_not_close_is_named_by_the_line_it_opens_on(tmp_path):

@@ -17,6 +17,7 @@ from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -34,6 +35,8 @@ from ncd_ros.errors import InputDataError
 from ncd_ros.vocabulary import JOINT_NAMES, SIDES
 
 TIME_COLUMN = "time"
+MAX_LINE_CHARS = 2**16  # a row of a few joints and forces is well under 1 kB; read unbounded, a 300 MB line of
+# commas is held whole and then split into as many cells
 VELOCITY_SUFFIX = "_vel"
 FORCE_SUFFIX = "_grf"
 CONTACT_SUFFIX = "_contact"
@@ -130,6 +133,17 @@ def _parse_rows(path: Path, rows_after_header: Iterable[list[str]], header: list
     return np.frombuffer(lines, dtype=np.int64), np.frombuffer(cells, dtype=np.float64).reshape(len(lines), -1)
 
 
+def _bounded_lines(path: Path, handle: TextIO) -> Iterator[str]:
+    """The file's lines, each read at most MAX_LINE_CHARS + 1 characters far (a longer one is refused there)."""
+    number = 0
+    while line := handle.readline(MAX_LINE_CHARS + 1):
+        number += 1
+        if len(line) > MAX_LINE_CHARS:
+            raise InputDataError(f"{path}: line {number} is longer than {MAX_LINE_CHARS} characters; a walking CSV "
+                                 "row is a time and a few numbers")
+        yield line
+
+
 def read_walking_table(path: str | os.PathLike[str]) -> WalkingTable:
     """Parse and validate a canonical walking CSV; raise InputDataError naming file, line and column."""
     path = Path(path)
@@ -137,7 +151,7 @@ def read_walking_table(path: str | os.PathLike[str]) -> WalkingTable:
     ended = 0  # the line the last whole row ended on: a csv.Error is in the row after it
     try:
         with path.open(newline="", encoding="utf-8-sig") as handle:  # a BOM (spreadsheet export) is no column name
-            reader = csv.reader(handle)
+            reader = csv.reader(_bounded_lines(path, handle))
 
             def rows() -> Iterator[list[str]]:
                 nonlocal ended
