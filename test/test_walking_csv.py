@@ -126,7 +126,7 @@ def test_a_file_separated_by_semicolons_or_tabs_is_named_as_such(tmp_path):
 
 
 def test_a_line_longer_than_any_walking_row_is_refused_where_it_is_read(tmp_path):
-    """Read whole, a 300 MB line of commas took 19 s and 2.8 GB before it was refused as 300,000,001 cells."""
+    """Read whole, a 300 MB line of commas took 15 s and 2.8 GB before it was refused as 300,000,001 cells."""
     rows = [[f"{0.01 * i:.2f}", "0.1", "0.2", "0.3", "0.4", "0", "0"] for i in range(100)]
     rows[50][6] = "0" + "," * MAX_LINE_CHARS
     message = error_of(write_csv(tmp_path / "w.csv", HEADER, rows))

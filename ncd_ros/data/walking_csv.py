@@ -35,8 +35,8 @@ from ncd_ros.errors import InputDataError
 from ncd_ros.vocabulary import JOINT_NAMES, SIDES
 
 TIME_COLUMN = "time"
-MAX_LINE_CHARS = 2**16  # a row of a few joints and forces is well under 1 kB; read unbounded, a 300 MB line of
-# commas is held whole and then split into as many cells
+MAX_LINE_CHARS = 2**20  # room for a motion-capture export of tens of thousands of columns; read unbounded, a
+# 300 MB line of commas was held whole and then split into as many cells
 VELOCITY_SUFFIX = "_vel"
 FORCE_SUFFIX = "_grf"
 CONTACT_SUFFIX = "_contact"
@@ -139,8 +139,8 @@ def _bounded_lines(path: Path, handle: TextIO) -> Iterator[str]:
     while line := handle.readline(MAX_LINE_CHARS + 1):
         number += 1
         if len(line) > MAX_LINE_CHARS:
-            raise InputDataError(f"{path}: line {number} is longer than {MAX_LINE_CHARS} characters; a walking CSV "
-                                 "row is a time and a few numbers")
+            raise InputDataError(f"{path}: line {number} is longer than {MAX_LINE_CHARS} characters; not a row of "
+                                 "a walking CSV")
         yield line
 
 
