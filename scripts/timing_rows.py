@@ -1,0 +1,97 @@
+#!/usr/bin/env python3
+"""The 40 timing rows that event-timing changes are judged on (docs/results.md, "What each change did"): NCD's
+offset MAE per event in ten cases, and their mean. Prints figures; asserts nothing.
+
+    .venv/bin/python scripts/timing_rows.py [--data ../shared/data/walking] [--json]
+
+Cases (the default ``GaitNCD()`` in each, scored as ``ncd benchmark`` scores): Moore pre protocol A (train [5, 25)
+s, score [25 s, end)), Moore post B (the pre model on all of post), van der Zee A, van der Zee with the training
+window [2, 22) s (score [22 s, end)), Moore post A; and the short calibrations of ``scripts/stress_gait.py``: 10
+and 20 training strides on Moore pre A and on van der Zee A, 10 on Moore post B. Four events each: 40 rows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(REPO), str(REPO / "scripts")]
+
+from stress_gait import POST, PRE, VDZ, median_stride_s  # noqa: E402
+
+from ncd_ros.data.recording import Recording  # noqa: E402
+from ncd_ros.data.walking_csv import read_walking_table  # noqa: E402
+from ncd_ros.evaluation.benchmark import NcdDetector, score  # noqa: E402
+from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, TRAIN_DURATION_S, TRAIN_START_S  # noqa: E402
+
+
+@dataclass(frozen=True)
+class Case:
+    label: str
+    train: str
+    train_start: float
+    train_duration: float
+    test: str
+    test_start: float
+
+
+def cases(recordings: dict[str, Recording]) -> list[Case]:
+    end = TRAIN_START_S + TRAIN_DURATION_S
+    out = [Case("Moore pre A", PRE, TRAIN_START_S, TRAIN_DURATION_S, PRE, end),
+           Case("Moore post B", PRE, TRAIN_START_S, TRAIN_DURATION_S, POST, 0.0),
+           Case("van der Zee A", VDZ, TRAIN_START_S, TRAIN_DURATION_S, VDZ, end),
+           Case("van der Zee [2, 22)", VDZ, 2.0, TRAIN_DURATION_S, VDZ, 2.0 + TRAIN_DURATION_S),
+           Case("Moore post A", POST, TRAIN_START_S, TRAIN_DURATION_S, POST, end)]
+    for strides, name, test in ((10, PRE, PRE), (20, PRE, PRE), (10, VDZ, VDZ), (20, VDZ, VDZ), (10, PRE, POST)):
+        stride = median_stride_s(recordings[name])
+        test_start = 0.0 if test != name else TRAIN_START_S + 30 * stride  # as the stress table's learning curve
+        label = f"{'Moore pre' if name == PRE else 'van der Zee'} {strides} strides{' -> post' if test == POST else ''}"
+        out.append(Case(label, name, TRAIN_START_S, strides * stride, test, test_start))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    parser.add_argument("--data", type=Path, default=REPO.parent / "shared" / "data" / "walking",
+                        help="folder with the three dev CSVs (default: ../shared/data/walking beside the repo)")
+    parser.add_argument("--json", action="store_true", help="the rows as JSON")
+    args = parser.parse_args()
+    started = time.perf_counter()
+    recordings = {name: read_walking_table(args.data / f"{name}.csv").recording() for name in (PRE, POST, VDZ)}
+    fitted: dict[tuple[str, float, float], NcdDetector] = {}
+    rows = []
+    for case in cases(recordings):
+        key = (case.train, case.train_start, case.train_duration)
+        if key not in fitted:
+            fitted[key] = NcdDetector().fit(recordings[case.train].window(case.train_start, case.train_duration))
+        detector = fitted[key]
+        report = score(detector.detect(recordings[case.test]), recordings[case.test], case.test_start,
+                       tuple(detector.event_names_), DEFAULT_TOLERANCE_S)
+        rows.extend({"case": case.label, "event": event, "false_positives": scored["false_positives"],
+                     "false_negatives": scored["false_negatives"], "mae_ms": scored["offset_ms_mae"]}
+                    for event, scored in report["events"].items())
+    mean = float(np.mean([row["mae_ms"] for row in rows]))
+    errors = sum(row["false_positives"] + row["false_negatives"] for row in rows)
+    if args.json:
+        print(json.dumps({"rows": rows, "mean_mae_ms": mean, "false_events": errors}, indent=1))
+        return
+    for row in rows:
+        print(f"{row['case']:28s} {row['event']:18s} FP {row['false_positives']:2d} FN {row['false_negatives']:2d} "
+              f"MAE {row['mae_ms']:6.2f} ms")
+    commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip() or "unknown"
+    print(f"{len(rows)} rows: mean MAE {mean:.3f} ms, false or missed events {errors} (commit {commit}, "
+          f"{time.perf_counter() - started:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
