@@ -219,15 +219,16 @@ def test_an_output_that_cannot_replace_its_target_is_named_as_the_user_gave_it(t
                                      ["slip", "control", "--model", "m.npz", "--seconds", "1", "--plot"],
                                      ["train", "{csv}", "-o"], ["evaluate", "{csv}", "--model", "{model}", "--plot"],
                                      ["evaluate", "{csv}", "--model", "{model}", "--events-csv"]])
-def test_an_output_name_ending_in_a_slash_is_refused_not_written_beside_it(command, dev_model_path, walking_dir,
-                                                                           tmp_path, capsys):
+@pytest.mark.parametrize("ending", ["/", "/."])
+def test_an_output_name_ending_in_a_slash_is_refused_not_written_under_another_name(
+        command, ending, dev_model_path, walking_dir, tmp_path, capsys):
     """`--plot x.png/` names a folder x.png; the slash was dropped and a file x.png written."""
     from ncd_ros.cli import main
 
     inputs = {"csv": str(walking_dir / "moore2015_s15_pre.csv"), "model": str(dev_model_path)}
-    assert main([*(word.format(**inputs) for word in command), f"{tmp_path / 'out.npz'}/"]) == 2
+    assert main([*(word.format(**inputs) for word in command), f"{tmp_path / 'out.npz'}{ending}"]) == 2
     error = capsys.readouterr().err
-    assert error.count("\n") == 1 and "names a folder (it ends in a slash)" in error
+    assert error.count("\n") == 1 and "names a folder (it ends in a slash or a dot)" in error
     assert list(tmp_path.iterdir()) == []
 
 

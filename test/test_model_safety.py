@@ -248,14 +248,7 @@ def _self_transition(header):
     header["transitions"][0]["target"] = header["transitions"][0]["source"]
 
 
-def _voter_for_an_unnamed_event(header):
-    """Voters second the events of the model's channels; one voting alone emitted events no channel names."""
-    header["voter_transitions"][0]["event"] = "left_hop"
-
-
-RANGE_HEADERS |= {"self-transition": (_self_transition, "two different modes"),
-                  "voter for an event no channel names": (_voter_for_an_unnamed_event,
-                                                          r"vote for \['left_hop'\], which no channel")}
+RANGE_HEADERS |= {"self-transition": (_self_transition, "two different modes")}
 RANGE_HEADERS |= {"feature count as text": (_feature_count_as(str), r"n_features '\d+', but"),
                   "feature count as a float": (_feature_count_as(float), r"n_features \d+\.0, but")}
 

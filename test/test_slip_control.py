@@ -113,6 +113,15 @@ def test_train_refuses_a_bag_it_cannot_write_before_any_work(tmp_path, capsys) -
     assert not any(existing.iterdir())
 
 
+def test_training_data_that_leave_a_mode_without_dynamics_is_one_line(tmp_path, capsys) -> None:
+    """20 s of seed 1: a learned mode kept a single snapshot pair, and the fit ended in a ValueError traceback
+    ("no samples ... to fit a Koopman operator on") after a divide-by-zero warning."""
+    assert main(["slip", "train", "--seconds", "20", "--seed", "1", "-o", str(tmp_path / "slip.npz")]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "holds fewer than two pairs of consecutive samples" in error
+    assert not any(tmp_path.iterdir())
+
+
 def test_a_run_shorter_than_one_control_step_is_refused(model) -> None:
     """A model's step is its own (``dt`` in the file): a run that rounds to no step had no figures (IndexError)."""
     with pytest.raises(InputDataError, match=r"a 0\.004 s run rounds to no control step of the model \(0\.01 s each\)"):

@@ -133,6 +133,20 @@ def test_a_line_longer_than_any_walking_row_is_refused_where_it_is_read(tmp_path
     assert f"w.csv: line 52 is longer than {MAX_LINE_CHARS} characters" in message
 
 
+def test_a_line_of_the_longest_length_is_read_with_either_line_ending(tmp_path):
+    """The bound counts the characters of the line, not its ending: ignored columns fill one row to it (twelve
+    notes, each within the csv module's own cell limit)."""
+    notes = [f"note{i}" for i in range(12)]
+    rows = [[f"{0.01 * i:.2f}", "0.1", "0.2", "0.3", "0.4", "0", "0", *("x" for _ in notes)] for i in range(10)]
+    short = MAX_LINE_CHARS - len(",".join(rows[5]))
+    rows[5][-len(notes):] = ["x" * (1 + short // len(notes) + (i < short % len(notes))) for i in range(len(notes))]
+    assert len(",".join(rows[5])) == MAX_LINE_CHARS
+    for ending in ("\n", "\r\n"):
+        path = tmp_path / "w.csv"
+        path.write_bytes(ending.join(",".join(r) for r in [[*HEADER, *notes], *rows]).encode() + ending.encode())
+        assert len(read_walking_table(path).recording().joints) == 10
+
+
 def test_a_quote_that_does_not_close_is_named_by_the_line_it_opens_on(tmp_path):
     """It reads the rest of the file as one cell: the message gave csv's "field larger than field limit" alone."""
     rows = [[f"{0.01 * i:.2f}", "0.1", "0.2", "0.3", "0.4", "0", "0"] for i in range(20_000)]

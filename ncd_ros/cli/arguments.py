@@ -68,8 +68,8 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
     is read)."""
     if path is None:
         return
-    if str(path).endswith(("/", os.sep)):  # Path() drops the slash, and the file would be written beside it
-        raise InputDataError(f"{path}: names a folder (it ends in a slash); give the output a file name")
+    if os.path.basename(path) in ("", ".", ".."):  # "x.png/" or "x.png/.": Path() would make it the file x.png
+        raise InputDataError(f"{path}: names a folder (it ends in a slash or a dot); give the output a file name")
     path = Path(path)
     if not path.parent.is_dir():
         raise InputDataError(f"{path}: folder {path.parent} does not exist")

@@ -35,8 +35,8 @@ from ncd_ros.errors import InputDataError
 from ncd_ros.vocabulary import JOINT_NAMES, SIDES
 
 TIME_COLUMN = "time"
-MAX_LINE_CHARS = 2**20  # room for a motion-capture export of tens of thousands of columns; read unbounded, a
-# 300 MB line of commas was held whole and then split into as many cells
+MAX_LINE_CHARS = 2**20  # characters, the ending not counted: a lab export of some 40,000 full-precision columns;
+# read unbounded, a 300 MB line of commas was held whole and then split into as many cells
 VELOCITY_SUFFIX = "_vel"
 FORCE_SUFFIX = "_grf"
 CONTACT_SUFFIX = "_contact"
@@ -134,11 +134,12 @@ def _parse_rows(path: Path, rows_after_header: Iterable[list[str]], header: list
 
 
 def _bounded_lines(path: Path, handle: TextIO) -> Iterator[str]:
-    """The file's lines, each read at most MAX_LINE_CHARS + 1 characters far (a longer one is refused there)."""
+    """The file's lines, each read no further than MAX_LINE_CHARS characters and its ending (a longer one is
+    refused there)."""
     number = 0
-    while line := handle.readline(MAX_LINE_CHARS + 1):
+    while line := handle.readline(MAX_LINE_CHARS + 2):  # room for a CRLF ending
         number += 1
-        if len(line) > MAX_LINE_CHARS:
+        if len(line.rstrip("\r\n")) > MAX_LINE_CHARS:
             raise InputDataError(f"{path}: line {number} is longer than {MAX_LINE_CHARS} characters; not a row of "
                                  "a walking CSV")
         yield line

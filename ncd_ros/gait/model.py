@@ -35,7 +35,7 @@ from ncd_ros.data.model_file import (
     unexpected_members,
     write_model_file,
 )
-from ncd_ros.errors import InputDataError, ModelFileError, brief
+from ncd_ros.errors import InputDataError, ModelFileError
 from ncd_ros.gait.features import OffsetTracker
 from ncd_ros.method.basis import Basis, feature_count
 from ncd_ros.method.indicator import LinearIndicator
@@ -437,13 +437,6 @@ def _header_problems(header: dict[str, Any]) -> list[str]:
         if not (isinstance(listed, list) and all(_is_transition(t, owners) for t in listed)):
             problems.append(f"{key} must name a channel and two different modes of it, an event name, an offset "
                             f"within {MAX_DURATION_S:g} s, a period in [0, {MAX_DURATION_S:g}] s and a count")
-    if problems:
-        return problems
-    # a voter only seconds an event its model's channels emit; alone, it would emit events no channel names
-    unseconded = sorted({t.get("event", "") for t in header["voter_transitions"]}
-                        - {t.get("event", "") for t in header["transitions"]} - {""})
-    if unseconded:
-        problems.append(f"voter_transitions vote for {brief(unseconded, 120)}, which no channel transition names")
     return problems
 
 

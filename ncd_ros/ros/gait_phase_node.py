@@ -190,9 +190,9 @@ class _Pipeline:
         position, velocity = msg.position, msg.velocity
         if len(position) != len(names):
             raise InvalidSample("wrong_length", f"{len(position)} positions for {len(names)} names")
-        positions = [position[column] for column in columns]
         if len(msg.effort) not in (0, len(names)):  # unused here, but refused offline: the same messages count
             raise InvalidSample("wrong_length", f"{len(msg.effort)} efforts for {len(names)} names")
+        positions = [position[column] for column in columns]
         if len(velocity) == 0:
             return positions, None
         if len(velocity) != len(names):

@@ -50,9 +50,19 @@ def fit_mode_models(regressors: np.ndarray, standard: np.ndarray, labels: np.nda
     spanning a switch mixes two vector fields); they predict the next standardised state."""
     operators = []
     for mode in range(n_modes):
-        inside = (labels[:-1] == mode) & (labels[1:] == mode)
+        inside = _within_mode(labels, mode)
         operators.append(fit_operator(regressors[:-1][inside], standard[1:][inside], ridge))
     return np.stack(operators)
+
+
+def _within_mode(labels: np.ndarray, mode: int) -> np.ndarray:
+    """The snapshot pairs whose both samples carry ``mode``; with fewer than two the mode has no dynamics (nor a
+    residual spread) to learn, and the division by its spread or the operator fit would fail on it."""
+    inside = (labels[:-1] == mode) & (labels[1:] == mode)
+    if inside.sum() < 2:
+        raise InputDataError(f"learned mode {mode} holds fewer than two pairs of consecutive samples to fit its "
+                             "dynamics on: the data do not separate the modes (more data helps)")
+    return inside
 
 
 def relabel_by_dynamics(residuals: np.ndarray, labels: np.ndarray, n_modes: int) -> np.ndarray:
@@ -66,7 +76,7 @@ def relabel_by_dynamics(residuals: np.ndarray, labels: np.ndarray, n_modes: int)
     leaving it is the mixed one.
     ``residuals`` is (pairs, modes, n); ``labels`` the current sample labels (for the spreads).
     """
-    spread = np.stack([residuals[(labels[:-1] == m) & (labels[1:] == m), m].std(axis=0) for m in range(n_modes)])
+    spread = np.stack([residuals[_within_mode(labels, m), m].std(axis=0) for m in range(n_modes)])
     misfit = np.sqrt(((residuals / spread[None]) ** 2).sum(axis=2))
     pair_mode, pair_misfit = misfit.argmin(axis=1), misfit.min(axis=1)
     relabelled = np.append(pair_mode, pair_mode[-1])
