@@ -16,6 +16,7 @@ import os
 import re
 import shutil
 import zipfile
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -631,6 +632,47 @@ def test_a_damaged_compressed_mcap_chunk_is_an_input_data_error(compression, ind
     path.write_bytes(bytes(data))
     with pytest.raises(InputDataError, match=re.escape(f"{path}: damaged bag")):
         read_recording(path)
+
+
+def test_a_chunk_that_says_it_unpacks_to_a_terabyte_is_refused_before_anything_is_allocated(
+        bag_files, scratch, monkeypatch):
+    """A zstd frame without its content size, in a chunk whose index said 1 TB: zstandard asked for the terabyte,
+    and the read ended in "damaged bag (MemoryError)" (the same call alone took 230 s and 1000 s to fail)."""
+    import zstandard
+
+    monkeypatch.setattr(zstandard, "compress", zstandard.ZstdCompressor(write_content_size=False).compress)
+    path = craft_chunk_sizes(bag_files[".mcap"], scratch / "terabyte.mcap", "ZSTD", lambda size: 2**40)
+    with pytest.raises(InputDataError, match=r"says it unpacks to 1099511627776 bytes, more than the 1073741824"):
+        read_recording(path)
+
+
+def test_an_lz4_chunk_is_unpacked_no_further_than_its_index_says(bag_files, scratch):
+    """lz4 unpacked the whole frame whatever the index said (an lz4 frame holds up to 255 times its size)."""
+    path = craft_chunk_sizes(bag_files[".mcap"], scratch / "lz4.mcap", "LZ4", lambda size: size - 1)
+    with pytest.raises(InputDataError, match=r"lz4 chunk at byte \d+ unpacks to more than the \d+ bytes its index"):
+        read_recording(path)
+
+
+def craft_chunk_sizes(source: Path, path: Path, compression: str, size: Callable[[int], int]) -> Path:
+    """``source`` rewritten with chunks compressed so, each ChunkIndex record (opcode 0x08) then saying the chunk
+    unpacks to ``size(its size)``."""
+    from mcap.writer import CompressionType
+
+    copy_mcap(source, path, compression=CompressionType[compression])
+    data = bytearray(path.read_bytes())
+    position, crafted = 8, 0
+    while position + 9 <= len(data) and data[position] != 0x02:  # up to the footer
+        opcode, length = data[position], int.from_bytes(data[position + 1: position + 9], "little")
+        if opcode == 0x08:
+            field = position + 9 + 32  # after the start and end times, the chunk's offset and length
+            field += 4 + int.from_bytes(data[field: field + 4], "little") + 8  # message index offsets, their length
+            field += 4 + int.from_bytes(data[field: field + 4], "little") + 8  # compression name, compressed size
+            data[field: field + 8] = size(int.from_bytes(data[field: field + 8], "little")).to_bytes(8, "little")
+            crafted += 1
+        position += 9 + length
+    assert crafted
+    path.write_bytes(bytes(data))
+    return path
 
 
 def test_a_damaged_npy_header_is_a_model_file_error(model_bytes, scratch):

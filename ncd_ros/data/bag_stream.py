@@ -33,6 +33,8 @@ from ncd_ros.errors import InputDataError
 ALL_TIMES = (0, 2**63 - 1)
 FALLBACK_BATCH = 20_000  # messages per batch where rosbags or sqlite3 hands them over one by one
 MAX_LAYOUTS = 8  # distinct layouts tried per batch before the rest go through rosbags
+MAX_CHUNK_BYTES = 2**30  # what one MCAP chunk may unpack to: chunks of joint samples and foot forces are kilobytes
+# to megabytes; for a zstd frame without its size, in a chunk whose index said 1 TB, zstandard asked for the terabyte
 
 
 class SequentialReadWarning(UserWarning):
@@ -154,7 +156,11 @@ def _mcap_plan(file: Path, topics: Collection[str]) -> tuple[dict[int, str], lis
 
 
 def _decompress(payload: bytes, compression: str, size: int, offset: int) -> bytes:
-    """The chunk's records; damaged compressed data is a struct.error, as damaged records are (a damaged bag)."""
+    """The chunk's records, never more than ``size`` bytes (the index's): damaged compressed data is a
+    struct.error, as damaged records are (a damaged bag)."""
+    if size > MAX_CHUNK_BYTES:
+        raise struct.error(f"chunk at byte {offset} says it unpacks to {size} bytes, more than the "
+                           f"{MAX_CHUNK_BYTES} a chunk may (re-chunk the bag with `ros2 bag convert` if it is real)")
     if compression == "":
         return payload
     if compression == "zstd":
@@ -167,10 +173,14 @@ def _decompress(payload: bytes, compression: str, size: int, offset: int) -> byt
     if compression == "lz4":
         import lz4.frame
 
+        decompressor = lz4.frame.LZ4FrameDecompressor()
         try:
-            return lz4.frame.decompress(payload)
+            data = decompressor.decompress(payload, max_length=size)
         except RuntimeError as error:  # lz4.frame's only error type for bad frames
             raise struct.error(f"lz4 chunk at byte {offset}: {error}") from None
+        if not decompressor.eof:  # stopped at the index's size with more to come: an lz4 bomb is 255 times its size
+            raise struct.error(f"lz4 chunk at byte {offset} unpacks to more than the {size} bytes its index says")
+        return data
     raise InputDataError(f"unsupported MCAP chunk compression {compression!r}")
 
 
