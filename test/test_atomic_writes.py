@@ -228,7 +228,7 @@ def test_an_output_name_ending_in_a_slash_is_refused_not_written_under_another_n
     inputs = {"csv": str(walking_dir / "moore2015_s15_pre.csv"), "model": str(dev_model_path)}
     assert main([*(word.format(**inputs) for word in command), f"{tmp_path / 'out.npz'}{ending}"]) == 2
     error = capsys.readouterr().err
-    assert error.count("\n") == 1 and "names a folder (it ends in a slash or a dot)" in error
+    assert error.count("\n") == 1 and "names a folder (it ends in /, /. or /..)" in error
     assert list(tmp_path.iterdir()) == []
 
 

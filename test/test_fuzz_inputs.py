@@ -646,6 +646,14 @@ def test_a_chunk_that_says_it_unpacks_to_a_terabyte_is_refused_before_anything_i
         read_recording(path)
 
 
+def test_a_zstd_frame_that_states_more_than_its_index_is_refused_before_it_is_unpacked(bag_files, scratch):
+    """zstandard unpacks a frame to the size its header states, whatever bound it is given: a 677 kB bag whose
+    frames held 1.6 GB reached 1.6 GB of memory before its size was found to differ from the index's."""
+    path = craft_chunk_sizes(bag_files[".mcap"], scratch / "zstd_states_more.mcap", "ZSTD", lambda size: size - 1)
+    with pytest.raises(InputDataError, match=r"zstd chunk at byte \d+ says it unpacks to (\d+) bytes, its index"):
+        read_recording(path)
+
+
 def test_an_lz4_chunk_is_unpacked_no_further_than_its_index_says(bag_files, scratch):
     """lz4 unpacked the whole frame whatever the index said (an lz4 frame holds up to 255 times its size)."""
     path = craft_chunk_sizes(bag_files[".mcap"], scratch / "lz4.mcap", "LZ4", lambda size: size - 1)

@@ -249,6 +249,22 @@ def _self_transition(header):
 
 
 RANGE_HEADERS |= {"self-transition": (_self_transition, "two different modes")}
+
+
+def test_voters_may_name_an_event_no_channel_transition_names(dev_model, dev_recordings, tmp_path):
+    """What training writes when the chosen channel holds three of the four events (a 3-mode channel over all
+    joints) and its voters the fourth; a check that refused it refused models ``ncd train`` had just written."""
+    from dataclasses import replace
+
+    from ncd_ros.gait.estimator import StreamingEstimator
+
+    voters = tuple(replace(t, event="left_hop") if i == 0 else t for i, t in enumerate(dev_model.voter_transitions))
+    replace(dev_model, voter_transitions=voters).save(tmp_path / "voter_event.npz")
+    model = GaitModel.load(tmp_path / "voter_event.npz")
+    assert model.votes_needed["left_hop"] == 1  # one transition names it: its switches pass straight through
+    joints = dev_recordings[0].joints
+    hops = [e for e in StreamingEstimator(model).run(joints.stamps, joints.positions).events if e.name == "left_hop"]
+    assert len(hops) > 20  # about one per stride of the 57 s recording
 RANGE_HEADERS |= {"feature count as text": (_feature_count_as(str), r"n_features '\d+', but"),
                   "feature count as a float": (_feature_count_as(float), r"n_features \d+\.0, but")}
 

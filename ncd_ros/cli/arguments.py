@@ -69,7 +69,7 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
     if path is None:
         return
     if os.path.basename(path) in ("", ".", ".."):  # "x.png/" or "x.png/.": Path() would make it the file x.png
-        raise InputDataError(f"{path}: names a folder (it ends in a slash or a dot); give the output a file name")
+        raise InputDataError(f"{path}: names a folder (it ends in /, /. or /..); give the output a file name")
     path = Path(path)
     if not path.parent.is_dir():
         raise InputDataError(f"{path}: folder {path.parent} does not exist")

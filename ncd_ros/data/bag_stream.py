@@ -33,8 +33,8 @@ from ncd_ros.errors import InputDataError
 ALL_TIMES = (0, 2**63 - 1)
 FALLBACK_BATCH = 20_000  # messages per batch where rosbags or sqlite3 hands them over one by one
 MAX_LAYOUTS = 8  # distinct layouts tried per batch before the rest go through rosbags
-MAX_CHUNK_BYTES = 2**30  # what one MCAP chunk may unpack to: chunks of joint samples and foot forces are kilobytes
-# to megabytes; for a zstd frame without its size, in a chunk whose index said 1 TB, zstandard asked for the terabyte
+MAX_CHUNK_BYTES = 2**30  # what one compressed MCAP chunk may unpack to: chunks of joint samples and foot forces are
+# kilobytes to megabytes; a zstd frame (or index) saying 1 TB had zstandard ask for the terabyte
 
 
 class SequentialReadWarning(UserWarning):
@@ -156,17 +156,22 @@ def _mcap_plan(file: Path, topics: Collection[str]) -> tuple[dict[int, str], lis
 
 
 def _decompress(payload: bytes, compression: str, size: int, offset: int) -> bytes:
-    """The chunk's records, never more than ``size`` bytes (the index's): damaged compressed data is a
-    struct.error, as damaged records are (a damaged bag)."""
+    """The chunk's records, a compressed chunk unpacked no further than ``size`` bytes (the index's, at most
+    MAX_CHUNK_BYTES): damaged compressed data is a struct.error, as damaged records are (a damaged bag)."""
+    if compression == "":
+        return payload  # already read whole: nothing left to bound
     if size > MAX_CHUNK_BYTES:
         raise struct.error(f"chunk at byte {offset} says it unpacks to {size} bytes, more than the "
-                           f"{MAX_CHUNK_BYTES} a chunk may (re-chunk the bag with `ros2 bag convert` if it is real)")
-    if compression == "":
-        return payload
+                           f"{MAX_CHUNK_BYTES} a compressed chunk may (re-chunk the bag with `ros2 bag convert` if "
+                           "it is real)")
     if compression == "zstd":
         import zstandard
 
         try:
+            # a frame that states its size is unpacked to that size, whatever max_output_size says
+            stated = zstandard.frame_content_size(payload)
+            if stated not in (-1, size):
+                raise struct.error(f"zstd chunk at byte {offset} says it unpacks to {stated} bytes, its index {size}")
             return zstandard.ZstdDecompressor().decompress(payload, max_output_size=size)
         except zstandard.ZstdError as error:
             raise struct.error(f"zstd chunk at byte {offset}: {error}") from None

@@ -57,7 +57,7 @@ def fit_mode_models(regressors: np.ndarray, standard: np.ndarray, labels: np.nda
 
 def _within_mode(labels: np.ndarray, mode: int) -> np.ndarray:
     """The snapshot pairs whose both samples carry ``mode``; with fewer than two the mode has no dynamics (nor a
-    residual spread) to learn, and the division by its spread or the operator fit would fail on it."""
+    residual spread) to learn, and the operator fit, or the division by its spread, would fail on it."""
     inside = (labels[:-1] == mode) & (labels[1:] == mode)
     if inside.sum() < 2:
         raise InputDataError(f"learned mode {mode} holds fewer than two pairs of consecutive samples to fit its "
@@ -102,7 +102,7 @@ def merge_equivalent_modes(regressors: np.ndarray, standard: np.ndarray, labels:
         return [float(np.sum((targets[part] - inputs[part] @ operator.T) ** 2)) for part in parts]
 
     while labels.max() > 0:
-        own = [(labels[:-1] == m) & (labels[1:] == m) for m in range(int(labels.max()) + 1)]
+        own = [_within_mode(labels, m) for m in range(int(labels.max()) + 1)]
         alone = [errors(inside, [inside])[0] for inside in own]
         best, pair = ratio, None
         for i in range(len(own)):
