@@ -162,11 +162,17 @@ def markdown(rows: list[dict]) -> list[str]:
     return lines
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+def dev_data_parser(doc: str) -> argparse.ArgumentParser:
+    """A script's parser with its docstring as help and ``--data``, the folder of the three dev CSVs."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=doc)
     parser.add_argument("--data", type=Path, default=REPO.parent / "shared" / "data" / "walking",
                         help="folder with the three dev CSVs (default: ../shared/data/walking beside the repo)")
+    return parser
+
+
+def main() -> None:
+    parser = dev_data_parser(__doc__)
     parser.add_argument("--methods", nargs="+", choices=tuple(METHODS), metavar="METHOD",
                         help=f"methods (default: ncd {' '.join(PEERS_CHEAP)}; --fast: ncd)")
     parser.add_argument("--fast", action="store_true", help="NCD only (unless --methods), no 500 Hz row")

@@ -12,7 +12,6 @@ and 20 training strides on Moore pre A and on van der Zee A, 10 on Moore post B.
 
 from __future__ import annotations
 
-import argparse
 import json
 import subprocess
 import sys
@@ -25,7 +24,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO), str(REPO / "scripts")]
 
-from stress_gait import POST, PRE, VDZ, median_stride_s  # noqa: E402
+from stress_gait import POST, PRE, VDZ, dev_data_parser, median_stride_s  # noqa: E402
 
 from ncd_ros.data.recording import Recording  # noqa: E402
 from ncd_ros.data.walking_csv import read_walking_table  # noqa: E402
@@ -59,10 +58,7 @@ def cases(recordings: dict[str, Recording]) -> list[Case]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    parser.add_argument("--data", type=Path, default=REPO.parent / "shared" / "data" / "walking",
-                        help="folder with the three dev CSVs (default: ../shared/data/walking beside the repo)")
+    parser = dev_data_parser(__doc__)
     parser.add_argument("--json", action="store_true", help="the rows as JSON")
     args = parser.parse_args()
     started = time.perf_counter()
