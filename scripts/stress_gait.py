@@ -171,6 +171,12 @@ def dev_data_parser(doc: str) -> argparse.ArgumentParser:
     return parser
 
 
+def short_commit() -> str:
+    """The repository's commit, to stamp a printed table with (``unknown`` outside a git checkout)."""
+    return subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True,
+                          text=True).stdout.strip() or "unknown"
+
+
 def main() -> None:
     parser = dev_data_parser(__doc__)
     parser.add_argument("--methods", nargs="+", choices=tuple(METHODS), metavar="METHOD",
@@ -186,9 +192,7 @@ def main() -> None:
         print(json.dumps([{**row, "mae_ms": None if math.isinf(row["mae_ms"]) else row["mae_ms"]} for row in rows],
                          indent=1))  # null: an event never matched
         return
-    commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip() or "unknown"
-    print(f"Commit {commit}, {time.strftime('%Y-%m-%d', time.gmtime())}, {time.perf_counter() - started:.0f} s "
+    print(f"Commit {short_commit()}, {time.strftime('%Y-%m-%d', time.gmtime())}, {time.perf_counter() - started:.0f} s "
           "(`scripts/stress_gait.py" + (" --fast" if args.fast else "") + "`). Cells: worst FP % / worst FN % / "
           "worst offset MAE ms over the four events.\n")
     print("\n".join(markdown(rows)))

@@ -13,7 +13,6 @@ and 20 training strides on Moore pre A and on van der Zee A, 10 on Moore post B.
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -24,7 +23,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO), str(REPO / "scripts")]
 
-from stress_gait import POST, PRE, VDZ, dev_data_parser, median_stride_s  # noqa: E402
+from stress_gait import POST, PRE, STRIDES, VDZ, dev_data_parser, median_stride_s, short_commit  # noqa: E402
 
 from ncd_ros.data.recording import Recording  # noqa: E402
 from ncd_ros.data.walking_csv import read_walking_table  # noqa: E402
@@ -51,7 +50,7 @@ def cases(recordings: dict[str, Recording]) -> list[Case]:
            Case("Moore post A", POST, TRAIN_START_S, TRAIN_DURATION_S, POST, end)]
     for strides, name, test in ((10, PRE, PRE), (20, PRE, PRE), (10, VDZ, VDZ), (20, VDZ, VDZ), (10, PRE, POST)):
         stride = median_stride_s(recordings[name])
-        test_start = 0.0 if test != name else TRAIN_START_S + 30 * stride  # as the stress table's learning curve
+        test_start = 0.0 if test != name else TRAIN_START_S + max(STRIDES) * stride  # the stress table's curve
         label = f"{'Moore pre' if name == PRE else 'van der Zee'} {strides} strides{' -> post' if test == POST else ''}"
         out.append(Case(label, name, TRAIN_START_S, strides * stride, test, test_start))
     return out
@@ -83,9 +82,7 @@ def main() -> None:
     for row in rows:
         print(f"{row['case']:28s} {row['event']:18s} FP {row['false_positives']:2d} FN {row['false_negatives']:2d} "
               f"MAE {row['mae_ms']:6.2f} ms")
-    commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip() or "unknown"
-    print(f"{len(rows)} rows: mean MAE {mean:.3f} ms, false or missed events {errors} (commit {commit}, "
+    print(f"{len(rows)} rows: mean MAE {mean:.3f} ms, false or missed events {errors} (commit {short_commit()}, "
           f"{time.perf_counter() - started:.0f} s)")
 
 
