@@ -163,6 +163,94 @@ def test_a_file_compressed_bag_reads_unless_it_would_unpack_beyond_the_free_spac
         read_recording(bag)
 
 
+def message_compressed_bag(path, messages, storage):
+    """What `ros2 bag record --compression-mode message --compression-format zstd` writes: every message zstd."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+
+    from ncd_ros.data.bag_io import BAG_VERSION, STORAGES
+
+    writer = Writer(path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+    writer.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
+    with writer:
+        connection = writer.add_connection("/joint_states", JointState.__msgtype__, typestore=TYPESTORE)
+        for log_time_ns, message in messages:
+            writer.write(connection, log_time_ns, message if isinstance(message, bytes)
+                         else TYPESTORE.serialize_cdr(message, JointState.__msgtype__))
+    return path
+
+
+def states_at(stamps):
+    return [(seconds_to_ns(t), joint_state(t, JOINT_NAMES, [t, 1 + t, 2 + t, 3 + t])) for t in stamps]
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_message_compressed_bag_reads_by_its_index_as_the_plain_bag_does(tmp_path, storage):
+    """rosbags read such a bag sequentially, unpacking each message whole (see the next test)."""
+    from ncd_ros.data.bag_io import bag_summary
+
+    states = states_at(0.01 * np.arange(300))
+    plain = write_bag(tmp_path / "plain", [("/joint_states", state, t) for t, state in states], storage=storage)
+    packed = message_compressed_bag(tmp_path / "packed", states, storage)
+    expected, got = read_recording(plain), read_recording(packed)
+    np.testing.assert_array_equal(got.joints.positions, expected.joints.positions)
+    np.testing.assert_array_equal(got.joints.stamps, expected.joints.stamps)
+    window = load_recording(packed, start=1.0, duration=0.5)
+    np.testing.assert_array_equal(window.joints.stamps, expected.joints.stamps[100:150])
+    assert bag_summary(packed)["window_reads"] == bag_summary(plain)["window_reads"] != "sequential (no index)"
+    assert list(iter_bag_messages(packed)) == list(iter_bag_messages(plain))
+
+
+def test_a_split_message_compressed_bag_reads_file_after_file(tmp_path):
+    import yaml
+
+    states = states_at(0.01 * np.arange(200))
+    bag = message_compressed_bag(tmp_path / "b", states[:120], "sqlite3")
+    second = message_compressed_bag(tmp_path / "second", states[120:], "sqlite3")
+    (second / "second.db3").rename(bag / "b_1.db3")
+    metadata = yaml.safe_load((bag / "metadata.yaml").read_text())
+    info = metadata["rosbag2_bagfile_information"]
+    info["relative_file_paths"].append("b_1.db3")
+    info["message_count"] = info["topics_with_message_count"][0]["message_count"] = 200
+    info["duration"]["nanoseconds"] = seconds_to_ns(1.99)
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(metadata))
+    plain = write_bag(tmp_path / "plain", [("/joint_states", state, t) for t, state in states], storage="sqlite3")
+    np.testing.assert_array_equal(read_recording(bag).joints.positions, read_recording(plain).joints.positions)
+    assert [message[2] for message in iter_bag_messages(bag)] == [t for t, _ in states]
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_message_that_unpacks_beyond_its_bound_is_refused_as_it_is_unpacked(tmp_path, storage, monkeypatch):
+    """rosbags unpacked each message whole: a 512 kB sqlite3 bag holding one zstd message of 16 GB of zeros asked
+    for the 16 GB (a MemoryError after 22 s at 7.5 GB under an 8 GB limit; the OOM killer's choice without one).
+    The bound is lowered here so that the test unpacks megabytes, not the 256 MB it is."""
+    from ncd_ros.data import bag_stream
+
+    monkeypatch.setattr(bag_stream, "MAX_MESSAGE_BYTES", 2**20)
+    bomb = bytes(2**22)  # zeros, which zstd packs 1000-fold
+    bag = message_compressed_bag(tmp_path / "b", [*states_at([0.0, 0.01]), (seconds_to_ns(0.02), bomb)], storage)
+    where = r"messages row 3 of b\.db3" if storage == "sqlite3" else r"message at byte \d+ of the chunk at byte \d+"
+    for read in (read_recording, lambda path: list(iter_bag_messages(path))):
+        with pytest.raises(InputDataError, match=rf"b: damaged bag \(error: {where} unpacks to more than the "
+                                                 r"1048576 bytes a message may\)"):
+            read(bag)
+
+
+@pytest.mark.parametrize("damage", ["truncated", "not zstd"])
+def test_a_damaged_compressed_message_is_a_damaged_bag(tmp_path, damage):
+    import sqlite3
+
+    bag = message_compressed_bag(tmp_path / "b", states_at(0.01 * np.arange(10)), "sqlite3")
+    with sqlite3.connect(bag / "b.db3") as connection:
+        connection.execute("UPDATE messages SET data = " + ("substr(data, 1, length(data) - 4)"
+                                                            if damage == "truncated" else "x'0102030405'")
+                           + " WHERE id = 5")
+    with pytest.raises(InputDataError, match=r"b: damaged bag \(error: messages row 5 of b\.db3: "
+                                             + ("its zstd data ends inside a frame" if damage == "truncated"
+                                                else "Unable to decompress Zstandard data: Unknown frame descriptor")):
+        read_recording(bag)
+
+
 def test_missing_topic_lists_the_topics_of_the_bag(tmp_path):
     bag = joint_bag(tmp_path / "b", [joint_state(0.0, JOINT_NAMES, [1, 2, 3, 4])], topic="/robot/joint_states")
     with pytest.raises(InputDataError, match=r"no topic /joint_states.*it has: /robot/joint_states"):

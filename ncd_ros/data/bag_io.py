@@ -25,7 +25,7 @@ import struct
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from pathlib import Path, PurePath
+from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
 import apsw
@@ -50,7 +50,6 @@ from ncd_ros.data.bag_stream import (
     index_used,
     make_layout,
     raw_batches,
-    rosbags_messages,
     slot_values,
     storage_files,
 )
@@ -324,10 +323,10 @@ def _check_unpacking(path: Path) -> None:
     a 64 kB zstd file of zeros is 2 GB there: count what the files unpack to first (streamed, nothing written) and
     refuse a bag that would fill the disk. Anything unreadable here is left for rosbags to name."""
     try:
-        info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        compressed = str(info.get("compression_mode", "")).lower() == "file"
-        files = [path / PurePath(name).name for name in info["relative_file_paths"]] if compressed else []
+        _, files, compression = storage_files(path)
     except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError, RecursionError):
+        return
+    if compression != "file":
         return
     budget, total = _unpack_budget(), 0
     for file in files:
@@ -356,13 +355,21 @@ def _topic_connections(path: Path, reader: Reader, topics: Iterable[str]) -> lis
 def iter_bag_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, bytes]]:
     """``(topic, msgtype, log_time_ns, raw_cdr)`` of the given topics (default all), in log order, for replay.
 
-    Raw CDR can be published as is or decoded with ``TYPESTORE.deserialize_cdr(raw, msgtype)``.
+    Raw CDR can be published as is or decoded with ``TYPESTORE.deserialize_cdr(raw, msgtype)``. The messages are
+    read as :func:`read_recording` reads them (``raw_batches``: a message-compressed bag unpacked within its bound)
+    and put in log order across topics before the first is given: a replay holds them all anyway.
     """
     path = Path(path)
     with _open(path) as reader:
         wanted = _topic_connections(path, reader, topics) if topics is not None else reader.connections
-        for connection, log_time_ns, raw in rosbags_messages(reader, wanted):
-            yield connection.topic, connection.msgtype, log_time_ns, bytes(raw)
+        types: dict[str, str] = {}
+        for connection in wanted:
+            types.setdefault(connection.topic, connection.msgtype)
+        messages = [(int(batch.log_times[row]), batch.topic, batch.raw(row))
+                    for batch in raw_batches(path, reader, list(types)) for row in range(len(batch))]
+    messages.sort(key=lambda message: message[0])  # stable: a topic keeps its order at equal log times
+    for log_time_ns, topic, raw in messages:
+        yield topic, types[topic], log_time_ns, raw
 
 
 # --- decoding: templates for the three message types the recordings use ------------------------------------

@@ -5,7 +5,10 @@ storage's index, decoded into numpy columns without building one object per mess
   and their records are walked directly (measured 2.5-4x faster than ``mcap``'s own message iterator, and rosbags
   builds per-message objects we do not need).
 * sqlite3: one query on ``messages.timestamp`` (rosbag2 indexes it), each row's SQLite types checked.
-* Anything else - an MCAP without a chunk index, a compressed or split bag - is read by rosbags from the start
+* A message-compressed bag (``ros2 bag record --compression-mode message``) is read the same way, file after file,
+  each message unpacked here no further than ``MAX_MESSAGE_BYTES`` (rosbags unpacks a message whole: a 512 kB bag
+  holding one zstd message of zeros asked for 16 GB).
+* Anything else - an MCAP without a chunk index, a file-compressed or split bag - is read by rosbags from the start
   (it skips what is outside the range but cannot seek), and the first such read of a file says so once
   (a :class:`SequentialReadWarning`). A sqlite3 file without the timestamp index says so too.
 
@@ -19,7 +22,7 @@ from __future__ import annotations
 import sqlite3
 import struct
 import warnings
-from collections.abc import Collection, Iterator
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass
 from itertools import pairwise
 from pathlib import Path, PurePath
@@ -27,14 +30,18 @@ from typing import Any
 
 import numpy as np
 import yaml
+from rosbags.rosbag2.reader import zstd as rosbags_zstd  # the zstd module rosbags unpacks with (by Python version)
 
 from ncd_ros.errors import InputDataError
 
 ALL_TIMES = (0, 2**63 - 1)
 FALLBACK_BATCH = 20_000  # messages per batch where rosbags or sqlite3 hands them over one by one
+MAX_BATCH_BYTES = 2**27  # and bytes: unpacked messages can be far larger than the bag
 MAX_LAYOUTS = 8  # distinct layouts tried per batch before the rest go through rosbags
 MAX_CHUNK_BYTES = 2**30  # what one compressed MCAP chunk may unpack to: chunks of joint samples and foot forces are
 # kilobytes to megabytes; a zstd frame (or index) saying 1 TB had zstandard ask for the terabyte
+MAX_MESSAGE_BYTES = 2**28  # what one message of a message-compressed bag may unpack to: above any camera image
+UNPACK_PIECE_BYTES = 2**22
 
 
 class SequentialReadWarning(UserWarning):
@@ -65,14 +72,62 @@ def _batch(topic: str, log_times: list[int], messages: list[bytes]) -> RawBatch:
                     offsets, lengths)
 
 
-def storage_files(path: Path) -> tuple[str, list[Path], bool]:
-    """Storage id, storage files and whether rosbag2 compressed them, from metadata.yaml or a bare file's suffix."""
+class _Gathered:
+    """Messages gathered per topic, handed over as RawBatches once FALLBACK_BATCH messages or MAX_BATCH_BYTES
+    are held."""
+
+    def __init__(self) -> None:
+        self._pending: dict[str, tuple[list[int], list[bytes]]] = {}
+        self._count = self._bytes = 0
+
+    def add(self, topic: str, log_time: int, message: bytes) -> list[RawBatch]:
+        """Gather one message; the batches to hand over now (none until the bound is reached)."""
+        times, messages = self._pending.setdefault(topic, ([], []))
+        times.append(log_time)
+        messages.append(message)
+        self._count += 1
+        self._bytes += len(message)
+        return self.take() if self._count >= FALLBACK_BATCH or self._bytes >= MAX_BATCH_BYTES else []
+
+    def take(self) -> list[RawBatch]:
+        batches = [_batch(topic, *lists) for topic, lists in self._pending.items()]
+        self._pending, self._count, self._bytes = {}, 0, 0
+        return batches
+
+
+def unpack_message(data: bytes, where: str) -> bytes:
+    """One message of a message-compressed bag, unpacked as rosbags would (every zstd frame in turn) but no further
+    than MAX_MESSAGE_BYTES; damaged or oversized data is a struct.error, as a damaged record is (a damaged bag)."""
+    pieces, total = [], 0
+    try:
+        while True:
+            decompressor = rosbags_zstd.ZstdDecompressor()
+            piece = decompressor.decompress(data, max_length=UNPACK_PIECE_BYTES)  # in pieces: no buffer doubling
+            while True:
+                total += len(piece)
+                if total > MAX_MESSAGE_BYTES:
+                    raise struct.error(f"{where} unpacks to more than the {MAX_MESSAGE_BYTES} bytes a message may")
+                pieces.append(piece)
+                if decompressor.eof or decompressor.needs_input:
+                    break
+                piece = decompressor.decompress(b"", max_length=UNPACK_PIECE_BYTES)
+            if not decompressor.eof:
+                raise struct.error(f"{where}: its zstd data ends inside a frame")
+            data = decompressor.unused_data
+            if not data:
+                return b"".join(pieces)
+    except rosbags_zstd.ZstdError as error:
+        raise struct.error(f"{where}: {error}") from None
+
+
+def storage_files(path: Path) -> tuple[str, list[Path], str]:
+    """Storage id, storage files and how rosbag2 compressed them ("none", "file" or "message"), from metadata.yaml
+    or a bare file's suffix."""
     if path.is_dir():
         info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
         files = [path / PurePath(name).name for name in info["relative_file_paths"]]
-        compressed = str(info.get("compression_mode") or "none").lower() != "none"
-        return str(info["storage_identifier"]), files, compressed
-    return ("sqlite3" if path.suffix == ".db3" else "mcap"), [path], False
+        return str(info["storage_identifier"]), files, str(info.get("compression_mode") or "none").lower()
+    return ("sqlite3" if path.suffix == ".db3" else "mcap"), [path], "none"
 
 
 _SAID: set[Path] = set()  # the files a sequential read was already reported for, in this process
@@ -90,39 +145,51 @@ def raw_batches(path: Path, reader: object, topics: Collection[str], start_ns: i
                 stop_ns: int = ALL_TIMES[1]) -> Iterator[RawBatch]:
     """Batches of the messages of ``topics`` with log time in [start_ns, stop_ns), per topic in log order.
 
-    ``reader`` is the open rosbags Reader of ``path``, used where the storage cannot be read by its index.
+    ``reader`` is the open rosbags Reader of ``path``, used where the storage cannot be read by its index. A
+    message-compressed bag is read file after file (rosbag2 splits a recording in time), its messages unpacked here.
     """
-    storage, files, compressed = storage_files(path)
-    if not compressed and len(files) == 1:
+    storage, files, compression = storage_files(path)
+    unpack = unpack_message if compression == "message" else None
+    if _read_here(compression, files):
+        if storage == "sqlite3":
+            for file in files:
+                yield from _sqlite_batches(path, file, topics, start_ns, stop_ns, unpack)
+            return
         if storage == "mcap":
-            plan = _mcap_plan(files[0], topics)
-            if plan is not None:
-                yield from _mcap_batches(files[0], *plan, start_ns, stop_ns)
+            plans = [(file, plan) for file in files if (plan := _mcap_plan(file, topics)) is not None]
+            if len(plans) == len(files):
+                for file, (channels, chunks) in plans:
+                    yield from _mcap_batches(file, channels, chunks, start_ns, stop_ns, unpack)
                 return
             _say_sequential(path, "no MCAP chunk index")
-        elif storage == "sqlite3":
-            yield from _sqlite_batches(path, files[0], topics, start_ns, stop_ns)
-            return
     else:
-        _say_sequential(path, "compressed bag" if compressed else f"{len(files)} storage files")
+        _say_sequential(path, "file-compressed bag" if compression != "none" else f"{len(files)} storage files")
     yield from _rosbags_batches(reader, topics, start_ns, stop_ns)
 
 
 def index_used(path: Path) -> str | None:
     """How :func:`raw_batches` seeks in ``path`` ("MCAP chunk index", "sqlite3 timestamp index"), None when it
     reads sequentially."""
-    storage, files, compressed = storage_files(path)
-    if compressed or len(files) != 1:
+    storage, files, compression = storage_files(path)
+    if not _read_here(compression, files):
         return None
     if storage == "mcap":
-        return "MCAP chunk index" if _mcap_plan(files[0], ()) is not None else None
+        return "MCAP chunk index" if all(_mcap_plan(file, ()) is not None for file in files) else None
     if storage == "sqlite3":
-        connection = sqlite3.connect(f"{files[0].resolve().as_uri()}?mode=ro", uri=True)
-        try:
-            return "sqlite3 timestamp index" if _sqlite_indexed(connection) else None
-        finally:
-            connection.close()
+        for file in files:
+            connection = sqlite3.connect(f"{file.resolve().as_uri()}?mode=ro", uri=True)
+            try:
+                if not _sqlite_indexed(connection):
+                    return None
+            finally:
+                connection.close()
+        return "sqlite3 timestamp index"
     return None
+
+
+def _read_here(compression: str, files: list[Path]) -> bool:
+    """Whether :func:`raw_batches` reads the storage itself (by its index where it has one) rather than rosbags."""
+    return compression == "message" or (compression == "none" and len(files) == 1)
 
 
 def _sqlite_indexed(connection: sqlite3.Connection) -> bool:
@@ -189,8 +256,10 @@ def _decompress(payload: bytes, compression: str, size: int, offset: int) -> byt
     raise InputDataError(f"unsupported MCAP chunk compression {compression!r}")
 
 
-def _mcap_batches(file: Path, channels: dict[int, str], chunks: list, start_ns: int,
-                  stop_ns: int) -> Iterator[RawBatch]:
+def _mcap_batches(file: Path, channels: dict[int, str], chunks: list, start_ns: int, stop_ns: int,
+                  unpack: Callable[[bytes, str], bytes] | None = None) -> Iterator[RawBatch]:
+    """The wanted messages of the chunks in the range, per chunk and channel; ``unpack`` each message, if given."""
+    gathered = _Gathered()
     with file.open("rb") as handle:
         for chunk in chunks:
             if chunk.message_end_time < start_ns or chunk.message_start_time >= stop_ns:
@@ -222,17 +291,26 @@ def _mcap_batches(file: Path, channels: dict[int, str], chunks: list, start_ns: 
                 raise struct.error(f"chunk at byte {chunk.chunk_start_offset}: a record runs past its end")
             buffer = np.frombuffer(data, np.uint8)
             for cid, (log_times, offsets, lengths) in found.items():
-                if log_times:
-                    times = np.array(log_times, dtype=np.int64)
-                    order = np.argsort(times, kind="stable")
+                if not log_times:
+                    continue
+                times = np.array(log_times, dtype=np.int64)
+                order = np.argsort(times, kind="stable")
+                if unpack is None:
                     yield RawBatch(channels[cid], times[order], buffer, np.array(offsets, dtype=np.int64)[order],
                                    np.array(lengths, dtype=np.int64)[order])
+                    continue
+                for row in order.tolist():
+                    message = unpack(data[offsets[row]: offsets[row] + lengths[row]],
+                                     f"message at byte {offsets[row]} of the chunk at byte {chunk.chunk_start_offset}")
+                    yield from gathered.add(channels[cid], log_times[row], message)
+                yield from gathered.take()
 
 
 # --- sqlite3 ---------------------------------------------------------------------------------------------------
-def _sqlite_batches(path: Path, file: Path, topics: Collection[str], start_ns: int,
-                    stop_ns: int) -> Iterator[RawBatch]:
-    """A time-range query; each row must hold an integer timestamp and a blob (another SQLite type is an error)."""
+def _sqlite_batches(path: Path, file: Path, topics: Collection[str], start_ns: int, stop_ns: int,
+                    unpack: Callable[[bytes, str], bytes] | None = None) -> Iterator[RawBatch]:
+    """A time-range query; each row must hold an integer timestamp and a blob (another SQLite type is an error),
+    ``unpack``ed if given."""
     connection = sqlite3.connect(f"{file.resolve().as_uri()}?mode=ro", uri=True)
     try:
         if not _sqlite_indexed(connection):
@@ -245,18 +323,17 @@ def _sqlite_batches(path: Path, file: Path, topics: Collection[str], start_ns: i
             query += " AND messages.timestamp >= ? AND messages.timestamp < ?"
             arguments += [start_ns, stop_ns]
         cursor = connection.execute(query + " ORDER BY messages.timestamp, messages.id", arguments)
+        gathered = _Gathered()
         while rows := cursor.fetchmany(FALLBACK_BATCH):
-            pending: dict[str, tuple[list, list]] = {}
             for row_id, topic, stamp, data in rows:
                 if type(stamp) is not int or type(data) is not bytes:
                     raise InputDataError(
                         f"{path}: damaged bag (messages row {row_id} of topic {topic}: timestamp is "
                         f"{_sqlite_type(stamp)} and data {_sqlite_type(data)}; rosbag2 stores an integer and a blob)")
-                times, messages = pending.setdefault(topic, ([], []))
-                times.append(stamp)
-                messages.append(data)
-            for topic, (times, messages) in pending.items():
-                yield _batch(topic, times, messages)
+                if unpack is not None:
+                    data = unpack(data, f"messages row {row_id} of {file.name}")
+                yield from gathered.add(topic, stamp, data)
+        yield from gathered.take()
     finally:
         connection.close()
 
@@ -270,27 +347,18 @@ def rosbags_messages(reader: Any, connections: Collection[Any], start_ns: int | 
                      stop_ns: int | None = None) -> Iterator[tuple[Any, int, bytes]]:
     """``reader.messages``, a damaged compressed chunk a struct.error as a damaged record is: rosbags lets the
     zstd or lz4 error through."""
-    from rosbags.rosbag2 import storage_mcap  # the zstd module rosbags decompresses with (by Python version)
-
     try:
         yield from reader.messages(connections=connections, start=start_ns, stop=stop_ns)
-    except (storage_mcap.zstd.ZstdError, RuntimeError) as error:  # RuntimeError: lz4.frame's error for bad frames
+    except (rosbags_zstd.ZstdError, RuntimeError) as error:  # RuntimeError: lz4.frame's error for bad frames
         raise struct.error(f"compressed chunk: {error}") from None
 
 
 def _rosbags_batches(reader, topics: Collection[str], start_ns: int, stop_ns: int) -> Iterator[RawBatch]:
     connections = [connection for connection in reader.connections if connection.topic in topics]
-    pending: dict[str, tuple[list, list]] = {}
-    count = 0
+    gathered = _Gathered()
     for connection, log_time, raw in rosbags_messages(reader, connections, start_ns, stop_ns):
-        times, messages = pending.setdefault(connection.topic, ([], []))
-        times.append(log_time)
-        messages.append(bytes(raw))
-        count += 1
-        if count == FALLBACK_BATCH:
-            yield from (_batch(topic, *lists) for topic, lists in pending.items())
-            pending, count = {}, 0
-    yield from (_batch(topic, *lists) for topic, lists in pending.items())
+        yield from gathered.add(connection.topic, log_time, bytes(raw))
+    yield from gathered.take()
 
 
 # --- decoding by templates -------------------------------------------------------------------------------------
