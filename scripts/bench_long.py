@@ -19,6 +19,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from provenance import short_commit
+
 NCD = str(Path(sys.executable).with_name("ncd"))
 
 
@@ -69,7 +71,7 @@ def main() -> int:
     finally:
         if args.work is None:
             shutil.rmtree(work, ignore_errors=True)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    commit = short_commit()
     when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     stamp = f"commit {commit}, {platform.node()} ({os.cpu_count()} cores, shared), {when}"
     if args.markdown:

@@ -28,7 +28,6 @@ import argparse
 import dataclasses
 import json
 import math
-import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -38,6 +37,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+
+from provenance import short_commit  # noqa: E402
 
 from ncd_ros.data.recording import Recording  # noqa: E402
 from ncd_ros.data.resample import resample_table, stretch_table  # noqa: E402
@@ -169,12 +170,6 @@ def dev_data_parser(doc: str) -> argparse.ArgumentParser:
     parser.add_argument("--data", type=Path, default=REPO.parent / "shared" / "data" / "walking",
                         help="folder with the three dev CSVs (default: ../shared/data/walking beside the repo)")
     return parser
-
-
-def short_commit() -> str:
-    """The repository's commit, to stamp a printed table with (``unknown`` outside a git checkout)."""
-    return subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True,
-                          text=True).stdout.strip() or "unknown"
 
 
 def main() -> None:

@@ -23,7 +23,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO), str(REPO / "scripts")]
 
-from stress_gait import POST, PRE, STRIDES, VDZ, dev_data_parser, median_stride_s, short_commit  # noqa: E402
+from provenance import short_commit  # noqa: E402
+from stress_gait import POST, PRE, STRIDES, VDZ, dev_data_parser, median_stride_s  # noqa: E402
 
 from ncd_ros.data.recording import Recording  # noqa: E402
 from ncd_ros.data.walking_csv import read_walking_table  # noqa: E402

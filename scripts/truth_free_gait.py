@@ -16,13 +16,14 @@ Prints a markdown table; asserts nothing.
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+
+from provenance import short_commit  # noqa: E402
 
 from ncd_ros.data.bag_io import load_recording  # noqa: E402
 from ncd_ros.data.recording import Recording  # noqa: E402
@@ -82,9 +83,7 @@ def main() -> None:
                         "arbitrary pick": train(GaitNCD(**first_point), blind, window)}
         for kind, model in models[name].items():
             print(f"{name} {kind}: {describe(model)}", file=sys.stderr, flush=True)
-    commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip() or "unknown"
-    print(f"Commit {commit}, {time.strftime('%Y-%m-%d', time.gmtime())}, {time.perf_counter() - started:.0f} s "
+    print(f"Commit {short_commit()}, {time.strftime('%Y-%m-%d', time.gmtime())}, {time.perf_counter() - started:.0f} s "
           "(`scripts/truth_free_gait.py`). Cells: worst FP % / worst FN % / worst offset MAE ms over the four "
           "events.\n")
     kinds = ("truth-guided", "truth-free", "arbitrary pick")
