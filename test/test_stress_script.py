@@ -11,10 +11,14 @@ from conftest import REPO
 
 @pytest.fixture(scope="module")
 def stress():
-    spec = importlib.util.spec_from_file_location("stress_gait", REPO / "scripts" / "stress_gait.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclasses look their module up there
-    spec.loader.exec_module(module)
+    sys.path.insert(0, str(REPO / "scripts"))  # where a script run as one finds its neighbours (provenance)
+    try:
+        spec = importlib.util.spec_from_file_location("stress_gait", REPO / "scripts" / "stress_gait.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module  # its dataclasses look their module up there
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(REPO / "scripts"))
     return module
 
 
