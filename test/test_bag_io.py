@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import copy_mcap
 
 from ncd_ros.data.bag_io import (
     TYPESTORE,
@@ -219,36 +220,66 @@ def test_a_split_message_compressed_bag_reads_file_after_file(tmp_path):
     assert [message[2] for message in iter_bag_messages(bag)] == [t for t, _ in states]
 
 
-@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+@pytest.mark.parametrize("storage", ["mcap", "mcap without index", "sqlite3"])
 def test_a_message_that_unpacks_beyond_its_bound_is_refused_as_it_is_unpacked(tmp_path, storage, monkeypatch):
-    """rosbags unpacked each message whole: a 512 kB sqlite3 bag holding one zstd message of 16 GB of zeros asked
+    """rosbags unpacked each message whole: a 582 kB sqlite3 bag holding one zstd message of 16 GB of zeros asked
     for the 16 GB (a MemoryError after 22 s at 7.5 GB under an 8 GB limit; the OOM killer's choice without one).
     The bound is lowered here so that the test unpacks megabytes, not the 256 MB it is."""
+    from mcap.writer import IndexType
+
     from ncd_ros.data import bag_stream
 
     monkeypatch.setattr(bag_stream, "MAX_MESSAGE_BYTES", 2**20)
     bomb = bytes(2**22)  # zeros, which zstd packs 1000-fold
-    bag = message_compressed_bag(tmp_path / "b", [*states_at([0.0, 0.01]), (seconds_to_ns(0.02), bomb)], storage)
-    where = r"messages row 3 of b\.db3" if storage == "sqlite3" else r"message at byte \d+ of the chunk at byte \d+"
+    bag = message_compressed_bag(tmp_path / "b", [*states_at([0.0, 0.01]), (seconds_to_ns(0.02), bomb)],
+                                 storage.split()[0])
+    if storage == "mcap without index":  # read from its start, as one with chunks that overlap in time is
+        indexed = bag / "b.mcap"
+        copy_mcap(indexed.rename(tmp_path / "indexed.mcap"), indexed, index_types=IndexType.NONE,
+                  use_summary_offsets=False)
+    where = (r"messages row 3 of b\.db3" if storage == "sqlite3"
+             else r"the message logged at 0\.020000 s on /joint_states( \(chunk at byte \d+\))?")
     for read in (read_recording, lambda path: list(iter_bag_messages(path))):
         with pytest.raises(InputDataError, match=rf"b: damaged bag \(error: {where} unpacks to more than the "
                                                  r"1048576 bytes a message may\)"):
             read(bag)
 
 
-@pytest.mark.parametrize("damage", ["truncated", "not zstd"])
+@pytest.mark.parametrize("damage", ["truncated", "not zstd", "65 frames"])
 def test_a_damaged_compressed_message_is_a_damaged_bag(tmp_path, damage):
+    """65 frames: each frame after the first cost a copy of the rest of the message (300,000 empty frames, 2.6 MB,
+    took 24.6 s); rosbag2 writes one."""
     import sqlite3
+
+    import zstandard
 
     bag = message_compressed_bag(tmp_path / "b", states_at(0.01 * np.arange(10)), "sqlite3")
     with sqlite3.connect(bag / "b.db3") as connection:
-        connection.execute("UPDATE messages SET data = " + ("substr(data, 1, length(data) - 4)"
-                                                            if damage == "truncated" else "x'0102030405'")
-                           + " WHERE id = 5")
-    with pytest.raises(InputDataError, match=r"b: damaged bag \(error: messages row 5 of b\.db3: "
-                                             + ("its zstd data ends inside a frame" if damage == "truncated"
-                                                else "Unable to decompress Zstandard data: Unknown frame descriptor")):
+        if damage == "65 frames":
+            frames = b"".join(zstandard.ZstdCompressor().compress(b"\x00") for _ in range(65))
+            connection.execute("UPDATE messages SET data = ? WHERE id = 5", (frames,))
+        else:
+            connection.execute("UPDATE messages SET data = " + ("substr(data, 1, length(data) - 4)"
+                                                                if damage == "truncated" else "x'0102030405'")
+                               + " WHERE id = 5")
+    expected = {"truncated": ": its zstd data ends inside a frame",
+                "not zstd": ": Unable to decompress Zstandard data: Unknown frame descriptor",
+                "65 frames": " holds more than the 64 zstd frames a message may"}[damage]
+    with pytest.raises(InputDataError, match=r"b: damaged bag \(error: messages row 5 of b\.db3" + expected):
         read_recording(bag)
+
+
+def test_a_replay_refuses_a_bag_whose_messages_exceed_what_it_may_hold(tmp_path, monkeypatch):
+    """The replay holds every message: 20 messages of 200 MB from a 164 kB message-compressed bag took 4.6 GB
+    (the bound is lowered here to a few kB)."""
+    from ncd_ros.data import bag_io
+
+    bag = message_compressed_bag(tmp_path / "b", states_at(0.01 * np.arange(100)), "mcap")
+    assert len(list(iter_bag_messages(bag))) == 100
+    monkeypatch.setattr(bag_io, "MAX_REPLAY_BYTES", 4096)
+    with pytest.raises(InputDataError, match=r"b: its messages on /joint_states hold more than the 3\.8147e-06 GiB "
+                                             r"a replay keeps in memory; replay fewer topics \(--topics\)"):
+        list(iter_bag_messages(bag, ["/joint_states"]))
 
 
 def test_missing_topic_lists_the_topics_of_the_bag(tmp_path):

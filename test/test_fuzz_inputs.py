@@ -189,6 +189,25 @@ def test_a_damaged_bag_reads_or_fails_with_an_input_data_error(data, suffix, bag
     assert_reads_or_names_itself(path)
 
 
+@fuzz(100)
+@given(data=st.data())
+def test_recovering_a_damaged_mcap_gives_a_readable_file_or_an_input_data_error(data, bag_files, scratch):
+    """`ncd recover-bag` on whatever a bad disk, a copy or a crash leaves: a file the readers take, or one clear
+    error (and then no output)."""
+    from ncd_ros.data.mcap_recovery import recover_mcap
+
+    path, target = scratch / "damaged_for_recovery.mcap", scratch / "recovered.mcap"
+    path.write_bytes(data.draw(damaged(bag_files[".mcap"].read_bytes())))
+    target.unlink(missing_ok=True)
+    try:
+        kept = recover_mcap(path, target)
+    except InputDataError as error:
+        assert str(path) in str(error) and not target.exists()
+        return
+    assert kept.messages == sum(kept.topics.values()) > 0
+    assert_reads_or_names_itself(target)
+
+
 SQLITE_VALUES = st.one_of(st.integers(-2**63, 2**63 - 1), st.floats(allow_nan=False), st.text(max_size=8),
                           st.binary(max_size=64))
 
@@ -573,7 +592,7 @@ def test_a_bag_cut_after_its_magic_bytes_is_an_input_data_error(bag_files, scrat
     """rosbags raised TypeError (``ord()`` of an empty read) on an MCAP file that ends after its magic."""
     path = scratch / "magic_only.mcap"
     path.write_bytes(bag_files[".mcap"].read_bytes()[:8])
-    with pytest.raises(InputDataError, match="not a readable rosbag2 bag"):
+    with pytest.raises(InputDataError, match=r"magic_only\.mcap ends before its footer .*ncd recover-bag"):
         read_recording(path)
 
 

@@ -1,10 +1,12 @@
-"""Data subcommands: ``import-csv``, ``bag-info``."""
+"""Data subcommands: ``import-csv``, ``bag-info``, ``recover-bag``."""
 
 from __future__ import annotations
 
 import argparse
 import json
 
+from ncd_ros.cli.arguments import add_force, check_output
+from ncd_ros.errors import InputDataError
 from ncd_ros.vocabulary import BAG_STORAGES
 
 
@@ -30,6 +32,20 @@ def run_bag_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_recover_bag(args: argparse.Namespace) -> int:
+    from ncd_ros.data.mcap_recovery import recover_mcap
+
+    if not args.output.endswith(".mcap"):
+        raise InputDataError(f"{args.output}: the recovered file is an MCAP file; name it *.mcap")
+    check_output(args.output, args.force, inputs=(args.bag,))
+    kept = recover_mcap(args.bag, args.output)
+    topics = ", ".join(f"{topic} {count}" for topic, count in sorted(kept.topics.items()))
+    print(f"{args.output}: {kept.messages} messages ({topics}), log time {kept.start_ns / 1e9:.3f} .. "
+          f"{kept.end_ns / 1e9:.3f} s; the source ({kept.source_bytes} bytes) was {kept.ended}"
+          + (f"; {kept.damaged} damaged records or chunks skipped" if kept.damaged else ""))
+    return 0
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     info = subparsers.add_parser(
         "bag-info", help="what a bag holds: topics, types, message counts, duration, whether it has an index",
@@ -47,3 +63,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("bag", metavar="BAG", help="bag folder to create (must not exist)")
     parser.add_argument("--storage", choices=BAG_STORAGES, default="mcap", help="bag storage (default: mcap)")
     parser.set_defaults(run=run_import_csv)
+    recover = subparsers.add_parser(
+        "recover-bag", help="the whole messages of an MCAP bag cut short (recorder stopped, power lost) -> .mcap",
+        description="Copy every whole message of an MCAP file whose recorder stopped before the footer (no summary, "
+                    "maybe a last record cut short; rosbags and so every other command refuse it) to a new MCAP "
+                    "file with a summary and index, schemas and channels as recorded. A chunk cut short keeps the "
+                    "records it holds whole. A complete file is copied as it is.")
+    recover.add_argument("bag", metavar="BAG", help="the .mcap file, or a bag folder holding one")
+    recover.add_argument("-o", "--output", required=True, metavar="FILE", help="MCAP file to write (.mcap)")
+    add_force(recover)
+    recover.set_defaults(run=run_recover_bag)

@@ -53,6 +53,7 @@ from ncd_ros.data.bag_stream import (
     slot_values,
     storage_files,
 )
+from ncd_ros.data.mcap_recovery import cut_short
 from ncd_ros.data.paths import check_input_path
 from ncd_ros.data.recording import ContactTruth, JointSeries, Recording, check_joint_names, check_magnitude
 from ncd_ros.data.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact
@@ -290,6 +291,9 @@ def _open(path: Path) -> Iterator[Reader]:
         raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
     check_input_path(path, "a bag folder or storage file")
     if path.is_dir() and not (path / "metadata.yaml").is_file():
+        unfinished = sorted(file for file in path.glob("*.mcap") if cut_short(file))
+        if unfinished:  # rosbag2 writes metadata.yaml when it stops recording: a recorder that crashed left none
+            raise InputDataError(_cut_short_advice(path, unfinished[0]))
         storage = sorted(str(file) for pattern in ("*.mcap", "*.db3") for file in path.glob(pattern))
         raise InputDataError(f"{path}: a folder without metadata.yaml, so not a rosbag2 bag; "
                              + (f"give its storage file ({', '.join(storage)}) instead, or " if storage else "")
@@ -301,7 +305,7 @@ def _open(path: Path) -> Iterator[Reader]:
     # TypeError: rosbags on an empty MCAP; ZstdError: metadata.yaml says the files are compressed and they are not;
     # RecursionError: a metadata.yaml nested thousands deep
     except (*CORRUPT_BAG_ERRORS, FileNotFoundError, TypeError, rosbags_zstd.ZstdError, RecursionError) as error:
-        raise InputDataError(f"{path}: not a readable rosbag2 bag ({type(error).__name__}: {error})") from None
+        raise InputDataError(_unreadable(path, error)) from None
     try:
         yield reader
     except CORRUPT_BAG_ERRORS as error:
@@ -310,7 +314,27 @@ def _open(path: Path) -> Iterator[Reader]:
         reader.close()
 
 
+def _unreadable(path: Path, error: BaseException) -> str:
+    """Why rosbags could not open ``path``, and what to do when it is an MCAP file its recorder left unfinished."""
+    try:
+        storage, files, _ = storage_files(path)
+    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError, RecursionError):
+        storage, files = "", []
+    unfinished = [file for file in files if storage == "mcap" and cut_short(file)]
+    if unfinished:
+        return _cut_short_advice(path, unfinished[0])
+    return f"{path}: not a readable rosbag2 bag ({type(error).__name__}: {error})"
+
+
+def _cut_short_advice(path: Path, file: Path) -> str:
+    where = f"{path}" if file == path else f"{path}: its storage file {file.name}"
+    return (f"{where} ends before its footer (a recording cut short: the recorder was stopped or the machine lost "
+            f"power); `ncd recover-bag {file} -o recovered.mcap` copies its whole messages to a file every command "
+            "reads")
+
+
 UNPACK_HEADROOM_BYTES = 2**30
+MAX_REPLAY_BYTES = 2**31  # a replay holds every message it publishes: more is an error, not the OOM killer's choice
 
 
 def _unpack_budget() -> int:
@@ -356,8 +380,9 @@ def iter_bag_messages(path: str | Path, topics: Iterable[str] | None = None) -> 
     """``(topic, msgtype, log_time_ns, raw_cdr)`` of the given topics (default all), in log order, for replay.
 
     Raw CDR can be published as is or decoded with ``TYPESTORE.deserialize_cdr(raw, msgtype)``. The messages are
-    read as :func:`read_recording` reads them (``raw_batches``: a message-compressed bag unpacked within its bound)
-    and put in log order across topics before the first is given: a replay holds them all anyway.
+    read as :func:`read_recording` reads them (``raw_batches``) and put in log order across topics, at equal log
+    times in the order they were written, before the first is given: a replay holds them all anyway, up to
+    MAX_REPLAY_BYTES.
     """
     path = Path(path)
     with _open(path) as reader:
@@ -365,10 +390,18 @@ def iter_bag_messages(path: str | Path, topics: Iterable[str] | None = None) -> 
         types: dict[str, str] = {}
         for connection in wanted:
             types.setdefault(connection.topic, connection.msgtype)
-        messages = [(int(batch.log_times[row]), batch.topic, batch.raw(row))
-                    for batch in raw_batches(path, reader, list(types)) for row in range(len(batch))]
-    messages.sort(key=lambda message: message[0])  # stable: a topic keeps its order at equal log times
-    for log_time_ns, topic, raw in messages:
+        messages: list[tuple[int, int, str, bytes]] = []
+        held = 0
+        for batch in raw_batches(path, reader, list(types)):
+            held += int(batch.lengths.sum())
+            if held > MAX_REPLAY_BYTES:
+                raise InputDataError(f"{path}: its messages{' on ' + ', '.join(types) if topics else ''} hold more "
+                                     f"than the {MAX_REPLAY_BYTES / 2**30:g} GiB a replay keeps in memory; replay "
+                                     "fewer topics (--topics) or a shorter bag")
+            messages.extend((int(batch.log_times[row]), int(batch.places[row]), batch.topic, batch.raw(row))
+                            for row in range(len(batch)))
+    messages.sort()  # by log time, then by place in the storage (at equal log times, as they were written)
+    for log_time_ns, _, topic, raw in messages:
         yield topic, types[topic], log_time_ns, raw
 
 

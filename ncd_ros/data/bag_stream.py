@@ -5,12 +5,14 @@ storage's index, decoded into numpy columns without building one object per mess
   and their records are walked directly (measured 2.5-4x faster than ``mcap``'s own message iterator, and rosbags
   builds per-message objects we do not need).
 * sqlite3: one query on ``messages.timestamp`` (rosbag2 indexes it), each row's SQLite types checked.
-* A message-compressed bag (``ros2 bag record --compression-mode message``) is read the same way, file after file,
-  each message unpacked here no further than ``MAX_MESSAGE_BYTES`` (rosbags unpacks a message whole: a 512 kB bag
-  holding one zstd message of zeros asked for 16 GB).
-* Anything else - an MCAP without a chunk index, a file-compressed or split bag - is read by rosbags from the start
-  (it skips what is outside the range but cannot seek), and the first such read of a file says so once
-  (a :class:`SequentialReadWarning`). A sqlite3 file without the timestamp index says so too.
+* An MCAP file without a usable chunk index (none, or chunks that overlap in time) is read from its start
+  (``mcap_scan``), every chunk unpacked within the same bounds.
+* A split bag is read file after file; a message-compressed bag (``ros2 bag record --compression-mode message``)
+  has each message unpacked here no further than ``MAX_MESSAGE_BYTES`` (rosbags unpacks a message whole: a 582 kB
+  bag holding one zstd message of zeros asked for 16 GB).
+* Only a file-compressed bag is read by rosbags, which unpacked it into the temporary folder when it opened.
+  A sequential read (rosbags, or an MCAP without index) says so once per file (a :class:`SequentialReadWarning`);
+  so does a sqlite3 file without the timestamp index.
 
 Messages of one layout (the same names, frame id and array lengths: nearly every message of a topic) are decoded by
 a template - the byte offsets of their fields, checked once against rosbags' own deserialiser - in one vectorised
@@ -32,16 +34,20 @@ import numpy as np
 import yaml
 from rosbags.rosbag2.reader import zstd as rosbags_zstd  # the zstd module rosbags unpacks with (by Python version)
 
+from ncd_ros.data.mcap_scan import MESSAGE, MESSAGE_HEAD, RECORD, unpack_chunk
+from ncd_ros.data.mcap_scan import messages as mcap_messages
 from ncd_ros.errors import InputDataError
 
 ALL_TIMES = (0, 2**63 - 1)
-FALLBACK_BATCH = 20_000  # messages per batch where rosbags or sqlite3 hands them over one by one
-MAX_BATCH_BYTES = 2**27  # and bytes: unpacked messages can be far larger than the bag
+# A batch of messages gathered one by one (sqlite3 rows, unpacked or sequentially read messages) is handed over at
+# FALLBACK_BATCH messages or MAX_BATCH_BYTES bytes, whichever comes first: unpacked messages can be far larger than
+# the bag that holds them.
+FALLBACK_BATCH = 20_000
+MAX_BATCH_BYTES = 2**27
 MAX_LAYOUTS = 8  # distinct layouts tried per batch before the rest go through rosbags
-MAX_CHUNK_BYTES = 2**30  # what one compressed MCAP chunk may unpack to: chunks of joint samples and foot forces are
-# kilobytes to megabytes; a zstd frame (or index) saying 1 TB had zstandard ask for the terabyte
 MAX_MESSAGE_BYTES = 2**28  # what one message of a message-compressed bag may unpack to: above any camera image
-UNPACK_PIECE_BYTES = 2**22
+MAX_MESSAGE_FRAMES = 64  # zstd frames in one message (rosbag2 writes one; each further frame costs a copy of the rest)
+UNPACK_PIECE_BYTES = 2**22  # a message unpacks in pieces of this size: its buffer never doubles past the bound
 
 
 class SequentialReadWarning(UserWarning):
@@ -57,6 +63,7 @@ class RawBatch:
     data: np.ndarray  # uint8
     offsets: np.ndarray  # int64
     lengths: np.ndarray  # int64
+    places: np.ndarray  # int64: each message's place in the bag's storage order, for order at equal log times
 
     def __len__(self) -> int:
         return int(self.log_times.size)
@@ -65,11 +72,25 @@ class RawBatch:
         return self.data[self.offsets[index]: self.offsets[index] + self.lengths[index]].tobytes()
 
 
-def _batch(topic: str, log_times: list[int], messages: list[bytes]) -> RawBatch:
+def _batch(topic: str, log_times: list[int], messages: list[bytes], places: list[int]) -> RawBatch:
     lengths = np.fromiter(map(len, messages), np.int64, len(messages))
     offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
-    return RawBatch(topic, np.array(log_times, dtype=np.int64), np.frombuffer(b"".join(messages), np.uint8),
-                    offsets, lengths)
+    times, order = np.array(log_times, dtype=np.int64), np.array(places, dtype=np.int64)
+    sort = np.argsort(times, kind="stable")  # a sequentially read MCAP may hold chunks that overlap in time
+    return RawBatch(topic, times[sort], np.frombuffer(b"".join(messages), np.uint8), offsets[sort], lengths[sort],
+                    order[sort])
+
+
+class _Places:
+    """Consecutive numbers handed out in storage order: a message's place (``RawBatch.places``)."""
+
+    def __init__(self) -> None:
+        self._next = 0
+
+    def take(self, count: int = 1) -> int:
+        """The first of ``count`` places."""
+        first, self._next = self._next, self._next + count
+        return first
 
 
 class _Gathered:
@@ -77,14 +98,15 @@ class _Gathered:
     are held."""
 
     def __init__(self) -> None:
-        self._pending: dict[str, tuple[list[int], list[bytes]]] = {}
+        self._pending: dict[str, tuple[list[int], list[bytes], list[int]]] = {}
         self._count = self._bytes = 0
 
-    def add(self, topic: str, log_time: int, message: bytes) -> list[RawBatch]:
+    def add(self, topic: str, log_time: int, message: bytes, place: int) -> list[RawBatch]:
         """Gather one message; the batches to hand over now (none until the bound is reached)."""
-        times, messages = self._pending.setdefault(topic, ([], []))
+        times, messages, places = self._pending.setdefault(topic, ([], [], []))
         times.append(log_time)
         messages.append(message)
+        places.append(place)
         self._count += 1
         self._bytes += len(message)
         return self.take() if self._count >= FALLBACK_BATCH or self._bytes >= MAX_BATCH_BYTES else []
@@ -100,7 +122,7 @@ def unpack_message(data: bytes, where: str) -> bytes:
     than MAX_MESSAGE_BYTES; damaged or oversized data is a struct.error, as a damaged record is (a damaged bag)."""
     pieces, total = [], 0
     try:
-        while True:
+        for _ in range(MAX_MESSAGE_FRAMES):
             decompressor = rosbags_zstd.ZstdDecompressor()
             piece = decompressor.decompress(data, max_length=UNPACK_PIECE_BYTES)  # in pieces: no buffer doubling
             while True:
@@ -118,6 +140,7 @@ def unpack_message(data: bytes, where: str) -> bytes:
                 return b"".join(pieces)
     except rosbags_zstd.ZstdError as error:
         raise struct.error(f"{where}: {error}") from None
+    raise struct.error(f"{where} holds more than the {MAX_MESSAGE_FRAMES} zstd frames a message may")
 
 
 def storage_files(path: Path) -> tuple[str, list[Path], str]:
@@ -145,33 +168,33 @@ def raw_batches(path: Path, reader: object, topics: Collection[str], start_ns: i
                 stop_ns: int = ALL_TIMES[1]) -> Iterator[RawBatch]:
     """Batches of the messages of ``topics`` with log time in [start_ns, stop_ns), per topic in log order.
 
-    ``reader`` is the open rosbags Reader of ``path``, used where the storage cannot be read by its index. A
-    message-compressed bag is read file after file (rosbag2 splits a recording in time), its messages unpacked here.
+    The storage files are read in turn (rosbag2 splits a recording in time), each through its index where it has
+    one, an MCAP file without a usable one from its start (``mcap_scan``); a message-compressed bag's messages are
+    unpacked here (``unpack_message``). Only a file-compressed bag goes through ``reader``, the open rosbags Reader
+    of ``path``, which unpacked it into the temporary folder when it opened.
     """
     storage, files, compression = storage_files(path)
+    places = _Places()
+    if compression == "file":
+        _say_sequential(path, "file-compressed bag")
+        yield from _rosbags_batches(reader, topics, start_ns, stop_ns, places)
+        return
     unpack = unpack_message if compression == "message" else None
-    if _read_here(compression, files):
+    for file in files:
         if storage == "sqlite3":
-            for file in files:
-                yield from _sqlite_batches(path, file, topics, start_ns, stop_ns, unpack)
-            return
-        if storage == "mcap":
-            plans = [(file, plan) for file in files if (plan := _mcap_plan(file, topics)) is not None]
-            if len(plans) == len(files):
-                for file, (channels, chunks) in plans:
-                    yield from _mcap_batches(file, channels, chunks, start_ns, stop_ns, unpack)
-                return
-            _say_sequential(path, "no MCAP chunk index")
-    else:
-        _say_sequential(path, "file-compressed bag" if compression != "none" else f"{len(files)} storage files")
-    yield from _rosbags_batches(reader, topics, start_ns, stop_ns)
+            yield from _sqlite_batches(path, file, topics, start_ns, stop_ns, unpack, places)
+        elif (plan := _mcap_plan(file, topics)) is not None:
+            yield from _mcap_batches(file, *plan, start_ns, stop_ns, unpack, places)
+        else:
+            _say_sequential(file, "no usable MCAP chunk index (none, or chunks that overlap in time)")
+            yield from _mcap_sequential_batches(file, topics, start_ns, stop_ns, unpack, places)
 
 
 def index_used(path: Path) -> str | None:
     """How :func:`raw_batches` seeks in ``path`` ("MCAP chunk index", "sqlite3 timestamp index"), None when it
     reads sequentially."""
     storage, files, compression = storage_files(path)
-    if not _read_here(compression, files):
+    if compression == "file":
         return None
     if storage == "mcap":
         return "MCAP chunk index" if all(_mcap_plan(file, ()) is not None for file in files) else None
@@ -187,20 +210,13 @@ def index_used(path: Path) -> str | None:
     return None
 
 
-def _read_here(compression: str, files: list[Path]) -> bool:
-    """Whether :func:`raw_batches` reads the storage itself (by its index where it has one) rather than rosbags."""
-    return compression == "message" or (compression == "none" and len(files) == 1)
-
-
 def _sqlite_indexed(connection: sqlite3.Connection) -> bool:
     return connection.execute("SELECT 1 FROM sqlite_master WHERE type = 'index' AND tbl_name = 'messages' "
                               "AND sql LIKE '%timestamp%'").fetchone() is not None
 
 
 # --- MCAP ------------------------------------------------------------------------------------------------------
-_RECORD = struct.Struct("<BQ")  # opcode, content length
-_MESSAGE = struct.Struct("<HIQ")  # channel id, sequence, log time (publish time follows)
-_MESSAGE_HEAD = 9 + 22
+_MESSAGE_DATA = RECORD.size + MESSAGE_HEAD.size + 8  # a message record's data, after the publish time
 
 
 def _mcap_plan(file: Path, topics: Collection[str]) -> tuple[dict[int, str], list] | None:
@@ -218,46 +234,12 @@ def _mcap_plan(file: Path, topics: Collection[str]) -> tuple[dict[int, str], lis
     channels = {cid: channel.topic for cid, channel in summary.channels.items() if channel.topic in topics}
     chunks = sorted(summary.chunk_indexes, key=lambda chunk: (chunk.message_start_time, chunk.chunk_start_offset))
     if any(later.message_start_time < earlier.message_end_time for earlier, later in pairwise(chunks)):
-        return None  # overlapping chunks would need a merge by time: leave that to rosbags
+        return None  # overlapping chunks would need a merge by time: read from the start instead
     return channels, chunks
 
 
-def _decompress(payload: bytes, compression: str, size: int, offset: int) -> bytes:
-    """The chunk's records, a compressed chunk unpacked no further than ``size`` bytes (the index's, at most
-    MAX_CHUNK_BYTES): damaged compressed data is a struct.error, as damaged records are (a damaged bag)."""
-    if compression == "":
-        return payload  # already read whole: nothing left to bound
-    if size > MAX_CHUNK_BYTES:
-        raise struct.error(f"chunk at byte {offset} says it unpacks to {size} bytes, more than the "
-                           f"{MAX_CHUNK_BYTES} a compressed chunk may (re-chunk the bag with `ros2 bag convert` if "
-                           "it is real)")
-    if compression == "zstd":
-        import zstandard
-
-        try:
-            # a frame that states its size is unpacked to that size, whatever max_output_size says
-            stated = zstandard.frame_content_size(payload)
-            if stated not in (-1, size):
-                raise struct.error(f"zstd chunk at byte {offset} says it unpacks to {stated} bytes, its index {size}")
-            return zstandard.ZstdDecompressor().decompress(payload, max_output_size=size)
-        except zstandard.ZstdError as error:
-            raise struct.error(f"zstd chunk at byte {offset}: {error}") from None
-    if compression == "lz4":
-        import lz4.frame
-
-        decompressor = lz4.frame.LZ4FrameDecompressor()
-        try:
-            data = decompressor.decompress(payload, max_length=size)
-        except RuntimeError as error:  # lz4.frame's only error type for bad frames
-            raise struct.error(f"lz4 chunk at byte {offset}: {error}") from None
-        if not decompressor.eof:  # stopped at the index's size with more to come: an lz4 bomb is 255 times its size
-            raise struct.error(f"lz4 chunk at byte {offset} unpacks to more than the {size} bytes its index says")
-        return data
-    raise InputDataError(f"unsupported MCAP chunk compression {compression!r}")
-
-
 def _mcap_batches(file: Path, channels: dict[int, str], chunks: list, start_ns: int, stop_ns: int,
-                  unpack: Callable[[bytes, str], bytes] | None = None) -> Iterator[RawBatch]:
+                  unpack: Callable[[bytes, str], bytes] | None, places: _Places) -> Iterator[RawBatch]:
     """The wanted messages of the chunks in the range, per chunk and channel; ``unpack`` each message, if given."""
     gathered = _Gathered()
     with file.open("rb") as handle:
@@ -270,45 +252,61 @@ def _mcap_batches(file: Path, channels: dict[int, str], chunks: list, start_ns: 
             record = handle.read(chunk.chunk_length)
             head = 9 + 28 + 4 + len(chunk.compression)
             (size,) = struct.unpack_from("<Q", record, head)
-            data = _decompress(record[head + 8: head + 8 + size], chunk.compression, chunk.uncompressed_size,
+            data = unpack_chunk(record[head + 8: head + 8 + size], chunk.compression, chunk.uncompressed_size,
                               chunk.chunk_start_offset)
             if len(data) != chunk.uncompressed_size:
                 raise struct.error(f"chunk at byte {chunk.chunk_start_offset}: {len(data)} bytes, "
                                    f"index says {chunk.uncompressed_size}")
-            found: dict[int, tuple[list, list, list]] = {cid: ([], [], []) for cid in channels}
-            position, end = 0, len(data)
+            found: dict[int, tuple[list, list, list, list]] = {cid: ([], [], [], []) for cid in channels}
+            position, end, count = 0, len(data), 0
             while position < end:
-                opcode, length = _RECORD.unpack_from(data, position)
-                if opcode == 0x05:
-                    cid, _, log_time = _MESSAGE.unpack_from(data, position + 9)
+                opcode, length = RECORD.unpack_from(data, position)
+                if opcode == MESSAGE:
+                    cid, _, log_time = MESSAGE_HEAD.unpack_from(data, position + RECORD.size)
                     lists = found.get(cid)
                     if lists is not None and start_ns <= log_time < stop_ns:
                         lists[0].append(log_time)
-                        lists[1].append(position + _MESSAGE_HEAD)
-                        lists[2].append(length - 22)
-                position += 9 + length
+                        lists[1].append(position + _MESSAGE_DATA)
+                        lists[2].append(length - (_MESSAGE_DATA - RECORD.size))
+                        lists[3].append(count)
+                        count += 1
+                position += RECORD.size + length
             if position != end:
                 raise struct.error(f"chunk at byte {chunk.chunk_start_offset}: a record runs past its end")
-            buffer = np.frombuffer(data, np.uint8)
-            for cid, (log_times, offsets, lengths) in found.items():
+            buffer, first = np.frombuffer(data, np.uint8), places.take(count)
+            for cid, (log_times, offsets, lengths, order) in found.items():
                 if not log_times:
                     continue
                 times = np.array(log_times, dtype=np.int64)
-                order = np.argsort(times, kind="stable")
+                sort = np.argsort(times, kind="stable")
                 if unpack is None:
-                    yield RawBatch(channels[cid], times[order], buffer, np.array(offsets, dtype=np.int64)[order],
-                                   np.array(lengths, dtype=np.int64)[order])
+                    yield RawBatch(channels[cid], times[sort], buffer, np.array(offsets, dtype=np.int64)[sort],
+                                   np.array(lengths, dtype=np.int64)[sort], first + np.array(order, np.int64)[sort])
                     continue
-                for row in order.tolist():
+                for row in sort.tolist():
                     message = unpack(data[offsets[row]: offsets[row] + lengths[row]],
-                                     f"message at byte {offsets[row]} of the chunk at byte {chunk.chunk_start_offset}")
-                    yield from gathered.add(channels[cid], log_times[row], message)
+                                     f"the message logged at {log_times[row] / 1e9:.6f} s on {channels[cid]} (chunk "
+                                     f"at byte {chunk.chunk_start_offset})")
+                    yield from gathered.add(channels[cid], log_times[row], message, first + order[row])
                 yield from gathered.take()
+
+
+def _mcap_sequential_batches(file: Path, topics: Collection[str], start_ns: int, stop_ns: int,
+                             unpack: Callable[[bytes, str], bytes] | None, places: _Places) -> Iterator[RawBatch]:
+    """The messages of ``topics`` in the range, read from the start of the file (``mcap_scan.messages``)."""
+    gathered = _Gathered()
+    with file.open("rb") as handle:
+        for topic, log_time, message in mcap_messages(handle, file.stat().st_size, topics):
+            if start_ns <= log_time < stop_ns:
+                if unpack is not None:
+                    message = unpack(message, f"the message logged at {log_time / 1e9:.6f} s on {topic}")
+                yield from gathered.add(topic, log_time, message, places.take())
+    yield from gathered.take()
 
 
 # --- sqlite3 ---------------------------------------------------------------------------------------------------
 def _sqlite_batches(path: Path, file: Path, topics: Collection[str], start_ns: int, stop_ns: int,
-                    unpack: Callable[[bytes, str], bytes] | None = None) -> Iterator[RawBatch]:
+                    unpack: Callable[[bytes, str], bytes] | None, places: _Places) -> Iterator[RawBatch]:
     """A time-range query; each row must hold an integer timestamp and a blob (another SQLite type is an error),
     ``unpack``ed if given."""
     connection = sqlite3.connect(f"{file.resolve().as_uri()}?mode=ro", uri=True)
@@ -332,7 +330,7 @@ def _sqlite_batches(path: Path, file: Path, topics: Collection[str], start_ns: i
                         f"{_sqlite_type(stamp)} and data {_sqlite_type(data)}; rosbag2 stores an integer and a blob)")
                 if unpack is not None:
                     data = unpack(data, f"messages row {row_id} of {file.name}")
-                yield from gathered.add(topic, stamp, data)
+                yield from gathered.add(topic, stamp, data, places.take())
         yield from gathered.take()
     finally:
         connection.close()
@@ -343,7 +341,7 @@ def _sqlite_type(value: object) -> str:
 
 
 # --- rosbags (no index) ----------------------------------------------------------------------------------------
-def rosbags_messages(reader: Any, connections: Collection[Any], start_ns: int | None = None,
+def _rosbags_messages(reader: Any, connections: Collection[Any], start_ns: int | None = None,
                      stop_ns: int | None = None) -> Iterator[tuple[Any, int, bytes]]:
     """``reader.messages``, a damaged compressed chunk a struct.error as a damaged record is: rosbags lets the
     zstd or lz4 error through."""
@@ -353,11 +351,12 @@ def rosbags_messages(reader: Any, connections: Collection[Any], start_ns: int | 
         raise struct.error(f"compressed chunk: {error}") from None
 
 
-def _rosbags_batches(reader, topics: Collection[str], start_ns: int, stop_ns: int) -> Iterator[RawBatch]:
+def _rosbags_batches(reader, topics: Collection[str], start_ns: int, stop_ns: int,
+                     places: _Places) -> Iterator[RawBatch]:
     connections = [connection for connection in reader.connections if connection.topic in topics]
     gathered = _Gathered()
-    for connection, log_time, raw in rosbags_messages(reader, connections, start_ns, stop_ns):
-        yield from gathered.add(connection.topic, log_time, bytes(raw))
+    for connection, log_time, raw in _rosbags_messages(reader, connections, start_ns, stop_ns):
+        yield from gathered.add(connection.topic, log_time, bytes(raw), places.take())
     yield from gathered.take()
 
 
@@ -470,8 +469,7 @@ class TemplateDecoder:
             return None
         if layout is None or layout.length != len(raw):
             return None
-        single = RawBatch("", np.zeros(1, np.int64), np.frombuffer(raw, np.uint8), np.zeros(1, np.int64),
-                          np.array([len(raw)], np.int64))
+        single = _batch("", [0], [raw], [0])
         by_layout, by_rosbags = self.empty(1), self.empty(1)
         self.fill_layout(by_layout, np.zeros(1, np.int64), single, layout)
         self.fill_message(by_rosbags, 0, self._deserialize(raw), 0)
