@@ -30,9 +30,9 @@ def assert_one_line_exit_2(result: subprocess.CompletedProcess, *words: str) -> 
         assert word in result.stderr, result.stderr
 
 
-def copy_mcap(source: Path, target: Path, **writer_options) -> None:
+def copy_mcap(source: Path, target: Path, message=lambda data: data, **writer_options) -> None:
     """Every message of the MCAP file ``source`` written again to ``target`` by an mcap Writer with
-    ``writer_options`` (no index, no chunks, another compression...)."""
+    ``writer_options`` (no index, no chunks, another compression...), its data passed through ``message``."""
     from mcap.reader import make_reader
     from mcap.writer import Writer
 
@@ -40,13 +40,13 @@ def copy_mcap(source: Path, target: Path, **writer_options) -> None:
         writer = Writer(out, **writer_options)
         writer.start(profile="ros2", library="test")
         schemas, channels = {}, {}
-        for schema, channel, message in make_reader(handle).iter_messages():
+        for schema, channel, record in make_reader(handle).iter_messages():
             if schema.id not in schemas:
                 schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
             if channel.id not in channels:
                 channels[channel.id] = writer.register_channel(channel.topic, channel.message_encoding,
                                                                schemas[schema.id], channel.metadata)
-            writer.add_message(channels[channel.id], message.log_time, message.data, message.publish_time)
+            writer.add_message(channels[channel.id], record.log_time, message(record.data), record.publish_time)
         writer.finish()
 
 

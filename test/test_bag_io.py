@@ -220,6 +220,7 @@ def test_a_split_message_compressed_bag_reads_file_after_file(tmp_path):
     assert [message[2] for message in iter_bag_messages(bag)] == [t for t, _ in states]
 
 
+@pytest.mark.filterwarnings("ignore::ncd_ros.data.bag_stream.SequentialReadWarning")  # the one without index
 @pytest.mark.parametrize("storage", ["mcap", "mcap without index", "sqlite3"])
 def test_a_message_that_unpacks_beyond_its_bound_is_refused_as_it_is_unpacked(tmp_path, storage, monkeypatch):
     """rosbags unpacked each message whole: a 582 kB sqlite3 bag holding one zstd message of 16 GB of zeros asked
@@ -267,6 +268,32 @@ def test_a_damaged_compressed_message_is_a_damaged_bag(tmp_path, damage):
                 "65 frames": " holds more than the 64 zstd frames a message may"}[damage]
     with pytest.raises(InputDataError, match=r"b: damaged bag \(error: messages row 5 of b\.db3" + expected):
         read_recording(bag)
+
+
+@pytest.mark.filterwarnings("ignore::ncd_ros.data.bag_stream.SequentialReadWarning")
+def test_an_mcap_without_index_whose_chunks_come_out_of_time_order_reads_in_time_order(tmp_path):
+    """Read from its start, the file was sorted only within batches: with its second half written first, every read
+    failed ("a sample stamped 0.000000 s is logged after one stamped 2.990000 s")."""
+    from mcap.reader import make_reader
+    from mcap.writer import IndexType, Writer
+
+    plain = write_bag(tmp_path / "plain", [("/joint_states", state, t) for t, state in states_at(0.01 * np.arange(
+        300))])
+    with next(plain.glob("*.mcap")).open("rb") as handle:
+        records = list(make_reader(handle).iter_messages())
+    swapped = tmp_path / "swapped.mcap"
+    with swapped.open("wb") as out:
+        writer = Writer(out, chunk_size=2048, index_types=IndexType.NONE, use_summary_offsets=False)
+        writer.start(profile="ros2", library="test")
+        schema = writer.register_schema(records[0][0].name, records[0][0].encoding, records[0][0].data)
+        channel = writer.register_channel("/joint_states", "cdr", schema, records[0][1].metadata)
+        for _, _, message in records[150:] + records[:150]:
+            writer.add_message(channel, message.log_time, message.data, message.publish_time)
+        writer.finish()
+    np.testing.assert_array_equal(read_recording(swapped).joints.positions, read_recording(plain).joints.positions)
+    np.testing.assert_array_equal(load_recording(swapped, start=1.0, duration=1.0).joints.stamps,
+                                  read_recording(plain).joints.stamps[100:200])
+    assert list(iter_bag_messages(swapped)) == list(iter_bag_messages(plain))
 
 
 def test_a_replay_refuses_a_bag_whose_messages_exceed_what_it_may_hold(tmp_path, monkeypatch):

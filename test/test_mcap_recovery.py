@@ -140,3 +140,39 @@ def test_the_command_says_what_it_kept_and_refuses_what_it_cannot_do(recorded, t
     assert_one_line_exit_2(ncd("recover-bag", tmp_path / "header_only.mcap", "-o", tmp_path / "x.mcap"),
                            "no whole message to recover")
     assert not (tmp_path / "x.mcap").exists() and not list(tmp_path.glob(".x.mcap*"))
+
+
+def test_a_message_compressed_recording_cut_short_is_recovered_as_a_plain_bag(recorded, tmp_path):
+    """rosbag2 compressed each message (`--compression-mode message`); the crashed recorder wrote no metadata.yaml
+    saying so: the copy held zstd frames that no reader took ("Invalid or unsupported CDR encapsulation")."""
+    import zstandard
+
+    packed = tmp_path / "packed.mcap"
+    copy_mcap(recorded, packed, message=zstandard.compress, chunk_size=16_384)
+    kept = recover_mcap(cut(packed, tmp_path / "cut.mcap", 0.5), tmp_path / "recovered.mcap")
+    recovered = list(iter_bag_messages(tmp_path / "recovered.mcap"))
+    assert len(recovered) == kept.messages > 0
+    assert recovered == list(iter_bag_messages(recorded))[: len(recovered)]
+
+
+def test_a_damaged_record_length_ends_the_recovery_there_keeping_what_came_before(recorded, tmp_path):
+    """A record whose length says more than 2**30 bytes ended the recovery with nothing (exit 2), even when every
+    message came before it (here: the first record of the summary)."""
+    data = bytearray(recorded.read_bytes())
+    summary_start = struct.unpack_from("<Q", data, len(data) - len(MAGIC) - 8 - 4 - 8)[0]  # the footer's field
+    struct.pack_into("<Q", data, summary_start + 1, 2**40)
+    broken = tmp_path / "broken.mcap"
+    broken.write_bytes(bytes(data))
+    kept = recover_mcap(broken, tmp_path / "recovered.mcap")
+    assert kept.ended.startswith(f"damaged at byte {summary_start}: a record")
+    assert list(iter_bag_messages(tmp_path / "recovered.mcap")) == list(iter_bag_messages(recorded))
+
+
+def test_the_zeros_after_what_a_partial_chunk_unpacked_to_are_no_records():
+    """A zstd chunk cut short unpacks as far as its data goes; a chunk of zeros claiming 2**30 bytes took 134 s
+    and 2.1 GB, walking 119 million empty "records" of opcode 0."""
+    from ncd_ros.data.mcap_scan import PartialChunk, chunk_records
+
+    record = struct.pack("<BQ", 0x0C, 3) + b"abc"  # a metadata record, then zeros
+    data, records = chunk_records(PartialChunk("", 10**6, record + bytes(10**5)), 0)
+    assert [(opcode, data[start:end]) for opcode, start, end in records] == [(0x0C, b"abc")]

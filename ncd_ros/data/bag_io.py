@@ -53,7 +53,7 @@ from ncd_ros.data.bag_stream import (
     slot_values,
     storage_files,
 )
-from ncd_ros.data.mcap_recovery import cut_short
+from ncd_ros.data.mcap_scan import cut_short
 from ncd_ros.data.paths import check_input_path
 from ncd_ros.data.recording import ContactTruth, JointSeries, Recording, check_joint_names, check_magnitude
 from ncd_ros.data.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact

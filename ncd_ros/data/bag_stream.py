@@ -34,7 +34,7 @@ import numpy as np
 import yaml
 from rosbags.rosbag2.reader import zstd as rosbags_zstd  # the zstd module rosbags unpacks with (by Python version)
 
-from ncd_ros.data.mcap_scan import MESSAGE, MESSAGE_HEAD, RECORD, unpack_chunk
+from ncd_ros.data.mcap_scan import MESSAGE, MESSAGE_HEAD, RECORD, chunk_data
 from ncd_ros.data.mcap_scan import messages as mcap_messages
 from ncd_ros.errors import InputDataError
 
@@ -183,11 +183,13 @@ def raw_batches(path: Path, reader: object, topics: Collection[str], start_ns: i
     for file in files:
         if storage == "sqlite3":
             yield from _sqlite_batches(path, file, topics, start_ns, stop_ns, unpack, places)
-        elif (plan := _mcap_plan(file, topics)) is not None:
-            yield from _mcap_batches(file, *plan, start_ns, stop_ns, unpack, places)
+            continue
+        channels, chunks = _mcap_plan(file, topics)
+        if channels is not None and chunks is not None:
+            yield from _mcap_batches(file, channels, chunks, start_ns, stop_ns, unpack, places)
         else:
             _say_sequential(file, "no usable MCAP chunk index (none, or chunks that overlap in time)")
-            yield from _mcap_sequential_batches(file, topics, start_ns, stop_ns, unpack, places)
+            yield from _mcap_sequential_batches(file, topics, start_ns, stop_ns, unpack, places, channels)
 
 
 def index_used(path: Path) -> str | None:
@@ -197,7 +199,7 @@ def index_used(path: Path) -> str | None:
     if compression == "file":
         return None
     if storage == "mcap":
-        return "MCAP chunk index" if all(_mcap_plan(file, ()) is not None for file in files) else None
+        return "MCAP chunk index" if all(_mcap_plan(file, ())[1] is not None for file in files) else None
     if storage == "sqlite3":
         for file in files:
             connection = sqlite3.connect(f"{file.resolve().as_uri()}?mode=ro", uri=True)
@@ -216,11 +218,13 @@ def _sqlite_indexed(connection: sqlite3.Connection) -> bool:
 
 
 # --- MCAP ------------------------------------------------------------------------------------------------------
-_MESSAGE_DATA = RECORD.size + MESSAGE_HEAD.size + 8  # a message record's data, after the publish time
+_MESSAGE_BODY_HEAD = MESSAGE_HEAD.size + 8  # a message record's fields before its data (publish time last)
+_MESSAGE_DATA = RECORD.size + _MESSAGE_BODY_HEAD  # where its data starts, from the record's start
 
 
-def _mcap_plan(file: Path, topics: Collection[str]) -> tuple[dict[int, str], list] | None:
-    """Wanted channels and the chunk index in time order; None when the file has no usable index."""
+def _mcap_plan(file: Path, topics: Collection[str]) -> tuple[dict[int, str] | None, list | None]:
+    """The wanted channels from the file's summary (None without one) and its chunk index in time order (None
+    when it has none usable: none, or chunks that overlap in time, which would need a merge by time)."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
@@ -228,13 +232,13 @@ def _mcap_plan(file: Path, topics: Collection[str]) -> tuple[dict[int, str], lis
         try:
             summary = make_reader(handle).get_summary()
         except (McapError, struct.error, ValueError, EOFError):
-            return None
-    if summary is None or not summary.chunk_indexes:
-        return None
+            return None, None
+    if summary is None or not summary.channels:
+        return None, None
     channels = {cid: channel.topic for cid, channel in summary.channels.items() if channel.topic in topics}
     chunks = sorted(summary.chunk_indexes, key=lambda chunk: (chunk.message_start_time, chunk.chunk_start_offset))
-    if any(later.message_start_time < earlier.message_end_time for earlier, later in pairwise(chunks)):
-        return None  # overlapping chunks would need a merge by time: read from the start instead
+    if not chunks or any(later.message_start_time < earlier.message_end_time for earlier, later in pairwise(chunks)):
+        return channels, None
     return channels, chunks
 
 
@@ -248,59 +252,56 @@ def _mcap_batches(file: Path, channels: dict[int, str], chunks: list, start_ns: 
                 continue
             if not any(cid in chunk.message_index_offsets for cid in channels) and chunk.message_index_offsets:
                 continue
-            handle.seek(chunk.chunk_start_offset)
-            record = handle.read(chunk.chunk_length)
-            head = 9 + 28 + 4 + len(chunk.compression)
-            (size,) = struct.unpack_from("<Q", record, head)
-            data = unpack_chunk(record[head + 8: head + 8 + size], chunk.compression, chunk.uncompressed_size,
-                              chunk.chunk_start_offset)
-            if len(data) != chunk.uncompressed_size:
-                raise struct.error(f"chunk at byte {chunk.chunk_start_offset}: {len(data)} bytes, "
-                                   f"index says {chunk.uncompressed_size}")
-            found: dict[int, tuple[list, list, list, list]] = {cid: ([], [], [], []) for cid in channels}
-            position, end, count = 0, len(data), 0
+            handle.seek(chunk.chunk_start_offset + RECORD.size)
+            data = chunk_data(handle.read(chunk.chunk_length - RECORD.size), chunk.chunk_start_offset,
+                              chunk.uncompressed_size)
+            found: dict[int, tuple[list, list, list]] = {cid: ([], [], []) for cid in channels}
+            position, end = 0, len(data)
+            unpack_record, unpack_head = RECORD.unpack_from, MESSAGE_HEAD.unpack_from
             while position < end:
-                opcode, length = RECORD.unpack_from(data, position)
+                opcode, length = unpack_record(data, position)
                 if opcode == MESSAGE:
-                    cid, _, log_time = MESSAGE_HEAD.unpack_from(data, position + RECORD.size)
+                    cid, _, log_time = unpack_head(data, position + 9)
                     lists = found.get(cid)
                     if lists is not None and start_ns <= log_time < stop_ns:
                         lists[0].append(log_time)
                         lists[1].append(position + _MESSAGE_DATA)
-                        lists[2].append(length - (_MESSAGE_DATA - RECORD.size))
-                        lists[3].append(count)
-                        count += 1
-                position += RECORD.size + length
+                        lists[2].append(length - _MESSAGE_BODY_HEAD)
+                position += 9 + length
             if position != end:
                 raise struct.error(f"chunk at byte {chunk.chunk_start_offset}: a record runs past its end")
-            buffer, first = np.frombuffer(data, np.uint8), places.take(count)
-            for cid, (log_times, offsets, lengths, order) in found.items():
+            # a message's place: the chunk's first place plus its byte offset there (unique, in record order)
+            buffer, first = np.frombuffer(data, np.uint8), places.take(end)
+            for cid, (log_times, offsets, lengths) in found.items():
                 if not log_times:
                     continue
                 times = np.array(log_times, dtype=np.int64)
                 sort = np.argsort(times, kind="stable")
+                starts = np.array(offsets, dtype=np.int64)[sort]
                 if unpack is None:
-                    yield RawBatch(channels[cid], times[sort], buffer, np.array(offsets, dtype=np.int64)[sort],
-                                   np.array(lengths, dtype=np.int64)[sort], first + np.array(order, np.int64)[sort])
+                    yield RawBatch(channels[cid], times[sort], buffer, starts, np.array(lengths, dtype=np.int64)[sort],
+                                   first + starts)
                     continue
                 for row in sort.tolist():
                     message = unpack(data[offsets[row]: offsets[row] + lengths[row]],
                                      f"the message logged at {log_times[row] / 1e9:.6f} s on {channels[cid]} (chunk "
                                      f"at byte {chunk.chunk_start_offset})")
-                    yield from gathered.add(channels[cid], log_times[row], message, first + order[row])
+                    yield from gathered.add(channels[cid], log_times[row], message, first + offsets[row])
                 yield from gathered.take()
 
 
 def _mcap_sequential_batches(file: Path, topics: Collection[str], start_ns: int, stop_ns: int,
-                             unpack: Callable[[bytes, str], bytes] | None, places: _Places) -> Iterator[RawBatch]:
-    """The messages of ``topics`` in the range, read from the start of the file (``mcap_scan.messages``)."""
+                             unpack: Callable[[bytes, str], bytes] | None, places: _Places,
+                             channels: dict[int, str] | None) -> Iterator[RawBatch]:
+    """The messages of ``topics`` in the range, read from the start of the file (``mcap_scan.messages``; with the
+    summary's ``channels``, the chunks outside the range are skipped)."""
     gathered = _Gathered()
     with file.open("rb") as handle:
-        for topic, log_time, message in mcap_messages(handle, file.stat().st_size, topics):
-            if start_ns <= log_time < stop_ns:
-                if unpack is not None:
-                    message = unpack(message, f"the message logged at {log_time / 1e9:.6f} s on {topic}")
-                yield from gathered.add(topic, log_time, message, places.take())
+        for topic, log_time, message in mcap_messages(handle, file.stat().st_size, topics, start_ns, stop_ns,
+                                                      channels):
+            if unpack is not None:
+                message = unpack(message, f"the message logged at {log_time / 1e9:.6f} s on {topic}")
+            yield from gathered.add(topic, log_time, message, places.take())
     yield from gathered.take()
 
 
@@ -340,7 +341,7 @@ def _sqlite_type(value: object) -> str:
     return {int: "integer", float: "real", str: "text", bytes: "blob", type(None): "null"}.get(type(value), "unknown")
 
 
-# --- rosbags (no index) ----------------------------------------------------------------------------------------
+# --- rosbags (file-compressed bags) ----------------------------------------------------------------------------
 def _rosbags_messages(reader: Any, connections: Collection[Any], start_ns: int | None = None,
                      stop_ns: int | None = None) -> Iterator[tuple[Any, int, bytes]]:
     """``reader.messages``, a damaged compressed chunk a struct.error as a damaged record is: rosbags lets the

@@ -4,14 +4,16 @@ A recorder that is killed, or a machine that loses power, leaves an MCAP file wi
 with its last record cut short; rosbags refuses it whole ("File end magic is invalid"), so an hour of walking was
 lost to every command. :func:`recover_mcap` reads the file record by record from the start (``mcap_scan``, chunks
 unpacked within bounds) and writes every whole message, with its schema and channel as recorded, to a new MCAP file
-that has a summary and an index. A chunk cut short gives the records it holds whole; a damaged chunk (its size or
-CRC wrong) is skipped and the chunks after it are kept.
+that has a summary and an index. A chunk cut short gives the records it holds whole (a zstd chunk, its whole
+blocks); a damaged chunk (its size or CRC wrong: a chunk written without a CRC is taken as it is) is skipped and
+the chunks after it are kept. Messages that rosbag2 compressed one by one (``--compression-mode message``, whose
+``metadata.yaml`` a crashed recorder never wrote) are unpacked, so the copy is a plain bag. Indexes, statistics,
+attachments and metadata records are not copied (the writer makes new indexes and statistics).
 """
 
 from __future__ import annotations
 
 import io
-import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
@@ -21,6 +23,7 @@ from mcap.records import Channel, Header, Message, Schema
 from mcap.writer import Writer
 
 from ncd_ros.data.atomic import atomic_output
+from ncd_ros.data.bag_stream import unpack_message
 from ncd_ros.data.mcap_scan import (
     CHANNEL,
     CHUNK,
@@ -71,8 +74,6 @@ def recover_mcap(source: str | Path, target: str | Path) -> Recovery:
                     copy.record(opcode, body)
         except CutShort as cut:
             ended = str(cut)
-        except struct.error as error:
-            raise InputDataError(f"{source}: {error}") from None
         if not copy.topics:
             raise InputDataError(f"{source}: no whole message to recover (the file, {size} bytes, was {ended})")
         copy.writer.finish()
@@ -90,19 +91,7 @@ def _mcap_file(source: Path) -> Path:
     return files[0]
 
 
-def cut_short(file: Path) -> bool:
-    """Whether ``file`` starts as an MCAP file but does not end as one: its writer stopped before the footer."""
-    try:
-        with file.open("rb") as handle:
-            if handle.read(len(MAGIC)) != MAGIC:
-                return False
-            handle.seek(0, io.SEEK_END)
-            if handle.tell() < 2 * len(MAGIC):
-                return True
-            handle.seek(-len(MAGIC), io.SEEK_END)
-            return handle.read(len(MAGIC)) != MAGIC
-    except OSError:
-        return False
+ZSTD_FRAME = b"\x28\xb5\x2f\xfd"  # the magic number every zstd frame starts with
 
 
 class _Copy:
@@ -120,8 +109,9 @@ class _Copy:
     def chunk(self, body: bytes | PartialChunk, offset: int) -> None:
         """Copy the records of a chunk (``mcap_scan.chunk_records``); a damaged chunk is counted and skipped."""
         try:
-            for opcode, record in chunk_records(body, offset):
-                self.record(opcode, record)
+            data, records = chunk_records(body, offset)
+            for opcode, start, end in records:
+                self.record(opcode, data[start:end])
         except (*DAMAGE, InputDataError):  # InputDataError: a compression MCAP does not define
             self.damaged += 1
 
@@ -154,8 +144,10 @@ class _Copy:
             if message.channel_id not in self._channels:
                 return  # a message of a channel the file never described: nothing could read it
             channel_id, topic = self._channels[message.channel_id]
-            self.writer.add_message(channel_id, message.log_time, message.data, message.publish_time,
-                                    message.sequence)
+            data = message.data
+            if data[:4] == ZSTD_FRAME:  # a message rosbag2 compressed (CDR starts with 00 00 or 00 01)
+                data = unpack_message(data, f"the message logged at {message.log_time / 1e9:.6f} s on {topic}")
+            self.writer.add_message(channel_id, message.log_time, data, message.publish_time, message.sequence)
             self.start_ns = message.log_time if not self.topics else min(self.start_ns, message.log_time)
             self.end_ns = max(self.end_ns, message.log_time)
             self.topics[topic] = self.topics.get(topic, 0) + 1

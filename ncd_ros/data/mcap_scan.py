@@ -1,19 +1,21 @@
 """MCAP files record by record, every compressed chunk unpacked within bounds.
 
-The chunk index reader (``bag_stream``) unpacks the chunks its index names with :func:`unpack_chunk`; files the
-index cannot serve (none, or chunks that overlap in time) are read from the start by :func:`messages`; a file whose
-writer stopped early is walked by ``mcap_recovery`` through :func:`top_records`, which also gives the whole records
-of a chunk cut short. Only the records these need are read (header, schema, channel, message, chunk, footer); the
-rest are skipped by their length.
+The chunk index reader (``bag_stream``) unpacks the chunks its index names with :func:`chunk_data`; files the index
+cannot serve (none, or chunks that overlap in time) are read from the start by :func:`messages`, in log-time order;
+a file whose writer stopped early is walked by ``mcap_recovery`` through :func:`top_records`, which also gives the
+whole records of a chunk cut short. Only the records these need are read (header, schema, channel, message, chunk,
+footer); the rest are skipped by their length.
 """
 
 from __future__ import annotations
 
+import bisect
 import io
 import struct
 import zlib
-from collections.abc import Collection, Iterator
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import BinaryIO
 
 from mcap.data_stream import ReadDataStream
@@ -68,7 +70,8 @@ def unpack_chunk(payload: bytes, compression: str, size: int, offset: int) -> by
 
 
 class CutShort(Exception):
-    """The file ends inside a record (its writer stopped early): where."""
+    """The file ends inside a record (its writer stopped early), or a record's length is damaged: where. What comes
+    after cannot be found."""
 
 
 @dataclass(frozen=True)
@@ -80,10 +83,28 @@ class PartialChunk:
     data: bytes
 
 
-def top_records(handle: BinaryIO, size: int) -> Iterator[tuple[int, bytes | PartialChunk, int]]:
-    """(opcode, body, offset) of the records after the magic up to the end of the file (``size`` bytes) or its
-    footer. A chunk cut short comes as a :class:`PartialChunk`, then CutShort; any other cut is a CutShort too. A
-    record that says it holds more than MAX_CHUNK_BYTES is a struct.error."""
+def cut_short(file: Path) -> bool:
+    """Whether ``file`` starts as an MCAP file but does not end as one: its writer stopped before the footer."""
+    try:
+        with file.open("rb") as handle:
+            if handle.read(len(MAGIC)) != MAGIC:
+                return False
+            handle.seek(0, io.SEEK_END)
+            if handle.tell() < 2 * len(MAGIC):
+                return True
+            handle.seek(-len(MAGIC), io.SEEK_END)
+            return handle.read(len(MAGIC)) != MAGIC
+    except OSError:
+        return False
+
+
+def top_records(handle: BinaryIO, size: int, skip_chunk: Callable[[int, int], bool] | None = None
+                ) -> Iterator[tuple[int, bytes | PartialChunk, int]]:
+    """(opcode, body, offset) of the header, schema, channel, message, chunk and footer records after the magic, up
+    to the end of the file (``size`` bytes) or its footer; other records are skipped by their length, and so is a
+    whole chunk for which ``skip_chunk(its first, its last log time)`` is true. A chunk cut short comes as a
+    :class:`PartialChunk`, then CutShort; any other cut, or a header, schema, channel, message or chunk that says it
+    holds more than MAX_CHUNK_BYTES (a damaged length), is a CutShort too."""
     while True:
         offset = handle.tell()
         head = handle.read(RECORD.size)
@@ -99,9 +120,16 @@ def top_records(handle: BinaryIO, size: int) -> Iterator[tuple[int, bytes | Part
             handle.seek(length, io.SEEK_CUR)
             continue
         if length > MAX_CHUNK_BYTES:
-            raise struct.error(f"the record at byte {offset} says it holds {length} bytes, more than the "
-                               f"{MAX_CHUNK_BYTES} a record may")
+            raise CutShort(f"damaged at byte {offset}: a record (opcode {opcode:#04x}) says it holds {length} "
+                           f"bytes, more than the {MAX_CHUNK_BYTES} a record may; nothing after it can be found")
         if length <= remaining:
+            if opcode == CHUNK and skip_chunk is not None and length >= 16:
+                times = handle.read(16)
+                if skip_chunk(*struct.unpack("<QQ", times)):
+                    handle.seek(length - 16, io.SEEK_CUR)
+                    continue
+                yield opcode, times + handle.read(length - 16), offset
+                continue
             yield opcode, handle.read(length), offset
             if opcode == FOOTER:
                 return
@@ -112,34 +140,45 @@ def top_records(handle: BinaryIO, size: int) -> Iterator[tuple[int, bytes | Part
         raise CutShort(f"cut short inside the record at byte {offset} (opcode {opcode:#04x})")
 
 
-def chunk_records(body: bytes | PartialChunk, offset: int) -> Iterator[tuple[int, bytes]]:
-    """(opcode, body) of the records in a chunk: of a whole one, once its size and CRC are checked (a damaged block
-    of zstd data can unpack without an error), a damaged one a struct.error; of one cut short, those that are whole
-    (an lz4 one: none)."""
+def chunk_records(body: bytes | PartialChunk, offset: int) -> tuple[bytes, list[tuple[int, int, int]]]:
+    """A chunk's records unpacked, and (opcode, start, end) of each record's body there: of a whole chunk, all of
+    them once its size, CRC and record lengths are checked (a damaged one is a struct.error before any is given);
+    of one cut short, those before the first cut or invalid one (an lz4 one, or a zstd one cut inside its first
+    block: none)."""
     whole = isinstance(body, bytes)
-    data = _whole_chunk(body, offset) if isinstance(body, bytes) else _salvage(body)
-    position = 0
-    while position + RECORD.size <= len(data):
-        opcode, length = RECORD.unpack_from(data, position)
-        start = position + RECORD.size
-        if start + length > len(data):
-            break
-        yield opcode, data[start: start + length]
+    data = chunk_data(body, offset) if isinstance(body, bytes) else _salvage(body)
+    records, position, unpack_record = [], 0, RECORD.unpack_from
+    while position + 9 <= len(data):
+        opcode, length = unpack_record(data, position)
+        start = position + 9
+        if not HEADER <= opcode <= _LAST_OPCODE or start + length > len(data):
+            break  # opcode 0 is no record: zeros past the end of what a chunk cut short unpacked to
+        records.append((opcode, start, start + length))
         position = start + length
     if whole and position != len(data):
-        raise struct.error(f"chunk at byte {offset}: a record runs past its end")
+        raise struct.error(f"chunk at byte {offset}: a record runs past its end, or is no MCAP record")
+    return data, records
 
 
-def _whole_chunk(body: bytes, offset: int) -> bytes:
+def chunk_data(body: bytes, offset: int, indexed_size: int | None = None) -> bytes:
+    """The records of the chunk record ``body`` (at byte ``offset``), unpacked no further than the size the chunk
+    index states (``indexed_size``) or, without one, the chunk itself, at most MAX_CHUNK_BYTES, and checked against
+    the chunk's size and CRC (a damaged block of zstd data can unpack without an error; a chunk written without a
+    CRC, 0, is checked by size only): a struct.error if damaged."""
     _, _, uncompressed_size, crc = _CHUNK_HEAD.unpack_from(body)
     stream = ReadDataStream(io.BytesIO(body[_CHUNK_HEAD.size:]))
     compression = stream.read_prefixed_string()
     size = stream.read8()
     start = _CHUNK_HEAD.size + stream.count
-    data = unpack_chunk(body[start: start + size], compression, uncompressed_size, offset)
-    if len(data) != uncompressed_size or (crc != 0 and zlib.crc32(data) != crc):
-        raise struct.error(f"chunk at byte {offset}: its records do not match its size and CRC")
+    bound = uncompressed_size if indexed_size is None else indexed_size
+    data = unpack_chunk(body[start: start + size], compression, bound, offset)
+    if len(data) != uncompressed_size or len(data) != bound or (crc != 0 and zlib.crc32(data) != crc):
+        raise struct.error(f"chunk at byte {offset}: its records ({len(data)} bytes) do not match its size "
+                           f"({uncompressed_size}, index {bound}) and CRC")
     return data
+
+
+_LAST_OPCODE = 0x0F  # DataEnd: the highest opcode MCAP defines
 
 
 def _partial_chunk(body: bytes) -> PartialChunk:
@@ -158,37 +197,91 @@ def _salvage(chunk: PartialChunk) -> bytes:
         return chunk.data
     if chunk.compression != "zstd" or chunk.uncompressed_size > MAX_CHUNK_BYTES:
         return b""
-    try:
+    try:  # streamed: the whole zstd blocks of the part that is there, at most the chunk's size
         return rosbags_zstd.ZstdDecompressor().decompress(chunk.data, max_length=chunk.uncompressed_size)
     except rosbags_zstd.ZstdError:
         return b""
 
 
-def messages(handle: BinaryIO, size: int, topics: Collection[str]) -> Iterator[tuple[str, int, bytes]]:
-    """(topic, log time, data) of the messages of ``topics`` in file order, read from the start of a whole MCAP
-    file (``size`` bytes): its channels as they come; damage, or a file cut short, is a struct.error."""
-    if handle.read(len(MAGIC)) != MAGIC:
-        raise struct.error("not an MCAP file (no MCAP magic at its start)")
-    wanted: dict[int, str] = {}
+def messages(handle: BinaryIO, size: int, topics: Collection[str], start_ns: int, stop_ns: int,
+             channels: dict[int, str] | None = None) -> Iterator[tuple[str, int, bytes]]:
+    """(topic, log time, data) of the messages of ``topics`` logged in [start_ns, stop_ns), in log-time order (at
+    equal times, in file order), read from the start of a whole MCAP file (``size`` bytes); damage, or a file cut
+    short, is a struct.error.
 
-    def record(opcode: int, body: bytes) -> Iterator[tuple[str, int, bytes]]:
-        if opcode == CHANNEL:
-            channel = Channel.read(ReadDataStream(io.BytesIO(body)))
-            if channel.topic in topics:
-                wanted[channel.id] = channel.topic
-        elif opcode == MESSAGE:
-            channel_id, _, log_time = MESSAGE_HEAD.unpack_from(body)
-            if channel_id in wanted:
-                yield wanted[channel_id], log_time, body[MESSAGE_HEAD.size + 8:]
-
+    The channels are learnt as they come, unless the file's summary gave them (``channels``: id -> topic of the
+    wanted ones), and then the chunks outside the range are not read. Chunks may overlap in time or come out of
+    time order: a first pass reads only each chunk's (and top-level message's) log times from its header, and a
+    message is given once no chunk still to come can hold an earlier one, so only the overlap is held in memory.
+    """
+    outside = (lambda first, last: last < start_ns or first >= stop_ns) if channels is not None else None
     try:
-        for opcode, body, offset in top_records(handle, size):
-            if opcode == CHUNK:
-                for inner_opcode, inner in chunk_records(body, offset):
-                    yield from record(inner_opcode, inner)
-            elif isinstance(body, bytes):
-                yield from record(opcode, body)
+        if handle.read(len(MAGIC)) != MAGIC:
+            raise struct.error("not an MCAP file (no MCAP magic at its start)")
+        spans = _spans(handle, size)
+        handle.seek(len(MAGIC))
+        place_of = {offset: place for place, (offset, _, _) in enumerate(spans)}
+        # the earliest log time any chunk or top-level message from the k-th on can give (one not read: none)
+        earliest = [2**64 if outside is not None and outside(first, last) else first for _, first, last in spans]
+        still_to_come = [*reversed(list(_running_minima(reversed(earliest)))), 2**64]
+        wanted = dict(channels or {})
+        pending: list[tuple[int, int, str, bytes]] = []  # (log time, place in the file, topic, data)
+        unpack_head, data_start = MESSAGE_HEAD.unpack_from, MESSAGE_HEAD.size + 8
+        for opcode, body, offset in top_records(handle, size, outside):
+            if opcode not in (CHANNEL, MESSAGE, CHUNK) or not isinstance(body, bytes):
+                continue
+            data, records = chunk_records(body, offset) if opcode == CHUNK else (body, [(opcode, 0, len(body))])
+            for inner_opcode, start, end in records:
+                if inner_opcode == MESSAGE:
+                    channel_id, _, log_time = unpack_head(data, start)
+                    if channel_id in wanted and start_ns <= log_time < stop_ns:
+                        pending.append((log_time, len(pending), wanted[channel_id], data[start + data_start: end]))
+                elif inner_opcode == CHANNEL:
+                    channel = Channel.read(ReadDataStream(io.BytesIO(data[start:end])))
+                    if channel.topic in topics:
+                        wanted[channel.id] = channel.topic
+            if opcode != CHANNEL and pending:
+                pending.sort()  # in time order, at equal times in file order; nearly sorted: linear
+                ready = bisect.bisect_left(pending, (still_to_come[place_of[offset] + 1],))
+                for log_time, _, topic, message in pending[:ready]:
+                    yield topic, log_time, message
+                pending = [(log_time, place, topic, message) for place, (log_time, _, topic, message)
+                           in enumerate(pending[ready:])]
+        for log_time, _, topic, message in sorted(pending):  # none: the last chunk gave every one still held
+            yield topic, log_time, message
     except CutShort as cut:
         raise struct.error(str(cut)) from None
     except (McapError, UnicodeDecodeError) as error:  # struct.error goes through as it is
         raise struct.error(f"{type(error).__name__}: {error}") from None
+
+
+def _spans(handle: BinaryIO, size: int) -> list[tuple[int, int, int]]:
+    """(offset, first log time, last log time) of each chunk and top-level message record, in file order, from
+    their headers alone."""
+    spans: list[tuple[int, int, int]] = []
+    while True:
+        offset = handle.tell()
+        head = handle.read(RECORD.size)
+        if len(head) < RECORD.size:
+            return spans
+        opcode, length = RECORD.unpack(head)
+        if opcode == FOOTER:
+            return spans
+        if opcode == CHUNK:
+            first, last = struct.unpack("<QQ", handle.read(16))
+            spans.append((offset, first, last))
+            length -= 16
+        elif opcode == MESSAGE:
+            log_time = MESSAGE_HEAD.unpack(handle.read(MESSAGE_HEAD.size))[2]
+            spans.append((offset, log_time, log_time))
+            length -= MESSAGE_HEAD.size
+        if length < 0 or offset + RECORD.size + length > size:
+            raise CutShort(f"cut short inside the record at byte {offset} (opcode {opcode:#04x})")
+        handle.seek(length, io.SEEK_CUR)
+
+
+def _running_minima(values: Iterator[int]) -> Iterator[int]:
+    lowest = 2**64
+    for value in values:
+        lowest = min(lowest, value)
+        yield lowest
