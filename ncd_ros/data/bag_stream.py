@@ -76,7 +76,7 @@ def _batch(topic: str, log_times: list[int], messages: list[bytes], places: list
     lengths = np.fromiter(map(len, messages), np.int64, len(messages))
     offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     times, order = np.array(log_times, dtype=np.int64), np.array(places, dtype=np.int64)
-    sort = np.argsort(times, kind="stable")  # a sequentially read MCAP may hold chunks that overlap in time
+    sort = np.argsort(times, kind="stable")  # rosbags gives a file-compressed MCAP's messages in file order
     return RawBatch(topic, times[sort], np.frombuffer(b"".join(messages), np.uint8), offsets[sort], lengths[sort],
                     order[sort])
 

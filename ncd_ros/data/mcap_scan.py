@@ -265,19 +265,18 @@ def _spans(handle: BinaryIO, size: int) -> list[tuple[int, int, int]]:
         if len(head) < RECORD.size:
             return spans
         opcode, length = RECORD.unpack(head)
+        end = offset + RECORD.size + length
         if opcode == FOOTER:
             return spans
+        if end > size or (opcode == CHUNK and length < 16) or (opcode == MESSAGE and length < MESSAGE_HEAD.size):
+            raise CutShort(f"cut short inside the record at byte {offset} (opcode {opcode:#04x})")
         if opcode == CHUNK:
             first, last = struct.unpack("<QQ", handle.read(16))
             spans.append((offset, first, last))
-            length -= 16
         elif opcode == MESSAGE:
             log_time = MESSAGE_HEAD.unpack(handle.read(MESSAGE_HEAD.size))[2]
             spans.append((offset, log_time, log_time))
-            length -= MESSAGE_HEAD.size
-        if length < 0 or offset + RECORD.size + length > size:
-            raise CutShort(f"cut short inside the record at byte {offset} (opcode {opcode:#04x})")
-        handle.seek(length, io.SEEK_CUR)
+        handle.seek(end)
 
 
 def _running_minima(values: Iterator[int]) -> Iterator[int]:
