@@ -223,8 +223,9 @@ _MESSAGE_DATA = RECORD.size + _MESSAGE_BODY_HEAD  # where its data starts, from 
 
 
 def _mcap_plan(file: Path, topics: Collection[str]) -> tuple[dict[int, str] | None, list | None]:
-    """The wanted channels from the file's summary (None without one) and its chunk index in time order (None
-    when it has none usable: none, or chunks that overlap in time, which would need a merge by time)."""
+    """The wanted channels from the file's summary (None without one, or when its statistics count other channels
+    than it lists) and its chunk index in time order (None when it has none usable: none, or chunks that overlap
+    in time, which would need a merge by time)."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
@@ -233,8 +234,10 @@ def _mcap_plan(file: Path, topics: Collection[str]) -> tuple[dict[int, str] | No
             summary = make_reader(handle).get_summary()
         except (McapError, struct.error, ValueError, EOFError):
             return None, None
-    if summary is None or not summary.channels:
-        return None, None
+    statistics = summary.statistics if summary is not None else None
+    if summary is None or not summary.channels or statistics is None \
+            or statistics.channel_count != len(summary.channels):
+        return None, None  # channels learnt as they come: a summary that may miss one cannot tell what to skip
     channels = {cid: channel.topic for cid, channel in summary.channels.items() if channel.topic in topics}
     chunks = sorted(summary.chunk_indexes, key=lambda chunk: (chunk.message_start_time, chunk.chunk_start_offset))
     if not chunks or any(later.message_start_time < earlier.message_end_time for earlier, later in pairwise(chunks)):
@@ -261,7 +264,7 @@ def _mcap_batches(file: Path, channels: dict[int, str], chunks: list, start_ns: 
             while position < end:
                 opcode, length = unpack_record(data, position)
                 if opcode == MESSAGE:
-                    cid, _, log_time = unpack_head(data, position + 9)
+                    cid, _, log_time = unpack_head(data, position + 9)  # 9: RECORD.size, inlined in the hot loop
                     lists = found.get(cid)
                     if lists is not None and start_ns <= log_time < stop_ns:
                         lists[0].append(log_time)

@@ -101,7 +101,7 @@ class _Copy:
         self.writer = Writer(out)
         self._started = False
         self._schemas: dict[int, int] = {0: 0}  # schema id 0: a channel without a schema
-        self._channels: dict[int, tuple[int, str]] = {}
+        self._channels: dict[int, tuple[int, str, str]] = {}  # source id: target id, topic, message encoding
         self.topics: dict[str, int] = {}
         self.start_ns = self.end_ns = 0
         self.damaged = 0
@@ -138,14 +138,14 @@ class _Copy:
             if channel.id not in self._channels and channel.schema_id in self._schemas:
                 self._channels[channel.id] = (self.writer.register_channel(
                     channel.topic, channel.message_encoding, self._schemas[channel.schema_id], channel.metadata),
-                    channel.topic)
+                    channel.topic, channel.message_encoding)
         elif opcode == MESSAGE:
             message = Message.read(stream, len(body))
             if message.channel_id not in self._channels:
                 return  # a message of a channel the file never described: nothing could read it
-            channel_id, topic = self._channels[message.channel_id]
+            channel_id, topic, encoding = self._channels[message.channel_id]
             data = message.data
-            if data[:4] == ZSTD_FRAME:  # a message rosbag2 compressed (CDR starts with 00 00 or 00 01)
+            if encoding == "cdr" and data[:4] == ZSTD_FRAME:  # rosbag2 compressed it (CDR starts 00 00 or 00 01)
                 data = unpack_message(data, f"the message logged at {message.log_time / 1e9:.6f} s on {topic}")
             self.writer.add_message(channel_id, message.log_time, data, message.publish_time, message.sequence)
             self.start_ns = message.log_time if not self.topics else min(self.start_ns, message.log_time)

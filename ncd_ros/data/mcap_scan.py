@@ -9,7 +9,7 @@ footer); the rest are skipped by their length.
 
 from __future__ import annotations
 
-import bisect
+import heapq
 import io
 import struct
 import zlib
@@ -27,6 +27,7 @@ from ncd_ros.errors import InputDataError
 
 MAGIC = b"\x89MCAP0\r\n"
 HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+_LAST_OPCODE = 0x0F  # DataEnd: the highest opcode MCAP defines
 MAX_CHUNK_BYTES = 2**30  # what one compressed chunk (or any record read) may hold: chunks of joint samples and foot
 # forces are kilobytes to megabytes; a zstd frame (or index) saying 1 TB had zstandard ask for the terabyte
 RECORD = struct.Struct("<BQ")  # opcode, content length
@@ -148,9 +149,9 @@ def chunk_records(body: bytes | PartialChunk, offset: int) -> tuple[bytes, list[
     whole = isinstance(body, bytes)
     data = chunk_data(body, offset) if isinstance(body, bytes) else _salvage(body)
     records, position, unpack_record = [], 0, RECORD.unpack_from
-    while position + 9 <= len(data):
+    while position + RECORD.size <= len(data):
         opcode, length = unpack_record(data, position)
-        start = position + 9
+        start = position + RECORD.size
         if not HEADER <= opcode <= _LAST_OPCODE or start + length > len(data):
             break  # opcode 0 is no record: zeros past the end of what a chunk cut short unpacked to
         records.append((opcode, start, start + length))
@@ -176,9 +177,6 @@ def chunk_data(body: bytes, offset: int, indexed_size: int | None = None) -> byt
         raise struct.error(f"chunk at byte {offset}: its records ({len(data)} bytes) do not match its size "
                            f"({uncompressed_size}, index {bound}) and CRC")
     return data
-
-
-_LAST_OPCODE = 0x0F  # DataEnd: the highest opcode MCAP defines
 
 
 def _partial_chunk(body: bytes) -> PartialChunk:
@@ -225,7 +223,8 @@ def messages(handle: BinaryIO, size: int, topics: Collection[str], start_ns: int
         earliest = [2**64 if outside is not None and outside(first, last) else first for _, first, last in spans]
         still_to_come = [*reversed(list(_running_minima(reversed(earliest)))), 2**64]
         wanted = dict(channels or {})
-        pending: list[tuple[int, int, str, bytes]] = []  # (log time, place in the file, topic, data)
+        pending: list[tuple[int, int, str, bytes]] = []  # a heap of (log time, place in the file, topic, data)
+        places = 0
         unpack_head, data_start = MESSAGE_HEAD.unpack_from, MESSAGE_HEAD.size + 8
         for opcode, body, offset in top_records(handle, size, outside):
             if opcode not in (CHANNEL, MESSAGE, CHUNK) or not isinstance(body, bytes):
@@ -235,19 +234,19 @@ def messages(handle: BinaryIO, size: int, topics: Collection[str], start_ns: int
                 if inner_opcode == MESSAGE:
                     channel_id, _, log_time = unpack_head(data, start)
                     if channel_id in wanted and start_ns <= log_time < stop_ns:
-                        pending.append((log_time, len(pending), wanted[channel_id], data[start + data_start: end]))
+                        heapq.heappush(pending, (log_time, places, wanted[channel_id], data[start + data_start: end]))
+                        places += 1
                 elif inner_opcode == CHANNEL:
                     channel = Channel.read(ReadDataStream(io.BytesIO(data[start:end])))
                     if channel.topic in topics:
                         wanted[channel.id] = channel.topic
-            if opcode != CHANNEL and pending:
-                pending.sort()  # in time order, at equal times in file order; nearly sorted: linear
-                ready = bisect.bisect_left(pending, (still_to_come[place_of[offset] + 1],))
-                for log_time, _, topic, message in pending[:ready]:
+            if opcode != CHANNEL:
+                threshold = still_to_come[place_of[offset] + 1]
+                while pending and pending[0][0] < threshold:
+                    log_time, _, topic, message = heapq.heappop(pending)
                     yield topic, log_time, message
-                pending = [(log_time, place, topic, message) for place, (log_time, _, topic, message)
-                           in enumerate(pending[ready:])]
-        for log_time, _, topic, message in sorted(pending):  # none: the last chunk gave every one still held
+        while pending:  # none: the last chunk or message gave every one still held
+            log_time, _, topic, message = heapq.heappop(pending)
             yield topic, log_time, message
     except CutShort as cut:
         raise struct.error(str(cut)) from None
