@@ -68,7 +68,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Copy every whole message of an MCAP file whose recorder stopped before the footer (no summary, "
                     "maybe a last record cut short; rosbags and so every other command refuse it) to a new MCAP "
                     "file with a summary and index, schemas and channels as recorded. A chunk cut short keeps the "
-                    "records it holds whole. A complete file is copied as it is.")
+                    "records it holds whole. A complete file is copied message by message.")
     recover.add_argument("bag", metavar="BAG", help="the .mcap file, or a bag folder holding one")
     recover.add_argument("-o", "--output", required=True, metavar="FILE", help="MCAP file to write (.mcap)")
     add_force(recover)
