@@ -202,7 +202,7 @@ def index_used(path: Path) -> str | None:
         return "MCAP chunk index" if all(_mcap_plan(file, ())[1] is not None for file in files) else None
     if storage == "sqlite3":
         for file in files:
-            connection = sqlite3.connect(f"{file.resolve().as_uri()}?mode=ro", uri=True)
+            connection = _read_only(file)
             try:
                 if not _sqlite_indexed(connection):
                     return None
@@ -210,6 +210,10 @@ def index_used(path: Path) -> str | None:
                 connection.close()
         return "sqlite3 timestamp index"
     return None
+
+
+def _read_only(file: Path) -> sqlite3.Connection:
+    return sqlite3.connect(f"{file.resolve().as_uri()}?mode=ro", uri=True)
 
 
 def _sqlite_indexed(connection: sqlite3.Connection) -> bool:
@@ -313,7 +317,7 @@ def _sqlite_batches(path: Path, file: Path, topics: Collection[str], start_ns: i
                     unpack: Callable[[bytes, str], bytes] | None, places: _Places) -> Iterator[RawBatch]:
     """A time-range query; each row must hold an integer timestamp and a blob (another SQLite type is an error),
     ``unpack``ed if given."""
-    connection = sqlite3.connect(f"{file.resolve().as_uri()}?mode=ro", uri=True)
+    connection = _read_only(file)
     try:
         if not _sqlite_indexed(connection):
             _say_sequential(path, "no timestamp index in the sqlite3 file")

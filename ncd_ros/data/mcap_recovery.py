@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
 
+import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, Header, Message, Schema
 from mcap.writer import Writer
@@ -91,9 +92,6 @@ def _mcap_file(source: Path) -> Path:
     return files[0]
 
 
-ZSTD_FRAME = b"\x28\xb5\x2f\xfd"  # the magic number every zstd frame starts with
-
-
 class _Copy:
     """The target file's writer, and the schemas and channels of the source mapped to the target's ids."""
 
@@ -145,7 +143,7 @@ class _Copy:
                 return  # a message of a channel the file never described: nothing could read it
             channel_id, topic, encoding = self._channels[message.channel_id]
             data = message.data
-            if encoding == "cdr" and data[:4] == ZSTD_FRAME:  # rosbag2 compressed it (CDR starts 00 00 or 00 01)
+            if encoding == "cdr" and data[:4] == zstandard.FRAME_HEADER:  # rosbag2 compressed it (CDR: 00 0x)
                 data = unpack_message(data, f"the message logged at {message.log_time / 1e9:.6f} s on {topic}")
             self.writer.add_message(channel_id, message.log_time, data, message.publish_time, message.sequence)
             self.start_ns = message.log_time if not self.topics else min(self.start_ns, message.log_time)
