@@ -34,6 +34,7 @@ diagnostics WARN and ``ncd evaluate`` warns beyond it (a flipped sign drifts by 
 # slip.control.CONTROLLERS, ros.runtime.EXECUTORS) stay beside their code, and a test checks that their keys are
 # these names.
 BAG_STORAGES = ("mcap", "sqlite3")
+BAG_FILE_SUFFIXES = (".mcap", ".db3")  # a bag given as its storage file (rosbags reads no other)
 WALKER_PRESET_NAMES = ("normal", "slow", "asymmetric", "impaired")
 BENCHMARK_METHODS = ("ncd", "kinematic", "oscillator", "hmm", "supervised")
 SLIP_CONTROLLER_NAMES = ("sampling", "sac")

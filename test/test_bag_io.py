@@ -137,18 +137,12 @@ def test_a_metadata_yaml_that_lies_or_nests_deep_is_one_clear_error(tmp_path, da
         read_recording(bag)
 
 
-@pytest.mark.filterwarnings("ignore::ncd_ros.data.bag_stream.SequentialReadWarning")  # what a compressed bag gets
-def test_a_file_compressed_bag_reads_unless_it_would_unpack_beyond_the_free_space(tmp_path, monkeypatch):
-    """rosbags unpacks such a bag whole into the temporary folder first: a 64 kB file of zeros took 2 GB there
-    (and any size more with a larger file) before it was refused as no bag."""
+def file_compressed(bag):
+    """What `ros2 bag record --compression-mode file --compression-format zstd` writes: each storage file zstd."""
     import re
 
     import zstandard
 
-    from ncd_ros.data import bag_io
-
-    states = [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(200)]
-    bag = joint_bag(tmp_path / "b", states)
     plain = next(bag.glob("*.mcap"))
     packed = plain.with_name(plain.name + ".zstd")
     packed.write_bytes(zstandard.ZstdCompressor().compress(plain.read_bytes()))
@@ -157,11 +151,87 @@ def test_a_file_compressed_bag_reads_unless_it_would_unpack_beyond_the_free_spac
     text = re.sub(r"compression_mode: .*", "compression_mode: FILE", metadata.read_text())
     text = re.sub(r"compression_format: .*", "compression_format: zstd", text)
     metadata.write_text(text.replace(plain.name, packed.name))
+    return packed
+
+
+def test_a_file_compressed_bag_reads_unless_it_would_unpack_beyond_the_free_space(tmp_path, monkeypatch):
+    """rosbags unpacks such a bag whole into the temporary folder first: a 64 kB file of zeros took 2 GB there
+    (and any size more with a larger file) before it was refused as no bag."""
+    from ncd_ros.data import bag_io
+
+    states = [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(200)]
+    bag = joint_bag(tmp_path / "b", states)
+    packed = file_compressed(bag)
     assert len(read_recording(bag).joints) == 200  # unpacked by rosbags, as rosbag2 writes such bags
+    assert bag_io.bag_summary(bag)["window_reads"] == "MCAP chunk index"  # the unpacked file's
     monkeypatch.setattr(bag_io, "_unpack_budget", lambda: packed.stat().st_size)
     with pytest.raises(InputDataError, match=r"b: its zstd-compressed files unpack to more than the 0\.0 GiB the "
                                              r"temporary folder can spare"):
         read_recording(bag)
+
+
+@pytest.mark.filterwarnings("ignore::ncd_ros.data.bag_stream.SequentialReadWarning")  # the one without index
+@pytest.mark.parametrize("index", ["indexed", "without index"])
+def test_a_file_compressed_bags_chunks_unpack_within_the_bound_of_any_other(tmp_path, monkeypatch, index):
+    """rosbags read the unpacked files itself, each compressed chunk unpacked whole: an MCAP without index holding
+    a chunk of 16 GB of zeros, file-compressed, took ... (reliability.md). The bound is lowered here so that the
+    bag's own chunks exceed it."""
+    from mcap.writer import IndexType
+
+    from ncd_ros.data import mcap_scan
+
+    states = [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(200)]
+    bag = joint_bag(tmp_path / "b", states)
+    written = next(bag.glob("*.mcap"))  # rosbags writes its chunks uncompressed: copied with zstd chunks
+    options = {"index_types": IndexType.NONE, "use_summary_offsets": False} if index == "without index" else {}
+    copy_mcap(written.rename(tmp_path / "written.mcap"), written, **options)
+    file_compressed(bag)
+    expected = read_recording(bag)
+    np.testing.assert_array_equal(expected.joints.positions, np.tile([1.0, 2, 3, 4], (200, 1)))
+    monkeypatch.setattr(mcap_scan, "MAX_CHUNK_BYTES", 2**12)  # above the compressed chunk, below its records
+    for read in (read_recording, lambda path: list(iter_bag_messages(path))):
+        with pytest.raises(InputDataError, match=r"b: damaged bag \(error: chunk at byte \d+ says it unpacks to "
+                                                 r"\d+ bytes, more than the 4096 a compressed chunk may"):
+            read(bag)
+
+
+def with_chunk(file, stated_size, payload):
+    """``file`` (an MCAP file) with a zstd chunk record holding ``payload`` packed, that says it unpacks to
+    ``stated_size`` bytes, put right after its header."""
+    import struct
+
+    import zstandard
+
+    packed = zstandard.ZstdCompressor().compress(payload)
+    body = struct.pack("<QQQI", 0, 1, stated_size, 0) + struct.pack("<I", 4) + b"zstd" \
+        + struct.pack("<Q", len(packed)) + packed
+    data = file.read_bytes()
+    after_header = 8 + 9 + struct.unpack_from("<Q", data, 9)[0]
+    file.write_bytes(data[:after_header] + struct.pack("<BQ", 6, len(body)) + body + data[after_header:])
+
+
+@pytest.mark.parametrize("compression", ["none", "file"])
+@pytest.mark.parametrize(("stated", "holds", "refusal"), [
+    (2**40, 1000, r"chunk at byte 33 says it unpacks to 1099511627776 bytes, more than the 1073741824 a compressed "
+                  r"chunk may \(re-chunk the bag"),
+    (1000, 10**6, r"zstd chunk at byte 33 says it unpacks to 1000000 bytes, its index 1000")],
+    ids=["states 1 TiB", "holds more than it states"])
+def test_a_chunk_beyond_its_bounds_is_refused_before_rosbags_opens_the_file(tmp_path, compression, stated, holds,
+                                                                            refusal):
+    """rosbags walks an MCAP file without summary when it opens it, unpacking every chunk whole whatever it states
+    or holds: a 526 kB bag holding a chunk of 4 GB of zeros took 393 s and 8.5 GB (reliability.md)."""
+    from mcap.writer import IndexType
+
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(20)])
+    written = next(bag.glob("*.mcap"))
+    copy_mcap(written.rename(tmp_path / "written.mcap"), written, index_types=IndexType.NONE,
+              use_summary_offsets=False, use_statistics=False, repeat_schemas=False, repeat_channels=False)
+    with_chunk(written, stated, bytes(holds))
+    if compression == "file":
+        file_compressed(bag)
+    for read in (read_recording, lambda path: list(iter_bag_messages(path))):
+        with pytest.raises(InputDataError, match=rf"b: damaged bag \(error: {refusal}"):
+            read(bag)
 
 
 def message_compressed_bag(path, messages, storage):
@@ -413,3 +483,17 @@ def test_a_stray_stamp_is_the_same_error_on_every_read_of_the_bag(tmp_path):
             read()
     states[500] = joint_state(times[500] - 0.905, JOINT_NAMES, np.full(4, 0.1))  # late, within the 1 s allowed
     assert len(read_recording(joint_bag(tmp_path / "late", states)).joints) == 1000
+
+
+@pytest.mark.parametrize(("name", "hint"), [("walk.csv", "; `ncd import-csv` makes a bag of a CSV recording"),
+                                            ("model.npz", "; a model file, which commands take with --model"),
+                                            ("notes.txt", "")])
+def test_a_file_that_is_no_storage_file_is_named_with_what_to_give_instead(tmp_path, name, hint):
+    """rosbags said "Unrecognized storage format '.csv'", which told a user with a CSV nothing of what to do."""
+    import re
+
+    path = tmp_path / name
+    path.write_text("time,left_hip\n")
+    with pytest.raises(InputDataError, match=re.escape(f"{name}: not a rosbag2 bag (a folder with metadata.yaml, or a "
+                                                       f"storage file .mcap or .db3){hint}") + "$"):
+        list(iter_bag_messages(path))

@@ -49,10 +49,14 @@ def test_a_folder_holds_its_csvs_and_bags_and_nothing_else(tmp_path):
 
 
 def test_a_folder_without_recordings_is_a_clear_error(tmp_path):
+    (tmp_path / "walk.csv").write_text("time\n")
+    (tmp_path / "empty").mkdir()
     with pytest.raises(InputDataError, match="no recordings"):
-        recording_paths(tmp_path)
-    with pytest.raises(InputDataError, match="not a folder"):
+        recording_paths(tmp_path / "empty")
+    with pytest.raises(InputDataError, match=r"missing: no such folder; give the folder of recordings with --data"):
         recording_paths(tmp_path / "missing")
+    with pytest.raises(InputDataError, match=r"walk.csv: not a folder; give the folder of recordings with --data"):
+        recording_paths(tmp_path / "walk.csv")
 
 
 def test_the_dev_pair_gives_protocol_a_on_each_file_and_b_from_pre_to_post(dev_pair):
@@ -111,7 +115,7 @@ def test_cli_json_and_bad_folder(tmp_path, walking_dir):
     missing = subprocess.run([sys.executable, "-m", "ncd_ros.cli", "benchmark", "--data", str(tmp_path / "nope")],
                              cwd=REPO, capture_output=True, text=True, timeout=60)
     assert missing.returncode == 2
-    assert missing.stderr.strip().startswith("ncd benchmark: error:") and "not a folder" in missing.stderr
+    assert missing.stderr.strip().startswith("ncd benchmark: error:") and "nope: no such folder" in missing.stderr
     assert len(missing.stderr.strip().splitlines()) == 1
 
 

@@ -24,7 +24,7 @@ import sqlite3
 import struct
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
@@ -34,7 +34,6 @@ import yaml
 import zstandard
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.errors import ReaderError
-from rosbags.rosbag2.reader import zstd as rosbags_zstd  # the zstd module rosbags unpacks compressed bags with
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
@@ -53,7 +52,7 @@ from ncd_ros.data.bag_stream import (
     slot_values,
     storage_files,
 )
-from ncd_ros.data.mcap_scan import cut_short
+from ncd_ros.data.mcap_scan import check_chunks, cut_short
 from ncd_ros.data.paths import check_input_path
 from ncd_ros.data.recording import ContactTruth, JointSeries, Recording, check_joint_names, check_magnitude
 from ncd_ros.data.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact
@@ -61,6 +60,7 @@ from ncd_ros.data.units import check_units
 from ncd_ros.data.walking_csv import read_walking_csv, read_walking_table
 from ncd_ros.errors import InputDataError, NcdError
 from ncd_ros.vocabulary import (
+    BAG_FILE_SUFFIXES,
     JOINT_NAMES,
     JOINT_TOPIC,
     MAX_STAMP_S,
@@ -96,6 +96,8 @@ Bool = TYPESTORE.types[BOOL]
 CORRUPT_BAG_ERRORS = (ReaderError, SerdeError, UnicodeDecodeError, struct.error, OverflowError, MemoryError,
                       sqlite3.DatabaseError, apsw.Error)
 
+# what reading a bag's metadata.yaml (and stat-ing its files) raises when it is damaged: left to rosbags to name
+UNREADABLE_METADATA = (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError, RecursionError)
 BagMessage = tuple[str, Any, int]
 """What :func:`write_bag` takes: (topic, rosbags message instance or :class:`RawMessage`, log time in ns)."""
 
@@ -284,12 +286,19 @@ def import_walking_csv(csv_path: str | Path, bag_path: str | Path, *, storage: s
     return write_recording_bag(table.joints, bag_path, force=force, contact=contact, storage=storage)
 
 
+_NOT_A_BAG_HINTS = {".csv": "; `ncd import-csv` makes a bag of a CSV recording",
+                    ".npz": "; a model file, which commands take with --model"}
+
+
 @contextmanager
 def _open(path: Path) -> Iterator[Reader]:
     """An open Reader; a file that is not a bag, or is damaged anywhere, becomes an InputDataError naming it."""
     if not path.exists():
         raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
     check_input_path(path, "a bag folder or storage file")
+    if path.is_file() and path.suffix not in BAG_FILE_SUFFIXES:
+        raise InputDataError(f"{path}: not a rosbag2 bag (a folder with metadata.yaml, or a storage file "
+                             f"{' or '.join(BAG_FILE_SUFFIXES)}){_NOT_A_BAG_HINTS.get(path.suffix.lower(), '')}")
     if path.is_dir() and not (path / "metadata.yaml").is_file():
         unfinished = sorted(file for file in path.glob("*.mcap") if cut_short(file))
         if unfinished:  # rosbag2 writes metadata.yaml when it stops recording: a recorder that crashed left none
@@ -298,27 +307,34 @@ def _open(path: Path) -> Iterator[Reader]:
         raise InputDataError(f"{path}: a folder without metadata.yaml, so not a rosbag2 bag; "
                              + (f"give its storage file ({', '.join(storage)}) instead, or " if storage else "")
                              + "`ros2 bag reindex` rebuilds a lost metadata.yaml")
-    _check_unpacking(path)
-    try:
-        reader = Reader(path)
-        reader.open()
-    # TypeError: rosbags on an empty MCAP; ZstdError: metadata.yaml says the files are compressed and they are not;
-    # RecursionError: a metadata.yaml nested thousands deep
-    except (*CORRUPT_BAG_ERRORS, FileNotFoundError, TypeError, rosbags_zstd.ZstdError, RecursionError) as error:
-        raise InputDataError(_unreadable(path, error)) from None
-    try:
-        yield reader
-    except CORRUPT_BAG_ERRORS as error:
-        raise InputDataError(f"{path}: damaged bag ({type(error).__name__}: {error})") from None
-    finally:
-        reader.close()
+    with ExitStack() as stack:
+        readable = _unpacked(path, stack)
+        try:
+            for file in storage_files(readable)[1]:
+                check_chunks(file)
+        except UNREADABLE_METADATA:
+            pass  # a missing storage file, a damaged metadata.yaml: rosbags names it
+        except struct.error as error:
+            raise InputDataError(f"{path}: damaged bag ({type(error).__name__}: {error})") from None
+        try:
+            reader = Reader(readable)
+            reader.open()
+        # TypeError: rosbags on an empty MCAP; RecursionError: a metadata.yaml nested thousands deep
+        except (*CORRUPT_BAG_ERRORS, FileNotFoundError, TypeError, RecursionError) as error:
+            raise InputDataError(_unreadable(path, error)) from None
+        try:
+            yield reader
+        except CORRUPT_BAG_ERRORS as error:
+            raise InputDataError(f"{path}: damaged bag ({type(error).__name__}: {error})") from None
+        finally:
+            reader.close()
 
 
 def _unreadable(path: Path, error: BaseException) -> str:
     """Why rosbags could not open ``path``, and what to do when it is an MCAP file its recorder left unfinished."""
     try:
         storage, files, _ = storage_files(path)
-    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError, RecursionError):
+    except UNREADABLE_METADATA:
         storage, files = "", []
     unfinished = [file for file in files if storage == "mcap" and cut_short(file)]
     if unfinished:
@@ -342,29 +358,39 @@ def _unpack_budget() -> int:
     return shutil.disk_usage(tempfile.gettempdir()).free - UNPACK_HEADROOM_BYTES
 
 
-def _check_unpacking(path: Path) -> None:
-    """rosbags unpacks a file-compressed bag whole into the temporary folder before its first message is read, and
-    a 64 kB zstd file of zeros is 2 GB there: count what the files unpack to first (streamed, nothing written) and
-    refuse a bag that would fill the disk. Anything unreadable here is left for rosbags to name."""
+def _unpacked(path: Path, stack: ExitStack) -> Path:
+    """``path``, or for a file-compressed bag (zstd) a plain copy in the temporary folder, removed when ``stack``
+    closes. rosbags would unpack such a bag itself, with no bound (a 64 kB zstd file of zeros is 2 GB), and read the
+    copy with every chunk unpacked whole; this copy is refused as soon as it would leave less than
+    UNPACK_HEADROOM_BYTES free, and is read as any plain bag is. What is not such a bag is left to rosbags to name."""
     try:
+        metadata = yaml.safe_load((path / "metadata.yaml").read_text())
+        info = metadata["rosbag2_bagfile_information"]
         _, files, compression = storage_files(path)
-    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError, RecursionError):
-        return
-    if compression != "file":
-        return
+        if compression != "file" or str(info.get("compression_format")).lower() != "zstd" \
+                or not all(file.is_file() for file in files):
+            return path
+    except UNREADABLE_METADATA:
+        return path
+    folder = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="ncd-unpacked-")))
     budget, total = _unpack_budget(), 0
     for file in files:
         try:
-            with file.open("rb") as stream, \
+            with file.open("rb") as stream, (folder / file.stem).open("wb") as out, \
                     zstandard.ZstdDecompressor().stream_reader(stream, read_across_frames=True) as unpacked:
-                while chunk := unpacked.read(2**20):
-                    total += len(chunk)
+                while piece := unpacked.read(2**20):
+                    total += len(piece)
                     if total > budget:
                         raise InputDataError(f"{path}: its zstd-compressed files unpack to more than the "
                                              f"{max(budget, 0) / 2**30:.1f} GiB the temporary folder can spare "
                                              f"({tempfile.gettempdir()}); decompress the bag elsewhere first")
-        except (OSError, zstandard.ZstdError):
-            return
+                    out.write(piece)
+        except zstandard.ZstdError as error:  # metadata.yaml says the files are compressed and they are not
+            raise InputDataError(f"{path}: not a readable rosbag2 bag (ZstdError: {file.name}: {error})") from None
+    info["compression_mode"] = info["compression_format"] = ""
+    info["relative_file_paths"] = [file.stem for file in files]  # rosbags' names for the unpacked files too
+    (folder / "metadata.yaml").write_text(yaml.safe_dump(metadata))
+    return folder
 
 
 def _topic_connections(path: Path, reader: Reader, topics: Iterable[str]) -> list:
@@ -872,7 +898,7 @@ def bag_summary(path: str | Path) -> dict:
                                  f"{', '.join(map(str, counts[1:])) or 'no topics'}; log time {start / 1e9:.3f} .. "
                                  f"{end / 1e9:.3f} s); `ros2 bag reindex` rebuilds it")
         try:
-            seek = index_used(path)
+            seek = index_used(path, reader)
         except sqlite3.DatabaseError as error:
             raise InputDataError(f"{path}: damaged bag ({type(error).__name__}: {error})") from None
         return {

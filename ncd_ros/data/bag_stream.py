@@ -10,9 +10,10 @@ storage's index, decoded into numpy columns without building one object per mess
 * A split bag is read file after file; a message-compressed bag (``ros2 bag record --compression-mode message``)
   has each message unpacked here no further than ``MAX_MESSAGE_BYTES`` (rosbags unpacks a message whole: a 582 kB
   bag holding one zstd message of zeros asked for 16 GB).
-* Only a file-compressed bag is read by rosbags, which unpacked it into the temporary folder when it opened.
-  A sequential read (rosbags, or an MCAP without index) says so once per file (a :class:`SequentialReadWarning`);
-  so does a sqlite3 file without the timestamp index.
+* A file-compressed bag is unpacked whole into the temporary folder first (``bag_io``, within the free space),
+  then read as any other bag, chunks and messages within the same bounds.
+  A sequential read (an MCAP without index) says so once per file (a :class:`SequentialReadWarning`); so does a
+  sqlite3 file without the timestamp index.
 
 Messages of one layout (the same names, frame id and array lengths: nearly every message of a topic) are decoded by
 a template - the byte offsets of their fields, checked once against rosbags' own deserialiser - in one vectorised
@@ -76,7 +77,7 @@ def _batch(topic: str, log_times: list[int], messages: list[bytes], places: list
     lengths = np.fromiter(map(len, messages), np.int64, len(messages))
     offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     times, order = np.array(log_times, dtype=np.int64), np.array(places, dtype=np.int64)
-    sort = np.argsort(times, kind="stable")  # rosbags gives a file-compressed MCAP's messages in file order
+    sort = np.argsort(times, kind="stable")  # storage order need not be log-time order
     return RawBatch(topic, times[sort], np.frombuffer(b"".join(messages), np.uint8), offsets[sort], lengths[sort],
                     order[sort])
 
@@ -164,21 +165,17 @@ def _say_sequential(path: Path, why: str) -> None:
                   stacklevel=4)
 
 
-def raw_batches(path: Path, reader: object, topics: Collection[str], start_ns: int = ALL_TIMES[0],
+def raw_batches(path: Path, reader: Any, topics: Collection[str], start_ns: int = ALL_TIMES[0],
                 stop_ns: int = ALL_TIMES[1]) -> Iterator[RawBatch]:
     """Batches of the messages of ``topics`` with log time in [start_ns, stop_ns), per topic in log order.
 
     The storage files are read in turn (rosbag2 splits a recording in time), each through its index where it has
     one, an MCAP file without a usable one from its start (``mcap_scan``); a message-compressed bag's messages are
-    unpacked here (``unpack_message``). Only a file-compressed bag goes through ``reader``, the open rosbags Reader
-    of ``path``, which unpacked it into the temporary folder when it opened.
+    unpacked here (``unpack_message``). ``reader`` is the open rosbags Reader of ``path``, of a file-compressed
+    bag's unpacked copy.
     """
-    storage, files, compression = storage_files(path)
+    storage, files, compression = _storage(path, reader)
     places = _Places()
-    if compression == "file":
-        _say_sequential(path, "file-compressed bag")
-        yield from _rosbags_batches(reader, topics, start_ns, stop_ns, places)
-        return
     unpack = unpack_message if compression == "message" else None
     for file in files:
         if storage == "sqlite3":
@@ -192,12 +189,17 @@ def raw_batches(path: Path, reader: object, topics: Collection[str], start_ns: i
             yield from _mcap_sequential_batches(file, topics, start_ns, stop_ns, unpack, places, channels)
 
 
-def index_used(path: Path) -> str | None:
-    """How :func:`raw_batches` seeks in ``path`` ("MCAP chunk index", "sqlite3 timestamp index"), None when it
-    reads sequentially."""
+def _storage(path: Path, reader: Any) -> tuple[str, list[Path], str]:
+    """:func:`storage_files` of ``path``; of a file-compressed bag, those of the plain copy its rosbags ``reader``
+    is open on (``bag_io`` unpacks it)."""
     storage, files, compression = storage_files(path)
-    if compression == "file":
-        return None
+    return storage_files(Path(reader.path)) if compression == "file" else (storage, files, compression)
+
+
+def index_used(path: Path, reader: Any) -> str | None:
+    """How :func:`raw_batches` seeks in ``path`` (open in rosbags' ``reader``): "MCAP chunk index", "sqlite3
+    timestamp index", or None when it reads sequentially."""
+    storage, files, _ = _storage(path, reader)
     if storage == "mcap":
         return "MCAP chunk index" if all(_mcap_plan(file, ())[1] is not None for file in files) else None
     if storage == "sqlite3":
@@ -346,26 +348,6 @@ def _sqlite_batches(path: Path, file: Path, topics: Collection[str], start_ns: i
 
 def _sqlite_type(value: object) -> str:
     return {int: "integer", float: "real", str: "text", bytes: "blob", type(None): "null"}.get(type(value), "unknown")
-
-
-# --- rosbags (file-compressed bags) ----------------------------------------------------------------------------
-def _rosbags_messages(reader: Any, connections: Collection[Any], start_ns: int | None = None,
-                     stop_ns: int | None = None) -> Iterator[tuple[Any, int, bytes]]:
-    """``reader.messages``, a damaged compressed chunk a struct.error as a damaged record is: rosbags lets the
-    zstd or lz4 error through."""
-    try:
-        yield from reader.messages(connections=connections, start=start_ns, stop=stop_ns)
-    except (rosbags_zstd.ZstdError, RuntimeError) as error:  # RuntimeError: lz4.frame's error for bad frames
-        raise struct.error(f"compressed chunk: {error}") from None
-
-
-def _rosbags_batches(reader, topics: Collection[str], start_ns: int, stop_ns: int,
-                     places: _Places) -> Iterator[RawBatch]:
-    connections = [connection for connection in reader.connections if connection.topic in topics]
-    gathered = _Gathered()
-    for connection, log_time, raw in _rosbags_messages(reader, connections, start_ns, stop_ns):
-        yield from gathered.add(connection.topic, log_time, bytes(raw), places.take())
-    yield from gathered.take()
 
 
 # --- decoding by templates -------------------------------------------------------------------------------------

@@ -70,6 +70,34 @@ def unpack_chunk(payload: bytes, compression: str, size: int, offset: int) -> by
     raise InputDataError(f"unsupported MCAP chunk compression {compression!r}")
 
 
+def check_chunks(file: Path) -> None:
+    """rosbags walks an MCAP file without a complete summary when it opens it (to learn its channels), unpacking
+    every chunk whole, whatever it holds: a 526 kB file holding a chunk of 4 GB of zeros took 393 s and 8.5 GB. The
+    chunks of such a file are unpacked here first, one at a time, within this module's bounds (:func:`chunk_data`),
+    and a struct.error names the first that does not keep to them. A file with a summary rosbags reads instead,
+    one that is not MCAP, or one cut short (``cut_short``) is left to rosbags."""
+    from mcap.reader import make_reader
+
+    with file.open("rb") as handle:
+        if handle.read(len(MAGIC)) != MAGIC:
+            return
+        handle.seek(0)
+        try:
+            summary = make_reader(handle).get_summary()
+        except (McapError, struct.error, ValueError, EOFError):
+            summary = None
+        if summary is not None and (bool(summary.schemas) if summary.statistics else bool(summary.chunk_indexes)):
+            return  # rosbags' own conditions for reading the summary and not the file
+        size = handle.seek(0, io.SEEK_END)
+        handle.seek(len(MAGIC))
+        try:
+            for opcode, body, offset in top_records(handle, size):
+                if opcode == CHUNK and isinstance(body, bytes):
+                    chunk_data(body, offset)
+        except CutShort:
+            return
+
+
 class CutShort(Exception):
     """The file ends inside a record (its writer stopped early), or a record's length is damaged: where. What comes
     after cannot be found."""

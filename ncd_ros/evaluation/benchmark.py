@@ -33,9 +33,8 @@ from ncd_ros.evaluation.peers.oscillator import AdaptiveOscillatorPhase
 from ncd_ros.evaluation.peers.supervised import SupervisedContact
 from ncd_ros.gait.estimator import StreamingEstimator
 from ncd_ros.gait.training import GaitNCD
-from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S, TRAIN_DURATION_S, TRAIN_START_S, Event
+from ncd_ros.vocabulary import BAG_FILE_SUFFIXES, DEFAULT_TOLERANCE_S, TRAIN_DURATION_S, TRAIN_START_S, Event
 
-BAG_FILE_SUFFIXES = (".mcap", ".db3")
 MIN_TEST_S = 10.0  # a test window shorter than a few strides says nothing
 
 
@@ -93,7 +92,8 @@ def recording_paths(folder: str | Path) -> list[Path]:
     """The recordings of a folder (see the module docstring), sorted by name."""
     folder = Path(folder)
     if not folder.is_dir():
-        raise InputDataError(f"{folder}: not a folder of recordings")
+        raise InputDataError(f"{folder}: {'not a folder' if folder.exists() else 'no such folder'}; give the folder "
+                             "of recordings with --data DIR")
     found = [path for path in folder.iterdir()
              if (path.is_file() and path.suffix.lower() in (".csv", *BAG_FILE_SUFFIXES))
              or (path.is_dir() and (path / "metadata.yaml").is_file())]
