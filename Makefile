@@ -2,6 +2,8 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 OUT ?= results
+# The real walking recordings, when they are not in ../shared/data/walking: `make demo DATA=/path/to/walking`.
+DATA ?=
 
 # The package's ament index entries live under the venv prefix after `pip install .`.
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
@@ -35,7 +37,7 @@ test: setup
 	$(PY) -m pytest -q
 
 demo: setup
-	$(VENV)/bin/ncd demo --out $(OUT)
+	$(VENV)/bin/ncd demo --out $(OUT) $(if $(DATA),--data $(DATA))
 
 # Figures, not assertions: speed and memory of training, evaluation and the node.
 bench: setup

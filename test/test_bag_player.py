@@ -187,3 +187,19 @@ def test_ncd_replay_names_the_topics_that_have_no_subscriber(short_bag, tmp_path
     _, stderr = replay.communicate(timeout=60)
     assert replay.returncode == 0, stderr
     assert f"no subscriber after 0.2 s on {', '.join(sorted(topics))}" in stderr
+
+
+@pytest.mark.parametrize("phase", ["waiting for subscribers", "playing"])
+def test_ncd_replay_stops_on_ctrl_c_with_one_line_and_status_130(short_bag, tmp_path, phase):
+    """rclpy's own SIGINT handler shut the context down under the player: the next publish, subscriber count or
+    shutdown raised RCLError (a traceback, exit 1) instead of the KeyboardInterrupt every other command gets."""
+    import signal
+
+    bag, _ = _unique_topic_bag(short_bag[1], tmp_path)
+    replay = _ncd_replay(bag, "--wait", "60" if phase == "waiting for subscribers" else "0", "--loop")
+    time.sleep(3.0)  # started, and waiting or some way into the loop
+    assert replay.poll() is None, replay.communicate()[1]
+    replay.send_signal(signal.SIGINT)
+    _, stderr = replay.communicate(timeout=30)
+    assert (replay.returncode, stderr.strip().splitlines()[-1:]) == (130, ["ncd replay: interrupted"]), stderr
+    assert "Traceback" not in stderr, stderr

@@ -101,7 +101,8 @@ def test_non_finite_arrays_with_a_valid_checksum_are_refused(array, slip_path, t
     path = signed(tmp_path / "nan.npz", header, arrays)
     with pytest.raises(ModelFileError, match=f"{array} must hold finite floats"):
         HybridKoopmanModel.load(path)
-    assert_one_line_exit_2(ncd("slip", "control", "--model", path, "--seconds", 1), "finite floats")
+    assert_one_line_exit_2(ncd("slip", "control", "--model", path, "--seconds", 1), "ncd slip control: error: ",
+                           "finite floats")
 
 
 def test_an_array_the_header_does_not_describe_is_refused(slip_path, tmp_path):

@@ -54,20 +54,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminate)
     warnings.showwarning = _one_line_warning
+    command = " ".join(filter(None, (args.command, getattr(args, "slip_command", None))))  # as argparse names it
     try:
         return int(args.run(args) or 0)
     except Terminated:
-        print(f"ncd {args.command}: terminated", file=sys.stderr)
+        print(f"ncd {command}: terminated", file=sys.stderr)
         return 128 + signal.SIGTERM
     except NcdError as error:
-        print(f"ncd {args.command}: error: {one_line(error)}", file=sys.stderr)
+        print(f"ncd {command}: error: {one_line(error)}", file=sys.stderr)
     except BrokenPipeError:  # `ncd info MODEL | head`: the reader left; not an error of ours, no message
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the exit flush must not fail again
         return 0
     except OSError as error:
-        print(f"ncd {args.command}: error: {one_line(error)}", file=sys.stderr)
+        print(f"ncd {command}: error: {one_line(error)}", file=sys.stderr)
     except KeyboardInterrupt:
-        print(f"ncd {args.command}: interrupted", file=sys.stderr)
+        print(f"ncd {command}: interrupted", file=sys.stderr)
         return 130
     return 2
 

@@ -73,6 +73,7 @@ def _config(path: str | None) -> dict:
 def run_train(args: argparse.Namespace) -> int:
     from ncd_ros.data.bag_io import load_joint_recording
     from ncd_ros.data.truth import FORCE_THRESHOLD_N
+    from ncd_ros.data.units import sample_rate_hz
     from ncd_ros.gait.training import GaitNCD, unusable_channels
 
     check_output(args.output, args.force, inputs=(args.bag, args.config))
@@ -95,6 +96,10 @@ def run_train(args: argparse.Namespace) -> int:
         end = "the end" if args.duration is None else f"{args.start + args.duration:g} s"
         raise InputDataError(f"{args.bag}: {len(window.joints)} samples in the training window "
                              f"[{args.start:g} s, {end}) (s from the recording's first sample)")
+    period = 1.0 / sample_rate_hz(window.joints.stamps)
+    if args.duration is not None and window.joints.duration + 2 * period < args.duration:
+        _warn("train", f"{args.bag}: the training window [{args.start:g} s, {args.start + args.duration:g} s) holds "
+                       f"{window.joints.duration:.1f} s of samples (the recording ends there): trained on those")
     model = estimator.fit(window).model_
     model.save(args.output)
     print(f"model {model.model_id} -> {args.output}: {len(model.channels)} channel(s), {model.n_modes} modes, "

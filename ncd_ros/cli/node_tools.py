@@ -70,7 +70,8 @@ def bench_lines(report: dict) -> list[str]:
     if report["max_rate_no_loss_hz"] is None:
         lines.append("  highest rate with no lost sample: none (the main phase lost samples)")
     elif not report["ramp"]:
-        lines.append(f"  highest rate with no lost sample: {number(report['max_rate_no_loss_hz'])} Hz (no ramp run)")
+        lines.append(f"  no lost sample at the main phase's {number(report['max_rate_no_loss_hz'])} Hz (no ramp run: "
+                     "no higher rate tried)")
     else:
         last = report["ramp"][-1]
         end = (f"first loss at {number(last['rate_hz'])} Hz" if last["lost"]

@@ -23,6 +23,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 
 from ncd_ros.data.bag_io import iter_bag_messages
 from ncd_ros.errors import InputDataError
@@ -151,8 +152,11 @@ class BagPlayer:
 
 def replay(bag: str | Path, topics: Iterable[str] | None, *, wait_s: float, rate: float,
            loop: bool) -> tuple[int, list[str]]:
-    """``ncd replay``: play ``bag`` from a node of its own; returns the messages sent and the topics played."""
-    rclpy.init()
+    """``ncd replay``: play ``bag`` from a node of its own; returns the messages sent and the topics played.
+
+    Without rclpy's signal handlers: Ctrl-C is the KeyboardInterrupt every ``ncd`` command stops on (rclpy's own
+    handler shut the context down under the publishers, and the next publish raised a traceback)."""
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = Node("bag_player")
         player = BagPlayer(node, bag, topics)

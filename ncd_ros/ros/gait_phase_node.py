@@ -221,7 +221,8 @@ def _check_input_qos(qos: QoSProfile) -> QosCallbackResult:
 def load_model(path: str) -> GaitModel:
     """The model file ``path`` names; ModelFileError (or OSError) if there is none or it is unusable."""
     if not path:
-        raise ModelFileError("model_path is not set: give the gait model file (`ncd train` output)")
+        raise ModelFileError("model_path is not set: give the gait model file (`ncd train` output), as "
+                             "`--ros-args -p model_path:=FILE.npz` or in a params file")
     return GaitModel.load(path)
 
 
