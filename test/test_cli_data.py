@@ -18,6 +18,8 @@ def test_import_csv_writes_a_bag_that_reads_back(walking_dir, tmp_path):
     result = ncd("import-csv", csv_path, tmp_path / "pre", "--storage", "sqlite3")
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "pre" / "pre.db3").is_file()
+    assert result.stdout.startswith(f"wrote {tmp_path / 'pre'}: sqlite3 (pre.db3), 17100 messages, 57.0 s"), \
+        result.stdout
     expected = read_walking_csv(csv_path)
     recording = read_recording(tmp_path / "pre")
     np.testing.assert_array_equal(recording.joints.positions, expected.joints.positions)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from ncd_ros.cli.arguments import add_force, check_output
 from ncd_ros.errors import InputDataError
@@ -13,22 +14,30 @@ from ncd_ros.vocabulary import BAG_STORAGES
 def run_import_csv(args: argparse.Namespace) -> int:
     from ncd_ros.data.bag_io import import_walking_csv
 
-    import_walking_csv(args.csv, args.bag, storage=args.storage)
+    print_written(import_walking_csv(args.csv, args.bag, storage=args.storage))
     return 0
+
+
+def summary_lines(summary: dict) -> list[str]:
+    """``ncd bag-info``'s listing: storage, messages, duration and how windows are read, then one line a topic."""
+    return [f"{summary['bag']}: {summary['storage']} ({', '.join(summary['files'])}), {summary['messages']} messages, "
+            f"{summary['duration_s']:.1f} s (log time {summary['start_s']:.3f} .. {summary['end_s']:.3f} s); "
+            f"window reads: {summary['window_reads']}",
+            *(f"  {topic['topic']:28s} {topic['type']:36s} {topic['messages']}" for topic in summary["topics"])]
+
+
+def print_written(bag: Path) -> None:
+    """What a command that writes a bag wrote, listed as ``ncd bag-info`` lists it."""
+    from ncd_ros.data.bag_io import bag_summary
+
+    print("wrote " + "\n".join(summary_lines(bag_summary(bag))))
 
 
 def run_bag_info(args: argparse.Namespace) -> int:
     from ncd_ros.data.bag_io import bag_summary
 
     summary = bag_summary(args.bag)
-    if args.json:
-        print(json.dumps(summary, indent=2))
-        return 0
-    print(f"{summary['bag']}: {summary['storage']} ({', '.join(summary['files'])}), {summary['messages']} messages, "
-          f"{summary['duration_s']:.1f} s (log time {summary['start_s']:.3f} .. {summary['end_s']:.3f} s); "
-          f"window reads: {summary['window_reads']}")
-    for topic in summary["topics"]:
-        print(f"  {topic['topic']:28s} {topic['type']:36s} {topic['messages']}")
+    print(json.dumps(summary, indent=2) if args.json else "\n".join(summary_lines(summary)))
     return 0
 
 

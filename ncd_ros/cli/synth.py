@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ncd_ros.cli.arguments import positive
+from ncd_ros.cli.data import print_written
 from ncd_ros.vocabulary import BAG_STORAGES, WALKER_PRESET_NAMES
 
 
@@ -13,7 +14,8 @@ def run_synth_walk(args: argparse.Namespace) -> int:
     from ncd_ros.data.synth import iter_synthetic_walk, walker_params
 
     chunks = iter_synthetic_walk(args.seconds, args.rate, args.seed, walker_params(args.preset))
-    write_recording_chunks(((walk.joints, walk.force, None) for walk in chunks), args.bag, storage=args.storage)
+    print_written(write_recording_chunks(((walk.joints, walk.force, None) for walk in chunks), args.bag,
+                                         storage=args.storage))
     return 0
 
 
