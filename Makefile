@@ -1,9 +1,10 @@
 # Two commands for a newcomer: `make demo` (the main job on the bundled data) and `make test`.
 VENV ?= .venv
 PY := $(VENV)/bin/python
-OUT ?= results
-# The real walking recordings, when they are not in ../shared/data/walking: `make demo DATA=/path/to/walking`.
-DATA ?=
+# Given on the command line only (`make demo OUT=DIR DATA=DIR`): an OUT or DATA exported for something else is not
+# taken. DATA: the real walking recordings, when they are not in ../shared/data/walking.
+OUT = results
+DATA =
 
 # The package's ament index entries live under the venv prefix after `pip install .`.
 export AMENT_PREFIX_PATH := $(abspath $(VENV))

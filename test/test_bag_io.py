@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import copy_mcap
+from mcap.writer import CompressionType
 
 from ncd_ros.data.bag_io import (
     TYPESTORE,
@@ -18,6 +19,7 @@ from ncd_ros.data.bag_io import (
     write_bag,
     write_recording_bag,
 )
+from ncd_ros.data.bag_stream import SequentialReadWarning
 from ncd_ros.data.recording import JointSeries
 from ncd_ros.data.walking_csv import read_walking_table
 from ncd_ros.errors import InputDataError, NcdError
@@ -133,7 +135,8 @@ def test_a_metadata_yaml_that_lies_or_nests_deep_is_one_clear_error(tmp_path, da
         metadata.write_text(re.sub(r"compression_format: .*", "compression_format: zstd", text))
     else:
         metadata.write_text("rosbag2_bagfile_information: " + "[" * 100_000 + "]" * 100_000)
-    with pytest.raises(InputDataError, match=r"not a readable rosbag2 bag \((ZstdError|RecursionError): "):
+    with pytest.raises(InputDataError, match=r"not a readable rosbag2 bag \((b\.mcap: Unable to decompress Zstandard "
+                                             r"data: Unknown frame descriptor|RecursionError: )"):
         read_recording(bag)
 
 
@@ -195,43 +198,203 @@ def test_a_file_compressed_bags_chunks_unpack_within_the_bound_of_any_other(tmp_
             read(bag)
 
 
-def with_chunk(file, stated_size, payload):
-    """``file`` (an MCAP file) with a zstd chunk record holding ``payload`` packed, that says it unpacks to
-    ``stated_size`` bytes, put right after its header."""
+def chunk_record(stated_size, payload, compression="zstd", packed=None):
+    """An MCAP chunk record holding ``payload`` packed (zstd, unless ``packed`` is given) that says it unpacks to
+    ``stated_size`` bytes."""
     import struct
 
     import zstandard
 
-    packed = zstandard.ZstdCompressor().compress(payload)
-    body = struct.pack("<QQQI", 0, 1, stated_size, 0) + struct.pack("<I", 4) + b"zstd" \
+    packed = zstandard.ZstdCompressor().compress(payload) if packed is None else packed
+    body = struct.pack("<QQQI", 0, 1, stated_size, 0) + struct.pack("<I", len(compression)) + compression.encode() \
         + struct.pack("<Q", len(packed)) + packed
+    return struct.pack("<BQ", 6, len(body)) + body
+
+
+def after_header(file, records):
+    """``file`` (an MCAP file without chunk index: no offsets to move) with ``records`` right after its header."""
+    import struct
+
     data = file.read_bytes()
-    after_header = 8 + 9 + struct.unpack_from("<Q", data, 9)[0]
-    file.write_bytes(data[:after_header] + struct.pack("<BQ", 6, len(body)) + body + data[after_header:])
+    at = 8 + 9 + struct.unpack_from("<Q", data, 9)[0]
+    file.write_bytes(data[:at] + records + data[at:])
+
+
+def with_chunk(file, stated_size, payload):
+    after_header(file, chunk_record(stated_size, payload))
+
+
+def unindexed(bag, **summary):
+    """The bag's MCAP file rewritten without chunk index (and, unless ``summary`` says what to keep, no summary):
+    a file rosbags walks when it opens it."""
+    from mcap.writer import IndexType
+
+    written = next(bag.glob("*.mcap"))
+    options = {"use_statistics": False, "repeat_schemas": False, "repeat_channels": False, **summary}
+    copy_mcap(written.rename(bag.parent / "written.mcap"), written, index_types=IndexType.NONE,
+              use_summary_offsets=False, **options)
+    return written
 
 
 @pytest.mark.parametrize("compression", ["none", "file"])
 @pytest.mark.parametrize(("stated", "holds", "refusal"), [
     (2**40, 1000, r"chunk at byte 33 says it unpacks to 1099511627776 bytes, more than the 1073741824 a compressed "
                   r"chunk may \(re-chunk the bag"),
-    (1000, 10**6, r"zstd chunk at byte 33 says it unpacks to 1000000 bytes, its index 1000")],
+    (1000, 10**6, r"zstd chunk at byte 33 says it unpacks to 1000000 bytes, more than the 1000 bytes its index "
+                  r"says")],
     ids=["states 1 TiB", "holds more than it states"])
 def test_a_chunk_beyond_its_bounds_is_refused_before_rosbags_opens_the_file(tmp_path, compression, stated, holds,
                                                                             refusal):
     """rosbags walks an MCAP file without summary when it opens it, unpacking every chunk whole whatever it states
     or holds: a 526 kB bag holding a chunk of 4 GB of zeros took 393 s and 8.5 GB (reliability.md)."""
-    from mcap.writer import IndexType
-
     bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(20)])
-    written = next(bag.glob("*.mcap"))
-    copy_mcap(written.rename(tmp_path / "written.mcap"), written, index_types=IndexType.NONE,
-              use_summary_offsets=False, use_statistics=False, repeat_schemas=False, repeat_channels=False)
-    with_chunk(written, stated, bytes(holds))
+    with_chunk(unindexed(bag), stated, bytes(holds))
     if compression == "file":
         file_compressed(bag)
     for read in (read_recording, lambda path: list(iter_bag_messages(path))):
         with pytest.raises(InputDataError, match=rf"b: damaged bag \(error: {refusal}"):
             read(bag)
+
+
+BOMB = r"chunk at byte {} says it unpacks to 1099511627776 bytes, more than the 1073741824 a compressed chunk may"
+
+
+def test_a_chunk_after_a_footer_record_inside_the_data_is_checked_as_rosbags_walks_on_to_it(tmp_path):
+    """The check stopped at the first footer record; rosbags walks every record up to the summary (or the file's
+    own footer), and unpacked the chunk after it whole."""
+    import struct
+
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(20)])
+    after_header(unindexed(bag), struct.pack("<BQ", 2, 20) + bytes(20) + chunk_record(2**40, bytes(1000)))
+    with pytest.raises(InputDataError, match=r"b: damaged bag \(error: " + BOMB.format(33 + 29)):
+        read_recording(bag)
+
+
+def test_a_summary_rosbags_stops_reading_early_has_the_file_checked_as_rosbags_walks_it(tmp_path):
+    """rosbags reads a summary up to its first summary offset record: one put first leaves it no schemas and no
+    chunk index, and it walks the file; mcap's get_summary read on to the schemas and statistics, and the check
+    took it for a file rosbags does not walk."""
+    import struct
+
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(20)])
+    written = unindexed(bag, use_statistics=True, repeat_schemas=True, repeat_channels=True)
+    chunk = chunk_record(2**40, bytes(1000))
+    data = written.read_bytes()
+    summary_start = struct.unpack_from("<Q", data, len(data) - 8 - 20)[0]
+    assert summary_start > 0 and data[summary_start] == 3  # the summary the writer wrote: schemas first
+    summary_offset = struct.pack("<BQBQQ", 0x0E, 17, 3, summary_start + 26 + len(chunk), 0)
+    moved = data[:-8 - 20] + struct.pack("<QQI", summary_start + len(chunk), 0, 0) + data[-8:]
+    written.write_bytes(moved[:summary_start] + summary_offset + moved[summary_start:])
+    after_header(written, chunk)
+    with pytest.raises(InputDataError, match=r"b: damaged bag \(error: " + BOMB.format(33)):
+        read_recording(bag)
+
+
+def test_a_chunk_record_in_the_summary_is_not_unpacked_by_mcap(tmp_path, monkeypatch):
+    """mcap's get_summary unpacks a chunk record it finds in the summary, whole, whatever it says: a 1 GB chunk
+    of zeros there took 399 s and 1.07 GB before the bag was read. Here, read from the start within the bounds."""
+    import struct
+
+    import zstandard
+
+    def unpacked_by_mcap(*args, **kwargs):
+        raise AssertionError("mcap unpacked a chunk")
+
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(20)])
+    written = next(bag.glob("*.mcap"))
+    copy_mcap(written.rename(tmp_path / "written.mcap"), written)  # zstd chunks, a chunk index, a summary
+    data = written.read_bytes()
+    summary_start = struct.unpack_from("<Q", data, len(data) - 8 - 20)[0]
+    chunk = chunk_record(2**16, bytes(2**16))
+    tail = data[summary_start:-8 - 20] + struct.pack("<QQI", summary_start, 0, 0) + data[-8:]
+    written.write_bytes(data[:summary_start] + chunk + tail)
+    monkeypatch.setattr(zstandard, "decompress", unpacked_by_mcap)  # what mcap unpacks a chunk with
+    with pytest.warns(SequentialReadWarning), \
+            pytest.raises(InputDataError, match=rf"b: damaged bag \(error: chunk at byte {summary_start}: a record "
+                                                r"runs past its end, or is no MCAP record\)"):
+        read_recording(bag)
+
+
+def recompressed(file, pack):
+    """``file`` (an MCAP file without index and with uncompressed chunks) with each chunk's records packed by
+    ``pack`` instead (zstd)."""
+    import struct
+
+    data, out, position = file.read_bytes(), bytearray(), 8
+    out += data[:8]
+    while position < len(data) - 8:
+        opcode, length = struct.unpack_from("<BQ", data, position)
+        body = data[position + 9: position + 9 + length]
+        if opcode == 6:
+            start, end, size, crc, name_length = struct.unpack_from("<QQQII", body)
+            records = body[32 + name_length + 8:]
+            body = struct.pack("<QQQI", start, end, size, crc) + struct.pack("<I", 4) + b"zstd" \
+                + struct.pack("<Q", len(packed := pack(records))) + packed
+        out += struct.pack("<BQ", opcode, len(body)) + body
+        position += 9 + length
+    file.write_bytes(bytes(out + data[-8:]))
+
+
+@pytest.mark.filterwarnings("ignore::ncd_ros.data.bag_stream.SequentialReadWarning")
+def test_a_chunk_of_two_zstd_frames_reads_as_rosbags_reads_it(tmp_path):
+    """rosbags unpacks every frame of a chunk; only the first was, and the bag was refused as damaged."""
+    import zstandard
+
+    def two_frames(records):
+        half = len(records) // 2
+        return zstandard.compress(records[:half]) + zstandard.compress(records[half:])
+
+    states = [joint_state(0.01 * n, JOINT_NAMES, [n, 2, 3, 4]) for n in range(200)]
+    bag = joint_bag(tmp_path / "b", states)
+    expected = read_recording(bag)
+    recompressed(unindexed(bag, compression=CompressionType.NONE), two_frames)
+    np.testing.assert_array_equal(read_recording(bag).joints.positions, expected.joints.positions)
+
+
+@pytest.mark.parametrize(("header", "refusal"), [
+    (b"\x02\x00\x00\x00\xff\xfe", r"chunk at byte 33: its header is damaged"),
+    (b"\x04\x00\x00\x00zstd", r"chunk at byte 33: its header is damaged"),
+    (b"\x04\x00\x00\x00zstd\x0a\x00\x00\x00", r"chunk at byte 33: its header is damaged"),
+    (b"\x03\x00\x00\x00bz2" + bytes(8),
+     r"chunk at byte 33: unsupported compression 'bz2' \(MCAP's are zstd and lz4\)")],
+    ids=["name not UTF-8", "cut after the name", "cut inside the length", "bz2"])
+def test_a_chunk_with_a_damaged_header_is_a_damaged_bag(tmp_path, header, refusal):
+    """A UnicodeDecodeError, mcap's EndOfFile or a bare struct.error traceback; an unsupported compression named
+    no bag."""
+    import struct
+
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(20)])
+    body = struct.pack("<QQQI", 0, 1, 10, 0) + header  # times, size, CRC, then the compression's name and length
+    after_header(unindexed(bag), struct.pack("<BQ", 6, len(body)) + body)
+    with pytest.raises(InputDataError, match=rf"b: damaged bag \(error: {refusal}\)"):
+        read_recording(bag)
+
+
+def test_a_file_compressed_bag_read_sequentially_is_named_by_its_own_file_once(tmp_path):
+    """The warning named the temporary copy (a new one each read) and came at every read."""
+    import warnings
+
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(20)])
+    unindexed(bag)
+    file_compressed(bag)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        read_recording(bag)
+        read_recording(bag)
+    said = [str(warning.message) for warning in caught if warning.category is SequentialReadWarning]
+    assert said == [f"{bag / 'b.mcap.zstd'}: no usable MCAP chunk index (none, or chunks that overlap in time): "
+                    "reading it sequentially (slow for long recordings)"]
+
+
+@pytest.mark.parametrize(("cut", "refusal"), [("end", "its zstd data ends inside a frame"),
+                                              ("all", "no zstd data")])
+def test_a_file_compressed_bag_cut_short_says_so(tmp_path, cut, refusal):
+    """The unpacking stopped where the file did without a word, and the copy was read as the bag."""
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(200)])
+    packed = file_compressed(bag)
+    packed.write_bytes(packed.read_bytes()[:-100] if cut == "end" else b"")
+    with pytest.raises(InputDataError, match=rf"b: not a readable rosbag2 bag \(b\.mcap\.zstd: {refusal}\)"):
+        read_recording(bag)
 
 
 def message_compressed_bag(path, messages, storage):
@@ -311,8 +474,8 @@ def test_a_message_that_unpacks_beyond_its_bound_is_refused_as_it_is_unpacked(tm
     where = (r"messages row 3 of b\.db3" if storage == "sqlite3"
              else r"the message logged at 0\.020000 s on /joint_states( \(chunk at byte \d+\))?")
     for read in (read_recording, lambda path: list(iter_bag_messages(path))):
-        with pytest.raises(InputDataError, match=rf"b: damaged bag \(error: {where} unpacks to more than the "
-                                                 r"1048576 bytes a message may\)"):
+        with pytest.raises(InputDataError, match=rf"b: damaged bag \(error: {where} says it unpacks to 4194304 bytes, "
+                                                 r"more than the 1048576 bytes a message may\)"):
             read(bag)
 
 
@@ -335,7 +498,7 @@ def test_a_damaged_compressed_message_is_a_damaged_bag(tmp_path, damage):
                                + " WHERE id = 5")
     expected = {"truncated": ": its zstd data ends inside a frame",
                 "not zstd": ": Unable to decompress Zstandard data: Unknown frame descriptor",
-                "65 frames": " holds more than the 64 zstd frames a message may"}[damage]
+                "65 frames": " holds more than 64 zstd frames"}[damage]
     with pytest.raises(InputDataError, match=r"b: damaged bag \(error: messages row 5 of b\.db3" + expected):
         read_recording(bag)
 

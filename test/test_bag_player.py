@@ -151,6 +151,34 @@ def _ncd_replay(bag: Path, *args: str) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)
 
 
+def test_replay_leaves_ctrl_c_to_python_with_its_context_up(short_bag, tmp_path, monkeypatch):
+    """In process, the same: a SIGINT as the player starts to publish is Python's KeyboardInterrupt, and the
+    context is still up when it arrives (rclpy's handler had shut it down first)."""
+    import signal
+
+    import rclpy
+
+    from ncd_ros.ros import bag_player
+
+    seen = []
+
+    def interrupted(self, *args, **kwargs):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(TIMEOUT_S)  # the handler runs by here
+        except KeyboardInterrupt:
+            seen.append(rclpy.ok())
+            raise
+
+    monkeypatch.setattr(bag_player.BagPlayer, "play", interrupted)
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN_ID))
+    bag, _ = _unique_topic_bag(short_bag[1], tmp_path)
+    with pytest.raises(KeyboardInterrupt):
+        bag_player.replay(bag, None, wait_s=0.0, rate=math.inf, loop=False)
+    assert seen == [True]
+    assert not rclpy.ok()  # and shut down on the way out
+
+
 @pytest.mark.parametrize(("rate", "depth"), [("1", 100), ("inf", 1000)])
 def test_ncd_replay_waits_for_discovery_and_delivery_so_a_subscriber_that_comes_later_loses_no_sample(
         short_bag, tmp_path, rate, depth):

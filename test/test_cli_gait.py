@@ -16,7 +16,7 @@ def test_train_evaluate_info_end_to_end(walking_dir, tmp_path):
     assert trained.returncode == 0, trained.stderr
     assert "candidates" in trained.stdout and "left_heel_strike" in trained.stdout
     assert "cost" in trained.stderr  # the candidates with their scores
-    assert "the recording ends there" not in trained.stderr
+    assert "s of samples (the recording ends" not in trained.stderr
     plot = tmp_path / "segmentation.png"
     evaluated = ncd("evaluate", pre, "--model", model, "--start", 25, "--json", "--plot", plot)
     assert evaluated.returncode == 0, evaluated.stderr
@@ -86,8 +86,9 @@ def test_train_says_when_the_recording_ends_inside_the_training_window(walking_d
     trained = ncd("train", walking_dir / "moore2015_s15_pre.csv", "-o", tmp_path / "model.npz", "--start", 40,
                   "--duration", 20, "--preset", "2-mode", "--quiet")
     assert trained.returncode == 0, trained.stderr
-    assert re.search(r"ncd train: warning: \S+moore2015_s15_pre\.csv: the training window \[40 s, 60 s\) holds 1\d\.\d "
-                     r"s of samples \(the recording ends there\): trained on those", trained.stderr), trained.stderr
+    assert re.search(r"ncd train: warning: \S+moore2015_s15_pre\.csv: the training window \[40 s, 60 s\) holds only "
+                     r"1\d\.\d s of samples \(the recording ends, or has a gap, inside it\): trained on those",
+                     trained.stderr), trained.stderr
 
 
 def test_train_says_when_no_truth_was_available(walking_dir, tmp_path):

@@ -669,7 +669,8 @@ def test_a_zstd_frame_that_states_more_than_its_index_is_refused_before_it_is_un
     """zstandard unpacks a frame to the size its header states, whatever bound it is given: a 677 kB bag whose
     frames held 1.6 GB reached 1.6 GB of memory before its size was found to differ from the index's."""
     path = craft_chunk_sizes(bag_files[".mcap"], scratch / "zstd_states_more.mcap", "ZSTD", lambda size: size - 1)
-    with pytest.raises(InputDataError, match=r"zstd chunk at byte \d+ says it unpacks to (\d+) bytes, its index"):
+    with pytest.raises(InputDataError, match=r"zstd chunk at byte \d+ says it unpacks to (\d+) bytes, more than the "
+                                             r"\d+ bytes its index says"):
         read_recording(path)
 
 

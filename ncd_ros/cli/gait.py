@@ -99,7 +99,8 @@ def run_train(args: argparse.Namespace) -> int:
     period = 1.0 / sample_rate_hz(window.joints.stamps)
     if args.duration is not None and window.joints.duration + 2 * period < args.duration:
         _warn("train", f"{args.bag}: the training window [{args.start:g} s, {args.start + args.duration:g} s) holds "
-                       f"{window.joints.duration:.1f} s of samples (the recording ends there): trained on those")
+                       f"only {window.joints.duration:.1f} s of samples (the recording ends, or has a gap, inside "
+                       "it): trained on those")
     model = estimator.fit(window).model_
     model.save(args.output)
     print(f"model {model.model_id} -> {args.output}: {len(model.channels)} channel(s), {model.n_modes} modes, "

@@ -16,6 +16,7 @@ Two samples of one topic with the same time are rejected, since no estimator cou
 from __future__ import annotations
 
 import errno
+import functools
 import heapq
 import math
 import os
@@ -31,7 +32,6 @@ from typing import Any, Literal, NamedTuple
 import apsw
 import numpy as np
 import yaml
-import zstandard
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.errors import ReaderError
 from rosbags.serde import SerdeError
@@ -49,10 +49,11 @@ from ncd_ros.data.bag_stream import (
     index_used,
     make_layout,
     raw_batches,
+    read_metadata,
     slot_values,
     storage_files,
 )
-from ncd_ros.data.mcap_scan import check_chunks, cut_short
+from ncd_ros.data.mcap_scan import check_chunks, cut_short, zstd_pieces
 from ncd_ros.data.paths import check_input_path
 from ncd_ros.data.recording import ContactTruth, JointSeries, Recording, check_joint_names, check_magnitude
 from ncd_ros.data.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact
@@ -314,7 +315,7 @@ def _open(path: Path) -> Iterator[Reader]:
                 check_chunks(file)
         except UNREADABLE_METADATA:
             pass  # a missing storage file, a damaged metadata.yaml: rosbags names it
-        except struct.error as error:
+        except struct.error as error:  # check_chunks gives every damage as one
             raise InputDataError(f"{path}: damaged bag ({type(error).__name__}: {error})") from None
         try:
             reader = Reader(readable)
@@ -350,6 +351,9 @@ def _cut_short_advice(path: Path, file: Path) -> str:
 
 
 UNPACK_HEADROOM_BYTES = 2**30
+UNPACK_BLOCK_BYTES = 2**16  # a file-compressed storage file is read in blocks of this size (each zstd frame that ends
+# in a block costs a copy of the rest of the block)
+MAX_FILE_FRAMES = 2**16  # zstd frames in one storage file (rosbag2 writes one)
 MAX_REPLAY_BYTES = 2**31  # a replay holds every message it publishes: more is an error, not the OOM killer's choice
 
 
@@ -364,7 +368,7 @@ def _unpacked(path: Path, stack: ExitStack) -> Path:
     copy with every chunk unpacked whole; this copy is refused as soon as it would leave less than
     UNPACK_HEADROOM_BYTES free, and is read as any plain bag is. What is not such a bag is left to rosbags to name."""
     try:
-        metadata = yaml.safe_load((path / "metadata.yaml").read_text())
+        metadata = read_metadata(path)
         info = metadata["rosbag2_bagfile_information"]
         _, files, compression = storage_files(path)
         if compression != "file" or str(info.get("compression_format")).lower() != "zstd" \
@@ -376,17 +380,17 @@ def _unpacked(path: Path, stack: ExitStack) -> Path:
     budget, total = _unpack_budget(), 0
     for file in files:
         try:
-            with file.open("rb") as stream, (folder / file.stem).open("wb") as out, \
-                    zstandard.ZstdDecompressor().stream_reader(stream, read_across_frames=True) as unpacked:
-                while piece := unpacked.read(2**20):
+            with file.open("rb") as stream, (folder / file.stem).open("wb") as out:
+                blocks = iter(functools.partial(stream.read, UNPACK_BLOCK_BYTES), b"")
+                for piece in zstd_pieces(blocks, file.name, MAX_FILE_FRAMES):
                     total += len(piece)
                     if total > budget:
                         raise InputDataError(f"{path}: its zstd-compressed files unpack to more than the "
                                              f"{max(budget, 0) / 2**30:.1f} GiB the temporary folder can spare "
                                              f"({tempfile.gettempdir()}); decompress the bag elsewhere first")
                     out.write(piece)
-        except zstandard.ZstdError as error:  # metadata.yaml says the files are compressed and they are not
-            raise InputDataError(f"{path}: not a readable rosbag2 bag (ZstdError: {file.name}: {error})") from None
+        except struct.error as error:  # not zstd (metadata.yaml says so, wrongly), or cut short
+            raise InputDataError(f"{path}: not a readable rosbag2 bag ({error})") from None
     info["compression_mode"] = info["compression_format"] = ""
     info["relative_file_paths"] = [file.stem for file in files]  # rosbags' names for the unpacked files too
     (folder / "metadata.yaml").write_text(yaml.safe_dump(metadata))

@@ -33,9 +33,8 @@ from typing import Any
 
 import numpy as np
 import yaml
-from rosbags.rosbag2.reader import zstd as rosbags_zstd  # the zstd module rosbags unpacks with (by Python version)
 
-from ncd_ros.data.mcap_scan import MESSAGE, MESSAGE_HEAD, RECORD, chunk_data
+from ncd_ros.data.mcap_scan import CHUNK, MESSAGE, MESSAGE_HEAD, RECORD, chunk_data, summary_opcodes, unpack_zstd
 from ncd_ros.data.mcap_scan import messages as mcap_messages
 from ncd_ros.errors import InputDataError
 
@@ -47,8 +46,6 @@ FALLBACK_BATCH = 20_000
 MAX_BATCH_BYTES = 2**27
 MAX_LAYOUTS = 8  # distinct layouts tried per batch before the rest go through rosbags
 MAX_MESSAGE_BYTES = 2**28  # what one message of a message-compressed bag may unpack to: above any camera image
-MAX_MESSAGE_FRAMES = 64  # zstd frames in one message (rosbag2 writes one; each further frame costs a copy of the rest)
-UNPACK_PIECE_BYTES = 2**22  # a message unpacks in pieces of this size: its buffer never doubles past the bound
 
 
 class SequentialReadWarning(UserWarning):
@@ -121,34 +118,24 @@ class _Gathered:
 def unpack_message(data: bytes, where: str) -> bytes:
     """One message of a message-compressed bag, unpacked as rosbags would (every zstd frame in turn) but no further
     than MAX_MESSAGE_BYTES; damaged or oversized data is a struct.error, as a damaged record is (a damaged bag)."""
-    pieces, total = [], 0
-    try:
-        for _ in range(MAX_MESSAGE_FRAMES):
-            decompressor = rosbags_zstd.ZstdDecompressor()
-            piece = decompressor.decompress(data, max_length=UNPACK_PIECE_BYTES)  # in pieces: no buffer doubling
-            while True:
-                total += len(piece)
-                if total > MAX_MESSAGE_BYTES:
-                    raise struct.error(f"{where} unpacks to more than the {MAX_MESSAGE_BYTES} bytes a message may")
-                pieces.append(piece)
-                if decompressor.eof or decompressor.needs_input:
-                    break
-                piece = decompressor.decompress(b"", max_length=UNPACK_PIECE_BYTES)
-            if not decompressor.eof:
-                raise struct.error(f"{where}: its zstd data ends inside a frame")
-            data = decompressor.unused_data
-            if not data:
-                return b"".join(pieces)
-    except rosbags_zstd.ZstdError as error:
-        raise struct.error(f"{where}: {error}") from None
-    raise struct.error(f"{where} holds more than the {MAX_MESSAGE_FRAMES} zstd frames a message may")
+    return unpack_zstd(data, MAX_MESSAGE_BYTES, where, "a message may")
+
+
+# libyaml's loader where PyYAML has it: metadata.yaml is read some ten times in a bag read, 3.7 ms each with the pure
+# Python loader, 0.36 ms with it (together 40 % of a 20 s window of a 5-minute bag); it caps nesting at 1000 levels
+_METADATA_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def read_metadata(path: Path) -> dict:
+    """The bag folder's metadata.yaml, parsed."""
+    return yaml.load((path / "metadata.yaml").read_text(), Loader=_METADATA_LOADER)
 
 
 def storage_files(path: Path) -> tuple[str, list[Path], str]:
     """Storage id, storage files and how rosbag2 compressed them ("none", "file" or "message"), from metadata.yaml
     or a bare file's suffix."""
     if path.is_dir():
-        info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        info = read_metadata(path)["rosbag2_bagfile_information"]
         files = [path / PurePath(name).name for name in info["relative_file_paths"]]
         return str(info["storage_identifier"]), files, str(info.get("compression_mode") or "none").lower()
     return ("sqlite3" if path.suffix == ".db3" else "mcap"), [path], "none"
@@ -177,7 +164,7 @@ def raw_batches(path: Path, reader: Any, topics: Collection[str], start_ns: int 
     storage, files, compression = _storage(path, reader)
     places = _Places()
     unpack = unpack_message if compression == "message" else None
-    for file in files:
+    for place, file in enumerate(files):
         if storage == "sqlite3":
             yield from _sqlite_batches(path, file, topics, start_ns, stop_ns, unpack, places)
             continue
@@ -185,7 +172,8 @@ def raw_batches(path: Path, reader: Any, topics: Collection[str], start_ns: int 
         if channels is not None and chunks is not None:
             yield from _mcap_batches(file, channels, chunks, start_ns, stop_ns, unpack, places)
         else:
-            _say_sequential(file, "no usable MCAP chunk index (none, or chunks that overlap in time)")
+            named = storage_files(path)[1][place]  # of a file-compressed bag, not its temporary copy's name
+            _say_sequential(named, "no usable MCAP chunk index (none, or chunks that overlap in time)")
             yield from _mcap_sequential_batches(file, topics, start_ns, stop_ns, unpack, places, channels)
 
 
@@ -229,13 +217,17 @@ _MESSAGE_DATA = RECORD.size + _MESSAGE_BODY_HEAD  # where its data starts, from 
 
 
 def _mcap_plan(file: Path, topics: Collection[str]) -> tuple[dict[int, str] | None, list | None]:
-    """The wanted channels from the file's summary (None without one, or when its statistics count other channels
-    than it lists) and its chunk index in time order (None when it has none usable: none, or chunks that overlap
-    in time, which would need a merge by time)."""
+    """The wanted channels from the file's summary (None without one, with one that holds a chunk record, or when
+    its statistics count other channels than it lists) and its chunk index in time order (None when it has none
+    usable: none, or chunks that overlap in time, which would need a merge by time)."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
     with file.open("rb") as handle:
+        found = summary_opcodes(handle, file.stat().st_size)
+        if found is None or found[0] == 0 or CHUNK in found[1]:
+            return None, None  # no summary, or one that holds a chunk record, which get_summary unpacks whole
+        handle.seek(0)
         try:
             summary = make_reader(handle).get_summary()
         except (McapError, struct.error, ValueError, EOFError):

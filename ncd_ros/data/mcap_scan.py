@@ -13,20 +13,20 @@ import heapq
 import io
 import struct
 import zlib
-from collections.abc import Callable, Collection, Iterator
+from collections.abc import Callable, Collection, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
 
+import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.records import Channel
 from rosbags.rosbag2.reader import zstd as rosbags_zstd  # the zstd module rosbags unpacks with (by Python version)
 
-from ncd_ros.errors import InputDataError
-
 MAGIC = b"\x89MCAP0\r\n"
 HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+CHUNK_INDEX, STATISTICS, SUMMARY_OFFSET = 0x08, 0x0B, 0x0E
 _LAST_OPCODE = 0x0F  # DataEnd: the highest opcode MCAP defines
 MAX_CHUNK_BYTES = 2**30  # what one compressed chunk (or any record read) may hold: chunks of joint samples and foot
 # forces are kilobytes to megabytes; a zstd frame (or index) saying 1 TB had zstandard ask for the terabyte
@@ -34,6 +34,10 @@ RECORD = struct.Struct("<BQ")  # opcode, content length
 MESSAGE_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time (publish time follows)
 _CHUNK_HEAD = struct.Struct("<QQQI")  # message start and end time, uncompressed size and CRC (compression follows)
 DAMAGE = (struct.error, McapError, UnicodeDecodeError)  # what damaged records raise while they are parsed
+MAX_ZSTD_FRAMES = 64  # zstd frames in one chunk or message (writers write one; each further frame costs a copy of the
+# rest of the data)
+UNPACK_PIECE_BYTES = 2**20  # zstd data unpacks in pieces of this size: a buffer never doubles past its bound
+_FOOTER_TAIL = RECORD.size + 20 + len(MAGIC)  # the footer record (summary start, summary offset start, CRC), the magic
 
 
 def unpack_chunk(payload: bytes, compression: str, size: int, offset: int) -> bytes:
@@ -46,16 +50,7 @@ def unpack_chunk(payload: bytes, compression: str, size: int, offset: int) -> by
                            f"{MAX_CHUNK_BYTES} a compressed chunk may (re-chunk the bag with `ros2 bag convert` if "
                            "it is real)")
     if compression == "zstd":
-        import zstandard
-
-        try:
-            # a frame that states its size is unpacked to that size, whatever max_output_size says
-            stated = zstandard.frame_content_size(payload)
-            if stated not in (-1, size):
-                raise struct.error(f"zstd chunk at byte {offset} says it unpacks to {stated} bytes, its index {size}")
-            return zstandard.ZstdDecompressor().decompress(payload, max_output_size=size)
-        except zstandard.ZstdError as error:
-            raise struct.error(f"zstd chunk at byte {offset}: {error}") from None
+        return unpack_zstd(payload, size, f"zstd chunk at byte {offset}", "its index says")
     if compression == "lz4":
         import lz4.frame
 
@@ -67,35 +62,132 @@ def unpack_chunk(payload: bytes, compression: str, size: int, offset: int) -> by
         if not decompressor.eof:  # stopped at the index's size with more to come: an lz4 bomb is 255 times its size
             raise struct.error(f"lz4 chunk at byte {offset} unpacks to more than the {size} bytes its index says")
         return data
-    raise InputDataError(f"unsupported MCAP chunk compression {compression!r}")
+    raise struct.error(f"chunk at byte {offset}: unsupported compression {compression!r} (MCAP's are zstd and lz4)")
+
+
+def unpack_zstd(data: bytes, bound: int, where: str, bound_is: str) -> bytes:
+    """``data`` unpacked as rosbags unpacks it (every zstd frame in turn), but no further than ``bound`` bytes
+    (``bound_is`` says whose): damaged or oversized data is a struct.error naming ``where``, a first frame that
+    states more than the bound before any of it is unpacked."""
+    try:
+        single = rosbags_zstd.get_frame_size(data) == len(data)
+        stated = rosbags_zstd.get_frame_info(data).decompressed_size
+    except rosbags_zstd.ZstdError:  # damaged or cut short: named as the frames are unpacked
+        single, stated = False, None
+    if stated is not None and stated > bound:
+        raise struct.error(f"{where} says it unpacks to {stated} bytes, more than the {bound} bytes {bound_is}")
+    if single and stated is not None:  # as writers write it: zstandard, 5 times as fast here
+        try:
+            return zstandard.ZstdDecompressor().decompress(data)  # to the size its frame states, which libzstd keeps
+        except zstandard.ZstdError as error:
+            raise struct.error(f"{where}: {error}") from None
+    pieces, total = [], 0
+    for piece in zstd_pieces((data,), where, MAX_ZSTD_FRAMES):
+        total += len(piece)
+        if total > bound:
+            raise struct.error(f"{where} unpacks to more than the {bound} bytes {bound_is}")
+        pieces.append(piece)
+    return b"".join(pieces)
+
+
+def zstd_pieces(blocks: Iterable[bytes], where: str, max_frames: int) -> Iterator[bytes]:
+    """The data of every zstd frame in ``blocks`` (the compressed bytes, in blocks), in pieces of at most
+    UNPACK_PIECE_BYTES, so that the caller stops at its bound before a buffer doubles past it. Data that is no zstd,
+    none, data that ends inside a frame (a file cut short) or more than ``max_frames`` frames is a struct.error
+    naming ``where``."""
+    decompressor, frames = None, 0
+    try:
+        for block in blocks:
+            while block:
+                if decompressor is None:
+                    frames += 1
+                    if frames > max_frames:
+                        raise struct.error(f"{where} holds more than {max_frames} zstd frames (writers write one)")
+                    decompressor = rosbags_zstd.ZstdDecompressor()
+                piece = decompressor.decompress(block, max_length=UNPACK_PIECE_BYTES)
+                while True:
+                    if piece:
+                        yield piece
+                    if decompressor.eof or decompressor.needs_input:
+                        break
+                    piece = decompressor.decompress(b"", max_length=UNPACK_PIECE_BYTES)
+                block = b""
+                if decompressor.eof:  # the next frame starts with what is left of this block
+                    block, decompressor = decompressor.unused_data, None
+    except rosbags_zstd.ZstdError as error:
+        raise struct.error(f"{where}: {error}") from None
+    if decompressor is not None:
+        raise struct.error(f"{where}: its zstd data ends inside a frame")
+    if frames == 0:
+        raise struct.error(f"{where}: no zstd data")
 
 
 def check_chunks(file: Path) -> None:
-    """rosbags walks an MCAP file without a complete summary when it opens it (to learn its channels), unpacking
-    every chunk whole, whatever it holds: a 526 kB file holding a chunk of 4 GB of zeros took 393 s and 8.5 GB. The
-    chunks of such a file are unpacked here first, one at a time, within this module's bounds (:func:`chunk_data`),
-    and a struct.error names the first that does not keep to them. A file with a summary rosbags reads instead,
-    one that is not MCAP, or one cut short (``cut_short``) is left to rosbags."""
-    from mcap.reader import make_reader
-
+    """rosbags walks an MCAP file from its header to its summary (to its footer without one) when it opens it, to
+    learn its channels, unless the summary gives them (:func:`_walked_by_rosbags`), unpacking every chunk whole,
+    whatever it holds: a 526 kB file holding a chunk of 4 GB of zeros took 393 s and 8.5 GB. The chunks of such a
+    file are unpacked here first, one at a time, within this module's bounds (:func:`chunk_data`), over the same
+    records, and a struct.error names the first that does not keep to them. A file rosbags does not walk, one that
+    is not MCAP, or one cut short (``cut_short``) is left to rosbags."""
     with file.open("rb") as handle:
         if handle.read(len(MAGIC)) != MAGIC:
             return
-        handle.seek(0)
-        try:
-            summary = make_reader(handle).get_summary()
-        except (McapError, struct.error, ValueError, EOFError):
-            summary = None
-        if summary is not None and (bool(summary.schemas) if summary.statistics else bool(summary.chunk_indexes)):
-            return  # rosbags' own conditions for reading the summary and not the file
         size = handle.seek(0, io.SEEK_END)
+        end = _walked_by_rosbags(handle, size)
+        if end is None:
+            return
         handle.seek(len(MAGIC))
         try:
-            for opcode, body, offset in top_records(handle, size):
+            for opcode, body, offset in top_records(handle, size, until=end):
                 if opcode == CHUNK and isinstance(body, bytes):
                     chunk_data(body, offset)
         except CutShort:
             return
+
+
+def summary_opcodes(handle: BinaryIO, size: int) -> tuple[int, list[int]] | None:
+    """Where the summary section of an MCAP file (``size`` bytes) starts (0: it has none), and the opcodes of the
+    records from there to its footer (the footer's last, when the walk reaches it), read by their headers alone:
+    mcap's ``get_summary`` unpacks a chunk record it finds there, whole. None when the file ends in no footer."""
+    if size < len(MAGIC) + _FOOTER_TAIL:
+        return None
+    handle.seek(size - _FOOTER_TAIL)
+    tail = handle.read(_FOOTER_TAIL)
+    if tail[:RECORD.size] != RECORD.pack(FOOTER, _FOOTER_TAIL - RECORD.size - len(MAGIC)) \
+            or tail[-len(MAGIC):] != MAGIC:
+        return None
+    (summary_start,) = struct.unpack_from("<Q", tail, RECORD.size)
+    opcodes: list[int] = []
+    position = summary_start
+    while summary_start and position + RECORD.size <= size:
+        handle.seek(position)
+        opcode, length = RECORD.unpack(handle.read(RECORD.size))
+        opcodes.append(opcode)
+        if opcode == FOOTER:
+            break
+        position += RECORD.size + length
+    return summary_start, opcodes
+
+
+def _walked_by_rosbags(handle: BinaryIO, size: int) -> int | None:
+    """Where rosbags' walk of an MCAP file on opening ends (its ``meta_scan``), or None when it does not walk it.
+    As its reader decides: a file with a summary is not walked when the summary's records up to its first footer
+    or summary offset give the schemas (with statistics) or a chunk index (without); a file whose footer or
+    summary it cannot read it refuses."""
+    found = summary_opcodes(handle, size)
+    if found is None:
+        return None
+    summary_start, opcodes = found
+    footer_start = size - _FOOTER_TAIL
+    if summary_start == 0:
+        return footer_start
+    ends = [place for place, opcode in enumerate(opcodes) if opcode in (FOOTER, SUMMARY_OFFSET)]
+    if not len(MAGIC) < summary_start <= footer_start or not ends:
+        return None
+    read = set(opcodes[:ends[0]])
+    if STATISTICS in read:
+        return None if SCHEMA in read else summary_start
+    return None if CHUNK_INDEX in read else summary_start
 
 
 class CutShort(Exception):
@@ -127,15 +219,18 @@ def cut_short(file: Path) -> bool:
         return False
 
 
-def top_records(handle: BinaryIO, size: int, skip_chunk: Callable[[int, int], bool] | None = None
-                ) -> Iterator[tuple[int, bytes | PartialChunk, int]]:
+def top_records(handle: BinaryIO, size: int, skip_chunk: Callable[[int, int], bool] | None = None,
+                until: int | None = None) -> Iterator[tuple[int, bytes | PartialChunk, int]]:
     """(opcode, body, offset) of the header, schema, channel, message, chunk and footer records after the magic, up
-    to the end of the file (``size`` bytes) or its footer; other records are skipped by their length, and so is a
+    to the end of the file (``size`` bytes) or its footer, or with ``until``, of every record that starts before
+    that byte, footers included (as rosbags walks a file); other records are skipped by their length, and so is a
     whole chunk for which ``skip_chunk(its first, its last log time)`` is true. A chunk cut short comes as a
     :class:`PartialChunk`, then CutShort; any other cut, or a header, schema, channel, message or chunk that says it
     holds more than MAX_CHUNK_BYTES (a damaged length), is a CutShort too."""
     while True:
         offset = handle.tell()
+        if until is not None and offset >= until:
+            return
         head = handle.read(RECORD.size)
         if not head:
             return
@@ -160,7 +255,7 @@ def top_records(handle: BinaryIO, size: int, skip_chunk: Callable[[int, int], bo
                 yield opcode, times + handle.read(length - 16), offset
                 continue
             yield opcode, handle.read(length), offset
-            if opcode == FOOTER:
+            if opcode == FOOTER and until is None:
                 return
             continue
         if opcode == CHUNK:
@@ -194,10 +289,13 @@ def chunk_data(body: bytes, offset: int, indexed_size: int | None = None) -> byt
     index states (``indexed_size``) or, without one, the chunk itself, at most MAX_CHUNK_BYTES, and checked against
     the chunk's size and CRC (a damaged block of zstd data can unpack without an error; a chunk written without a
     CRC, 0, is checked by size only): a struct.error if damaged."""
-    _, _, uncompressed_size, crc = _CHUNK_HEAD.unpack_from(body)
-    stream = ReadDataStream(io.BytesIO(body[_CHUNK_HEAD.size:]))
-    compression = stream.read_prefixed_string()
-    size = stream.read8()
+    try:
+        _, _, uncompressed_size, crc = _CHUNK_HEAD.unpack_from(body)
+        stream = ReadDataStream(io.BytesIO(body[_CHUNK_HEAD.size:]))
+        compression = stream.read_prefixed_string()
+        size = stream.read8()
+    except DAMAGE:  # cut short, or a compression's name that is no UTF-8
+        raise struct.error(f"chunk at byte {offset}: its header is damaged") from None
     start = _CHUNK_HEAD.size + stream.count
     bound = uncompressed_size if indexed_size is None else indexed_size
     data = unpack_chunk(body[start: start + size], compression, bound, offset)
