@@ -135,8 +135,10 @@ def test_a_metadata_yaml_that_lies_or_nests_deep_is_one_clear_error(tmp_path, da
         metadata.write_text(re.sub(r"compression_format: .*", "compression_format: zstd", text))
     else:
         metadata.write_text("rosbag2_bagfile_information: " + "[" * 100_000 + "]" * 100_000)
-    with pytest.raises(InputDataError, match=r"not a readable rosbag2 bag \((b\.mcap: Unable to decompress Zstandard "
-                                             r"data: Unknown frame descriptor|RecursionError: )"):
+    refusal = (r"b\.mcap: Unable to decompress Zstandard data: Unknown frame descriptor" if damage == "says compressed"
+               else r"metadata\.yaml: (ScannerError: while increasing flow level exceeded maximum nesting depth|"
+                    r"RecursionError: )")  # libyaml's limit, or the pure-Python loader's
+    with pytest.raises(InputDataError, match=rf"not a readable rosbag2 bag \({refusal}"):
         read_recording(bag)
 
 
@@ -290,29 +292,110 @@ def test_a_summary_rosbags_stops_reading_early_has_the_file_checked_as_rosbags_w
         read_recording(bag)
 
 
-def test_a_chunk_record_in_the_summary_is_not_unpacked_by_mcap(tmp_path, monkeypatch):
-    """mcap's get_summary unpacks a chunk record it finds in the summary, whole, whatever it says: a 1 GB chunk
-    of zeros there took 399 s and 1.07 GB before the bag was read. Here, read from the start within the bounds."""
+@pytest.mark.parametrize("hidden", ["a summary record", "inside a record mcap parses past its end"])
+def test_a_chunk_record_in_the_summary_is_never_unpacked(tmp_path, monkeypatch, hidden):
+    """mcap's get_summary unpacks a chunk record it finds in the summary, whole, whatever it says (a 1 GiB chunk of
+    zeros there: 320 s, 1.19 GB), also one it lands on inside another record, having parsed a record on past its
+    length (a review's). The summary is read here record by record, each from exactly its bytes: the file reads
+    by its index."""
     import struct
+    import warnings
 
     import zstandard
 
     def unpacked_by_mcap(*args, **kwargs):
         raise AssertionError("mcap unpacked a chunk")
 
-    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(20)])
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [n, 2, 3, 4]) for n in range(20)])
     written = next(bag.glob("*.mcap"))
     copy_mcap(written.rename(tmp_path / "written.mcap"), written)  # zstd chunks, a chunk index, a summary
+    expected = read_recording(bag)
     data = written.read_bytes()
     summary_start = struct.unpack_from("<Q", data, len(data) - 8 - 20)[0]
     chunk = chunk_record(2**16, bytes(2**16))
+    if hidden == "a summary record":
+        inserted = chunk
+    else:  # a metadata index whose name, 9 bytes long, is the head of the next record: mcap lands in its body
+        filler = 9
+        while max(struct.pack("<Q", len(chunk) + filler)) >= 0x80:  # the name must be UTF-8 for mcap to go on
+            filler += 1
+        unknown = struct.pack("<BQ", 0x10, len(chunk) + filler) + chunk + struct.pack("<BQ", 0x10, filler - 9) \
+            + bytes(filler - 9)
+        inserted = struct.pack("<BQ", 0x0D, 20) + struct.pack("<QQI", 0, 0, 9) + unknown
     tail = data[summary_start:-8 - 20] + struct.pack("<QQI", summary_start, 0, 0) + data[-8:]
-    written.write_bytes(data[:summary_start] + chunk + tail)
+    written.write_bytes(data[:summary_start] + inserted + tail)
     monkeypatch.setattr(zstandard, "decompress", unpacked_by_mcap)  # what mcap unpacks a chunk with
-    with pytest.warns(SequentialReadWarning), \
-            pytest.raises(InputDataError, match=rf"b: damaged bag \(error: chunk at byte {summary_start}: a record "
-                                                r"runs past its end, or is no MCAP record\)"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SequentialReadWarning)  # read by its index
+        np.testing.assert_array_equal(read_recording(bag).joints.positions, expected.joints.positions)
+
+
+def test_a_metadata_yaml_this_reader_cannot_parse_is_refused_not_left_to_rosbags(tmp_path):
+    """rosbags parses metadata.yaml with another YAML library: a line that it takes and libyaml does not (a lone
+    surrogate) left the storage files unchecked, and rosbags walked the file, unpacking its chunks whole."""
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(20)])
+    with_chunk(unindexed(bag), 2**40, bytes(1000))
+    metadata = bag / "metadata.yaml"
+    metadata.write_text(metadata.read_text() + 'note: "\\ud800"\n')
+    with pytest.raises(InputDataError, match=r"b: not a readable rosbag2 bag \(metadata\.yaml: \w+Error: "):
         read_recording(bag)
+
+
+@pytest.mark.parametrize(("damage", "refusal"), [
+    ("aliases", r"not a readable rosbag2 bag \(metadata\.yaml: TypeError: storage_identifier is no text\)"),
+    ("missing", r"its storage file gone\.mcap \(listed in metadata\.yaml\) is missing")])
+def test_a_metadata_yaml_with_nested_aliases_or_a_missing_file_is_refused_before_reading(tmp_path, damage, refusal):
+    """Nested YAML aliases as the storage id were spelt out by str(), exponentially (8 levels of a 1.2 kB file:
+    31.5 s, 706 MB); a missing storage file was left to rosbags to name."""
+    import re
+
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(20)])
+    metadata = bag / "metadata.yaml"
+    if damage == "aliases":
+        laughs = "".join(f"  - &l{level} [*l{level - 1}, *l{level - 1}, *l{level - 1}]\n" for level in range(1, 4))
+        text = re.sub(r"storage_identifier: .*", "storage_identifier: *l3", metadata.read_text())
+        metadata.write_text("laughs:\n  - &l0 [ha, ha]\n" + laughs + text)
+    else:
+        metadata.write_text(re.sub(r"- b\.mcap", "- gone.mcap", metadata.read_text()))
+    with pytest.raises(InputDataError, match=refusal):
+        read_recording(bag)
+
+
+def test_a_record_beyond_the_bound_before_a_chunk_does_not_end_the_check(tmp_path, monkeypatch):
+    """The check stopped at a record that said it held more than the bound (as at a cut); rosbags steps over any
+    record by its length, and unpacked the chunk after it whole. The bound is lowered here to keep the file small."""
+    import struct
+
+    from ncd_ros.data import mcap_scan
+
+    monkeypatch.setattr(mcap_scan, "MAX_CHUNK_BYTES", 2**12)
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(20)])
+    big = struct.pack("<BQ", 5, 2**12 + 64) + bytes(2**12 + 64)  # a message record of zeros (channel 0)
+    after_header(unindexed(bag), big + chunk_record(2**40, bytes(1000)))
+    with pytest.raises(InputDataError, match=rf"b: damaged bag \(error: chunk at byte {33 + len(big)} says it "
+                                             r"unpacks to 1099511627776 bytes, more than the 4096"):
+        read_recording(bag)
+
+
+@pytest.mark.filterwarnings("ignore::ncd_ros.data.bag_stream.SequentialReadWarning")  # the files without summary
+def test_a_walked_chunk_of_zeros_or_a_walk_of_too_many_records_is_refused(tmp_path, monkeypatch):
+    """A chunk within the bound passed the check, and rosbags stepped through it: 1 GiB of zeros is 119 million
+    empty "records" to it (91 s, a review's), and any number of such chunks could follow. The bound on the
+    records of a walk is lowered here to 50."""
+    from ncd_ros.data import mcap_scan
+
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(20)])
+    with_chunk(unindexed(bag), 2**16, bytes(2**16))
+    with pytest.raises(InputDataError, match=r"b: damaged bag \(error: chunk at byte 33: a record runs past its end, "
+                                             r"or is no MCAP record\)"):
+        read_recording(bag)
+    many = joint_bag(tmp_path / "many", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(100)])
+    unindexed(many)
+    assert len(read_recording(many).joints) == 100
+    monkeypatch.setattr(mcap_scan, "MAX_WALKED_RECORDS", 50)
+    with pytest.raises(InputDataError, match=r"many: damaged bag \(error: more than 50 records \(at byte \d+\) in a "
+                                             r"file without a summary .*`ncd recover-bag` writes a copy with one"):
+        read_recording(many)
 
 
 def recompressed(file, pack):

@@ -52,6 +52,7 @@ from ncd_ros.data.bag_stream import (
     read_metadata,
     slot_values,
     storage_files,
+    text_field,
 )
 from ncd_ros.data.mcap_scan import check_chunks, cut_short, zstd_pieces
 from ncd_ros.data.paths import check_input_path
@@ -311,12 +312,17 @@ def _open(path: Path) -> Iterator[Reader]:
     with ExitStack() as stack:
         readable = _unpacked(path, stack)
         try:
-            for file in storage_files(readable)[1]:
+            files = storage_files(readable)[1]
+        except UNREADABLE_METADATA as error:  # what is not read here is not checked: not left to rosbags' parser
+            raise InputDataError(f"{path}: not a readable rosbag2 bag (metadata.yaml: {_one_line(error)})") from None
+        for file in files:
+            if not file.is_file():  # before anything opens it: a FIFO would hang the read
+                raise InputDataError(f"{path}: its storage file {file.name} (listed in metadata.yaml) is "
+                                     + ("not a regular file" if file.exists() else "missing"))
+            try:
                 check_chunks(file)
-        except UNREADABLE_METADATA:
-            pass  # a missing storage file, a damaged metadata.yaml: rosbags names it
-        except struct.error as error:  # check_chunks gives every damage as one
-            raise InputDataError(f"{path}: damaged bag ({type(error).__name__}: {error})") from None
+            except struct.error as error:  # check_chunks gives every damage as one
+                raise InputDataError(f"{path}: damaged bag ({type(error).__name__}: {error})") from None
         try:
             reader = Reader(readable)
             reader.open()
@@ -332,7 +338,8 @@ def _open(path: Path) -> Iterator[Reader]:
 
 
 def _unreadable(path: Path, error: BaseException) -> str:
-    """Why rosbags could not open ``path``, and what to do when it is an MCAP file its recorder left unfinished."""
+    """Why rosbags could not open ``path``, on one line, and what to do when it is an MCAP file its recorder left
+    unfinished."""
     try:
         storage, files, _ = storage_files(path)
     except UNREADABLE_METADATA:
@@ -340,7 +347,11 @@ def _unreadable(path: Path, error: BaseException) -> str:
     unfinished = [file for file in files if storage == "mcap" and cut_short(file)]
     if unfinished:
         return _cut_short_advice(path, unfinished[0])
-    return f"{path}: not a readable rosbag2 bag ({type(error).__name__}: {error})"
+    return f"{path}: not a readable rosbag2 bag ({_one_line(error)})"
+
+
+def _one_line(error: BaseException) -> str:
+    return f"{type(error).__name__}: {' '.join(str(error).split())}"  # a YAML error spans lines
 
 
 def _cut_short_advice(path: Path, file: Path) -> str:
@@ -371,7 +382,7 @@ def _unpacked(path: Path, stack: ExitStack) -> Path:
         metadata = read_metadata(path)
         info = metadata["rosbag2_bagfile_information"]
         _, files, compression = storage_files(path)
-        if compression != "file" or str(info.get("compression_format")).lower() != "zstd" \
+        if compression != "file" or text_field(info, "compression_format").lower() != "zstd" \
                 or not all(file.is_file() for file in files):
             return path
     except UNREADABLE_METADATA:

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ncd_ros.data.mcap_scan import CHUNK, MESSAGE, MESSAGE_HEAD, RECORD, chunk_data, summary_opcodes, unpack_zstd
+from ncd_ros.data.mcap_scan import DAMAGE, MESSAGE, MESSAGE_HEAD, RECORD, chunk_data, read_summary, unpack_zstd
 from ncd_ros.data.mcap_scan import messages as mcap_messages
 from ncd_ros.errors import InputDataError
 
@@ -131,13 +131,25 @@ def read_metadata(path: Path) -> dict:
     return yaml.load((path / "metadata.yaml").read_text(), Loader=_METADATA_LOADER)
 
 
+def text_field(info: dict, key: str) -> str:
+    """A text field of metadata.yaml's ``rosbag2_bagfile_information`` ("" when absent); anything else is a TypeError
+    (``str`` of nested YAML aliases would spell them out, exponentially)."""
+    value = info.get(key) or ""
+    if not isinstance(value, str):
+        raise TypeError(f"{key} is no text")
+    return value
+
+
 def storage_files(path: Path) -> tuple[str, list[Path], str]:
     """Storage id, storage files and how rosbag2 compressed them ("none", "file" or "message"), from metadata.yaml
     or a bare file's suffix."""
     if path.is_dir():
         info = read_metadata(path)["rosbag2_bagfile_information"]
-        files = [path / PurePath(name).name for name in info["relative_file_paths"]]
-        return str(info["storage_identifier"]), files, str(info.get("compression_mode") or "none").lower()
+        names = info["relative_file_paths"]
+        if not isinstance(names, list) or not all(isinstance(name, str) for name in names):
+            raise TypeError("relative_file_paths is no list of file names")
+        files = [path / PurePath(name).name for name in names]
+        return text_field(info, "storage_identifier"), files, (text_field(info, "compression_mode") or "none").lower()
     return ("sqlite3" if path.suffix == ".db3" else "mcap"), [path], "none"
 
 
@@ -217,20 +229,13 @@ _MESSAGE_DATA = RECORD.size + _MESSAGE_BODY_HEAD  # where its data starts, from 
 
 
 def _mcap_plan(file: Path, topics: Collection[str]) -> tuple[dict[int, str] | None, list | None]:
-    """The wanted channels from the file's summary (None without one, with one that holds a chunk record, or when
-    its statistics count other channels than it lists) and its chunk index in time order (None when it has none
-    usable: none, or chunks that overlap in time, which would need a merge by time)."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-
+    """The wanted channels from the file's summary (None without one, or when its statistics count other channels
+    than it lists) and its chunk index in time order (None when it has none usable: none, or chunks that overlap
+    in time, which would need a merge by time)."""
     with file.open("rb") as handle:
-        found = summary_opcodes(handle, file.stat().st_size)
-        if found is None or found[0] == 0 or CHUNK in found[1]:
-            return None, None  # no summary, or one that holds a chunk record, which get_summary unpacks whole
-        handle.seek(0)
         try:
-            summary = make_reader(handle).get_summary()
-        except (McapError, struct.error, ValueError, EOFError):
+            summary = read_summary(handle, file.stat().st_size)
+        except DAMAGE:
             return None, None
     statistics = summary.statistics if summary is not None else None
     if summary is None or not summary.channels or statistics is None \

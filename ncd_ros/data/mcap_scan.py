@@ -21,7 +21,7 @@ from typing import BinaryIO
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
-from mcap.records import Channel
+from mcap.records import Channel, ChunkIndex, Statistics
 from rosbags.rosbag2.reader import zstd as rosbags_zstd  # the zstd module rosbags unpacks with (by Python version)
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -37,6 +37,8 @@ DAMAGE = (struct.error, McapError, UnicodeDecodeError)  # what damaged records r
 MAX_ZSTD_FRAMES = 64  # zstd frames in one chunk or message (writers write one; each further frame costs a copy of the
 # rest of the data)
 UNPACK_PIECE_BYTES = 2**20  # zstd data unpacks in pieces of this size: a buffer never doubles past its bound
+MAX_WALKED_RECORDS = 2**24  # records rosbags may step through to open a file without a usable summary (0.8 us each:
+# 13 s; a 3-hour 500 Hz recording of joints and both feet holds 16 million messages)
 _FOOTER_TAIL = RECORD.size + 20 + len(MAGIC)  # the footer record (summary start, summary offset start, CRC), the magic
 
 
@@ -76,7 +78,7 @@ def unpack_zstd(data: bytes, bound: int, where: str, bound_is: str) -> bytes:
         single, stated = False, None
     if stated is not None and stated > bound:
         raise struct.error(f"{where} says it unpacks to {stated} bytes, more than the {bound} bytes {bound_is}")
-    if single and stated is not None:  # as writers write it: zstandard, 5 times as fast here
+    if single and stated:  # as writers write it: zstandard, 5 times as fast here
         try:
             return zstandard.ZstdDecompressor().decompress(data)  # to the size its frame states, which libzstd keeps
         except zstandard.ZstdError as error:
@@ -125,30 +127,94 @@ def zstd_pieces(blocks: Iterable[bytes], where: str, max_frames: int) -> Iterato
 def check_chunks(file: Path) -> None:
     """rosbags walks an MCAP file from its header to its summary (to its footer without one) when it opens it, to
     learn its channels, unless the summary gives them (:func:`_walked_by_rosbags`), unpacking every chunk whole,
-    whatever it holds: a 526 kB file holding a chunk of 4 GB of zeros took 393 s and 8.5 GB. The chunks of such a
-    file are unpacked here first, one at a time, within this module's bounds (:func:`chunk_data`), over the same
-    records, and a struct.error names the first that does not keep to them. A file rosbags does not walk, one that
-    is not MCAP, or one cut short (``cut_short``) is left to rosbags."""
+    whatever it holds, and stepping through every record in it: a 526 kB file holding a chunk of 4 GB of zeros
+    took 393 s and 8.5 GB. The records of such a walk are walked here first as rosbags walks them (stepping over
+    any record by its length, footers too, until one runs past the end of the file, where rosbags stops as well),
+    each chunk unpacked within this module's bounds (:func:`chunk_data`) and its records checked; a struct.error
+    names the first chunk that does not keep to them, or the record past MAX_WALKED_RECORDS. A file rosbags does
+    not walk, or one that is not MCAP, is left to rosbags."""
     with file.open("rb") as handle:
         if handle.read(len(MAGIC)) != MAGIC:
             return
         size = handle.seek(0, io.SEEK_END)
         end = _walked_by_rosbags(handle, size)
-        if end is None:
-            return
-        handle.seek(len(MAGIC))
-        try:
-            for opcode, body, offset in top_records(handle, size, until=end):
-                if opcode == CHUNK and isinstance(body, bytes):
-                    chunk_data(body, offset)
-        except CutShort:
-            return
+        position, records = len(MAGIC), 0
+        while end is not None and position < end:
+            handle.seek(position)
+            head = handle.read(RECORD.size)
+            if len(head) < RECORD.size:
+                return
+            opcode, length = RECORD.unpack(head)
+            if position + RECORD.size + length > size:
+                return  # rosbags' read of it fails, or its seek over it ends the walk: nothing more is unpacked
+            if opcode == CHUNK:
+                if length > MAX_CHUNK_BYTES:
+                    raise struct.error(f"chunk at byte {position} holds {length} bytes, more than the "
+                                       f"{MAX_CHUNK_BYTES} a chunk may")
+                records += _record_count(chunk_data(handle.read(length), position), position,
+                                         MAX_WALKED_RECORDS - records)
+            records += 1
+            if records > MAX_WALKED_RECORDS:
+                raise struct.error(f"more than {MAX_WALKED_RECORDS} records (at byte {position}) in a file without "
+                                   "a summary that gives its channels, which rosbags would step through one by "
+                                   "one to open it; `ncd recover-bag` writes a copy with one")
+            position += RECORD.size + length
 
 
-def summary_opcodes(handle: BinaryIO, size: int) -> tuple[int, list[int]] | None:
-    """Where the summary section of an MCAP file (``size`` bytes) starts (0: it has none), and the opcodes of the
-    records from there to its footer (the footer's last, when the walk reaches it), read by their headers alone:
-    mcap's ``get_summary`` unpacks a chunk record it finds there, whole. None when the file ends in no footer."""
+def _record_count(data: bytes, offset: int, limit: int) -> int:
+    """How many records the unpacked chunk (at byte ``offset``) holds, counted no further than past ``limit``; one
+    that is no MCAP record (opcode 0: zeros) or runs past the chunk's end is a struct.error."""
+    count, position, unpack_record = 0, 0, RECORD.unpack_from
+    while position < len(data) and count <= limit:
+        opcode, length = unpack_record(data, position) if position + RECORD.size <= len(data) else (0, 0)
+        position += RECORD.size + length
+        if not HEADER <= opcode <= _LAST_OPCODE or position > len(data):
+            raise struct.error(f"chunk at byte {offset}: a record runs past its end, or is no MCAP record")
+        count += 1
+    return count
+
+
+@dataclass(frozen=True)
+class Summary:
+    """What the project reads of an MCAP file's summary section: its channels, statistics and chunk index."""
+
+    channels: dict[int, Channel]
+    statistics: Statistics | None
+    chunk_indexes: list[ChunkIndex]
+
+
+_SUMMARY_RECORDS: dict[int, type[Channel] | type[Statistics] | type[ChunkIndex]] = {
+    CHANNEL: Channel, STATISTICS: Statistics, CHUNK_INDEX: ChunkIndex}
+
+
+def read_summary(handle: BinaryIO, size: int) -> Summary | None:
+    """The summary of an MCAP file (``size`` bytes), each record parsed from exactly the bytes its length gives
+    (mcap's ``get_summary`` parses on past a record's end, and unpacks a chunk record it lands on, whole); None
+    without a complete one. A record that does not parse is a damage (:data:`DAMAGE`)."""
+    found = summary_records(handle, size)
+    if found is None or found[0] == 0 or not found[1] or found[1][-1][0] != FOOTER:
+        return None
+    summary = Summary({}, None, [])
+    for opcode, offset, length in found[1]:
+        if opcode not in _SUMMARY_RECORDS:
+            continue
+        if length > MAX_CHUNK_BYTES:
+            raise struct.error(f"summary record at byte {offset - RECORD.size} says it holds {length} bytes")
+        handle.seek(offset)  # fields beyond those parsed (a later MCAP version's) are left, as MCAP says
+        record = _SUMMARY_RECORDS[opcode].read(ReadDataStream(io.BytesIO(handle.read(length))))
+        if isinstance(record, Channel):
+            summary.channels[record.id] = record
+        elif isinstance(record, ChunkIndex):
+            summary.chunk_indexes.append(record)
+        else:
+            summary = Summary(summary.channels, record, summary.chunk_indexes)
+    return summary
+
+
+def summary_records(handle: BinaryIO, size: int) -> tuple[int, list[tuple[int, int, int]]] | None:
+    """Where the summary section of an MCAP file (``size`` bytes) starts (0: it has none), and (opcode, where its
+    body starts, its length) of each record from there to the footer (the footer last, when the walk reaches it),
+    read by their headers alone. None when the file ends in no footer."""
     if size < len(MAGIC) + _FOOTER_TAIL:
         return None
     handle.seek(size - _FOOTER_TAIL)
@@ -157,16 +223,16 @@ def summary_opcodes(handle: BinaryIO, size: int) -> tuple[int, list[int]] | None
             or tail[-len(MAGIC):] != MAGIC:
         return None
     (summary_start,) = struct.unpack_from("<Q", tail, RECORD.size)
-    opcodes: list[int] = []
+    records: list[tuple[int, int, int]] = []
     position = summary_start
     while summary_start and position + RECORD.size <= size:
         handle.seek(position)
         opcode, length = RECORD.unpack(handle.read(RECORD.size))
-        opcodes.append(opcode)
+        records.append((opcode, position + RECORD.size, length))
         if opcode == FOOTER:
             break
         position += RECORD.size + length
-    return summary_start, opcodes
+    return summary_start, records
 
 
 def _walked_by_rosbags(handle: BinaryIO, size: int) -> int | None:
@@ -174,13 +240,14 @@ def _walked_by_rosbags(handle: BinaryIO, size: int) -> int | None:
     As its reader decides: a file with a summary is not walked when the summary's records up to its first footer
     or summary offset give the schemas (with statistics) or a chunk index (without); a file whose footer or
     summary it cannot read it refuses."""
-    found = summary_opcodes(handle, size)
+    found = summary_records(handle, size)
     if found is None:
         return None
-    summary_start, opcodes = found
+    summary_start, records = found
     footer_start = size - _FOOTER_TAIL
     if summary_start == 0:
         return footer_start
+    opcodes = [opcode for opcode, _, _ in records]
     ends = [place for place, opcode in enumerate(opcodes) if opcode in (FOOTER, SUMMARY_OFFSET)]
     if not len(MAGIC) < summary_start <= footer_start or not ends:
         return None
@@ -219,18 +286,15 @@ def cut_short(file: Path) -> bool:
         return False
 
 
-def top_records(handle: BinaryIO, size: int, skip_chunk: Callable[[int, int], bool] | None = None,
-                until: int | None = None) -> Iterator[tuple[int, bytes | PartialChunk, int]]:
+def top_records(handle: BinaryIO, size: int, skip_chunk: Callable[[int, int], bool] | None = None
+                ) -> Iterator[tuple[int, bytes | PartialChunk, int]]:
     """(opcode, body, offset) of the header, schema, channel, message, chunk and footer records after the magic, up
-    to the end of the file (``size`` bytes) or its footer, or with ``until``, of every record that starts before
-    that byte, footers included (as rosbags walks a file); other records are skipped by their length, and so is a
+    to the end of the file (``size`` bytes) or its footer; other records are skipped by their length, and so is a
     whole chunk for which ``skip_chunk(its first, its last log time)`` is true. A chunk cut short comes as a
     :class:`PartialChunk`, then CutShort; any other cut, or a header, schema, channel, message or chunk that says it
     holds more than MAX_CHUNK_BYTES (a damaged length), is a CutShort too."""
     while True:
         offset = handle.tell()
-        if until is not None and offset >= until:
-            return
         head = handle.read(RECORD.size)
         if not head:
             return
@@ -255,7 +319,7 @@ def top_records(handle: BinaryIO, size: int, skip_chunk: Callable[[int, int], bo
                 yield opcode, times + handle.read(length - 16), offset
                 continue
             yield opcode, handle.read(length), offset
-            if opcode == FOOTER and until is None:
+            if opcode == FOOTER:
                 return
             continue
         if opcode == CHUNK:

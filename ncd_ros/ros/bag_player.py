@@ -34,7 +34,6 @@ from ncd_ros.vocabulary import NS_PER_S
 REPLAY_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 DISCOVERY_SETTLE_S = 0.5  # after the publisher has matched the subscribers, for them to match it in turn
 DELIVERY_TIMEOUT_S = 5.0  # at the end, for reliable subscribers to acknowledge the last messages
-ACK_SLICE = Duration(nanoseconds=NS_PER_S // 10)  # the wait for them, in slices of 0.1 s
 
 
 def message_class(msgtype: str) -> type:
@@ -124,13 +123,10 @@ class BagPlayer:
         right after its last publish lost the tail of the bag to a best-effort subscriber in 3 of 25 runs at
         ``--rate inf`` (up to all of it); at real time, one run in CI missed one sample of 200.
         """
-        deadline, waiting = time.monotonic() + timeout_s, list(self.publishers.values())
-        while True:  # in slices: Ctrl-C is handled between them, not after the whole timeout
-            waiting = [publisher for publisher in waiting if not publisher.wait_for_all_acked(ACK_SLICE)]
-            if not waiting or time.monotonic() >= deadline:
-                break
+        timeout = Duration(nanoseconds=int(timeout_s * NS_PER_S))
+        each_acknowledged = [publisher.wait_for_all_acked(timeout) for publisher in self.publishers.values()]
         self._settle(settle_s)
-        return not waiting
+        return all(each_acknowledged)
 
     def _settle(self, settle_s: float) -> None:
         """Sleep ``settle_s`` for the subscribers to catch up, unless there is none to wait for."""
