@@ -398,6 +398,24 @@ def test_a_walked_chunk_of_zeros_or_a_walk_of_too_many_records_is_refused(tmp_pa
         read_recording(many)
 
 
+def test_a_walk_unpacking_more_than_its_bound_in_all_is_refused(tmp_path, monkeypatch):
+    """Each chunk within the bound, one record each: any number of them passed the check, and rosbags and the
+    reader unpacked each whole again (20 chunks of 1 GiB in a 660 kB file: 86 s, 2.26 GB, a review's). The bound
+    is lowered here to two of the three chunks."""
+    import struct
+
+    from ncd_ros.data import mcap_scan
+
+    monkeypatch.setattr(mcap_scan, "MAX_WALKED_BYTES", 2 * 2**16)
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(20)])
+    one_record = struct.pack("<BQ", 7, 2**16 - 9) + bytes(2**16 - 9)  # a message index record of zeros
+    chunk = chunk_record(2**16, one_record)
+    after_header(unindexed(bag), chunk * 3)
+    with pytest.raises(InputDataError, match=rf"b: damaged bag \(error: chunks unpacking to more than 131072 bytes "
+                                             rf"\(at byte {33 + 2 * len(chunk)}\) in a file without a summary"):
+        read_recording(bag)
+
+
 def recompressed(file, pack):
     """``file`` (an MCAP file without index and with uncompressed chunks) with each chunk's records packed by
     ``pack`` instead (zstd)."""

@@ -37,6 +37,8 @@ DAMAGE = (struct.error, McapError, UnicodeDecodeError)  # what damaged records r
 MAX_ZSTD_FRAMES = 64  # zstd frames in one chunk or message (writers write one; each further frame costs a copy of the
 # rest of the data)
 UNPACK_PIECE_BYTES = 2**20  # zstd data unpacks in pieces of this size: a buffer never doubles past its bound
+MAX_WALKED_BYTES = 2**32  # what the chunks of such a file may unpack to in all (rosbags unpacks each whole; 4 GiB:
+# about 20 s for the check, rosbags and the read together)
 MAX_WALKED_RECORDS = 2**24  # records rosbags may step through to open a file without a usable summary (0.8 us each:
 # 13 s; a 3-hour 500 Hz recording of joints and both feet holds 16 million messages)
 _FOOTER_TAIL = RECORD.size + 20 + len(MAGIC)  # the footer record (summary start, summary offset start, CRC), the magic
@@ -131,14 +133,14 @@ def check_chunks(file: Path) -> None:
     took 393 s and 8.5 GB. The records of such a walk are walked here first as rosbags walks them (stepping over
     any record by its length, footers too, until one runs past the end of the file, where rosbags stops as well),
     each chunk unpacked within this module's bounds (:func:`chunk_data`) and its records checked; a struct.error
-    names the first chunk that does not keep to them, or the record past MAX_WALKED_RECORDS. A file rosbags does
-    not walk, or one that is not MCAP, is left to rosbags."""
+    names the first chunk that does not keep to them, or where the walk passes MAX_WALKED_BYTES or
+    MAX_WALKED_RECORDS. A file rosbags does not walk, or one that is not MCAP, is left to rosbags."""
     with file.open("rb") as handle:
         if handle.read(len(MAGIC)) != MAGIC:
             return
         size = handle.seek(0, io.SEEK_END)
         end = _walked_by_rosbags(handle, size)
-        position, records = len(MAGIC), 0
+        position, records, unpacked = len(MAGIC), 0, 0
         while end is not None and position < end:
             handle.seek(position)
             head = handle.read(RECORD.size)
@@ -151,19 +153,27 @@ def check_chunks(file: Path) -> None:
                 if length > MAX_CHUNK_BYTES:
                     raise struct.error(f"chunk at byte {position} holds {length} bytes, more than the "
                                        f"{MAX_CHUNK_BYTES} a chunk may")
-                records += _record_count(chunk_data(handle.read(length), position), position,
-                                         MAX_WALKED_RECORDS - records)
+                size_unpacked, inner = _checked_chunk(handle.read(length), position, MAX_WALKED_RECORDS - records)
+                unpacked, records = unpacked + size_unpacked, records + inner
+                if unpacked > MAX_WALKED_BYTES:
+                    raise struct.error(_walk_too_long(f"chunks unpacking to more than {MAX_WALKED_BYTES} bytes",
+                                                      position))
             records += 1
             if records > MAX_WALKED_RECORDS:
-                raise struct.error(f"more than {MAX_WALKED_RECORDS} records (at byte {position}) in a file without "
-                                   "a summary that gives its channels, which rosbags would step through one by "
-                                   "one to open it; `ncd recover-bag` writes a copy with one")
+                raise struct.error(_walk_too_long(f"more than {MAX_WALKED_RECORDS} records", position))
             position += RECORD.size + length
 
 
-def _record_count(data: bytes, offset: int, limit: int) -> int:
-    """How many records the unpacked chunk (at byte ``offset``) holds, counted no further than past ``limit``; one
-    that is no MCAP record (opcode 0: zeros) or runs past the chunk's end is a struct.error."""
+def _walk_too_long(what: str, position: int) -> str:
+    return (f"{what} (at byte {position}) in a file without a summary that gives its channels, which rosbags would "
+            "unpack and step through to open it; `ncd recover-bag` writes a copy with one")
+
+
+def _checked_chunk(body: bytes, offset: int, limit: int) -> tuple[int, int]:
+    """The size of the chunk record ``body`` (at byte ``offset``) unpacked, and how many records it holds, counted
+    no further than past ``limit`` (its records are let go on return: one chunk held at a time); a record that is
+    no MCAP record (opcode 0: zeros) or runs past the chunk's end is a struct.error."""
+    data = chunk_data(body, offset)
     count, position, unpack_record = 0, 0, RECORD.unpack_from
     while position < len(data) and count <= limit:
         opcode, length = unpack_record(data, position) if position + RECORD.size <= len(data) else (0, 0)
@@ -171,7 +181,7 @@ def _record_count(data: bytes, offset: int, limit: int) -> int:
         if not HEADER <= opcode <= _LAST_OPCODE or position > len(data):
             raise struct.error(f"chunk at byte {offset}: a record runs past its end, or is no MCAP record")
         count += 1
-    return count
+    return len(data), count
 
 
 @dataclass(frozen=True)
@@ -191,11 +201,13 @@ def read_summary(handle: BinaryIO, size: int) -> Summary | None:
     """The summary of an MCAP file (``size`` bytes), each record parsed from exactly the bytes its length gives
     (mcap's ``get_summary`` parses on past a record's end, and unpacks a chunk record it lands on, whole); None
     without a complete one. A record that does not parse is a damage (:data:`DAMAGE`)."""
-    found = summary_records(handle, size)
-    if found is None or found[0] == 0 or not found[1] or found[1][-1][0] != FOOTER:
+    summary_start = _summary_start(handle, size)
+    if not summary_start:
         return None
     summary = Summary({}, None, [])
-    for opcode, offset, length in found[1]:
+    for opcode, offset, length in _summary_records(handle, size, summary_start):
+        if opcode == FOOTER:
+            return summary
         if opcode not in _SUMMARY_RECORDS:
             continue
         if length > MAX_CHUNK_BYTES:
@@ -208,13 +220,12 @@ def read_summary(handle: BinaryIO, size: int) -> Summary | None:
             summary.chunk_indexes.append(record)
         else:
             summary = Summary(summary.channels, record, summary.chunk_indexes)
-    return summary
+    return None  # the records run past the end of the file before the footer
 
 
-def summary_records(handle: BinaryIO, size: int) -> tuple[int, list[tuple[int, int, int]]] | None:
-    """Where the summary section of an MCAP file (``size`` bytes) starts (0: it has none), and (opcode, where its
-    body starts, its length) of each record from there to the footer (the footer last, when the walk reaches it),
-    read by their headers alone. None when the file ends in no footer."""
+def _summary_start(handle: BinaryIO, size: int) -> int | None:
+    """Where the summary section of an MCAP file (``size`` bytes) starts, from its footer (0: it has none); None
+    when the file ends in no footer."""
     if size < len(MAGIC) + _FOOTER_TAIL:
         return None
     handle.seek(size - _FOOTER_TAIL)
@@ -222,17 +233,19 @@ def summary_records(handle: BinaryIO, size: int) -> tuple[int, list[tuple[int, i
     if tail[:RECORD.size] != RECORD.pack(FOOTER, _FOOTER_TAIL - RECORD.size - len(MAGIC)) \
             or tail[-len(MAGIC):] != MAGIC:
         return None
-    (summary_start,) = struct.unpack_from("<Q", tail, RECORD.size)
-    records: list[tuple[int, int, int]] = []
-    position = summary_start
-    while summary_start and position + RECORD.size <= size:
+    return struct.unpack_from("<Q", tail, RECORD.size)[0]
+
+
+def _summary_records(handle: BinaryIO, size: int, position: int) -> Iterator[tuple[int, int, int]]:
+    """(opcode, where its body starts, its length) of each record from ``position`` to the footer (included), read
+    by their headers alone, until one would start past the end of the file."""
+    while position + RECORD.size <= size:
         handle.seek(position)
         opcode, length = RECORD.unpack(handle.read(RECORD.size))
-        records.append((opcode, position + RECORD.size, length))
+        yield opcode, position + RECORD.size, length
         if opcode == FOOTER:
-            break
+            return
         position += RECORD.size + length
-    return summary_start, records
 
 
 def _walked_by_rosbags(handle: BinaryIO, size: int) -> int | None:
@@ -240,21 +253,17 @@ def _walked_by_rosbags(handle: BinaryIO, size: int) -> int | None:
     As its reader decides: a file with a summary is not walked when the summary's records up to its first footer
     or summary offset give the schemas (with statistics) or a chunk index (without); a file whose footer or
     summary it cannot read it refuses."""
-    found = summary_records(handle, size)
-    if found is None:
-        return None
-    summary_start, records = found
-    footer_start = size - _FOOTER_TAIL
-    if summary_start == 0:
-        return footer_start
-    opcodes = [opcode for opcode, _, _ in records]
-    ends = [place for place, opcode in enumerate(opcodes) if opcode in (FOOTER, SUMMARY_OFFSET)]
-    if not len(MAGIC) < summary_start <= footer_start or not ends:
-        return None
-    read = set(opcodes[:ends[0]])
-    if STATISTICS in read:
-        return None if SCHEMA in read else summary_start
-    return None if CHUNK_INDEX in read else summary_start
+    summary_start, footer_start = _summary_start(handle, size), size - _FOOTER_TAIL
+    if summary_start is None or not len(MAGIC) < summary_start <= footer_start:
+        return None if summary_start != 0 else footer_start
+    read: set[int] = set()
+    for opcode, _, _ in _summary_records(handle, size, summary_start):
+        if opcode in (FOOTER, SUMMARY_OFFSET):
+            if STATISTICS in read:
+                return None if SCHEMA in read else summary_start
+            return None if CHUNK_INDEX in read else summary_start
+        read.add(opcode)
+    return None  # its records run past the end of the file: rosbags refuses it
 
 
 class CutShort(Exception):
