@@ -377,7 +377,8 @@ def _unpacked(path: Path, stack: ExitStack) -> Path:
     """``path``, or for a file-compressed bag (zstd) a plain copy in the temporary folder, removed when ``stack``
     closes. rosbags would unpack such a bag itself, with no bound (a 64 kB zstd file of zeros is 2 GB), and read the
     copy with every chunk unpacked whole; this copy is refused as soon as it would leave less than
-    UNPACK_HEADROOM_BYTES free, and is read as any plain bag is. What is not such a bag is left to rosbags to name."""
+    UNPACK_HEADROOM_BYTES free, and is read as any plain bag is. Anything else (a metadata.yaml that cannot be read
+    too: the caller refuses it) is given back as it is."""
     try:
         metadata = read_metadata(path)
         info = metadata["rosbag2_bagfile_information"]

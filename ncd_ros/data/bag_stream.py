@@ -1,9 +1,9 @@
 """Windowed, chunked reading of rosbag2 storage: the raw CDR of some topics in a log-time range, read through the
 storage's index, decoded into numpy columns without building one object per message.
 
-* MCAP: the summary's chunk index (read with ``mcap``) names the chunks that overlap the range; only those are read
-  and their records are walked directly (measured 2.5-4x faster than ``mcap``'s own message iterator, and rosbags
-  builds per-message objects we do not need).
+* MCAP: the summary's chunk index (``mcap_scan.read_summary``) names the chunks that overlap the range; only those
+  are read and their records are walked directly (measured 2.5-4x faster than ``mcap``'s own message iterator, and
+  rosbags builds per-message objects we do not need).
 * sqlite3: one query on ``messages.timestamp`` (rosbag2 indexes it), each row's SQLite types checked.
 * An MCAP file without a usable chunk index (none, or chunks that overlap in time) is read from its start
   (``mcap_scan``), every chunk unpacked within the same bounds.
