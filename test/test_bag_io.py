@@ -136,7 +136,7 @@ def test_a_metadata_yaml_that_lies_or_nests_deep_is_one_clear_error(tmp_path, da
     else:
         metadata.write_text("rosbag2_bagfile_information: " + "[" * 100_000 + "]" * 100_000)
     refusal = (r"b\.mcap: Unable to decompress Zstandard data: Unknown frame descriptor" if damage == "says compressed"
-               else r"metadata\.yaml: (ScannerError: while increasing flow level exceeded maximum nesting depth|"
+               else r"metadata\.yaml: (ScannerError: while increasing flow level / exceeded maximum nesting depth|"
                     r"RecursionError: )")  # libyaml's limit, or the pure-Python loader's
     with pytest.raises(InputDataError, match=rf"not a readable rosbag2 bag \({refusal}"):
         read_recording(bag)

@@ -45,6 +45,7 @@ from ncd_ros.data.bag_stream import (
     TemplateDecoder,
     cdr_align,
     cdr_u32,
+    folder_storage,
     header_end,
     index_used,
     make_layout,
@@ -60,7 +61,7 @@ from ncd_ros.data.recording import ContactTruth, JointSeries, Recording, check_j
 from ncd_ros.data.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact
 from ncd_ros.data.units import check_units
 from ncd_ros.data.walking_csv import read_walking_csv, read_walking_table
-from ncd_ros.errors import InputDataError, NcdError
+from ncd_ros.errors import InputDataError, NcdError, one_line
 from ncd_ros.vocabulary import (
     BAG_FILE_SUFFIXES,
     JOINT_NAMES,
@@ -314,7 +315,7 @@ def _open(path: Path) -> Iterator[Reader]:
         try:
             files = storage_files(readable)[1]
         except UNREADABLE_METADATA as error:  # what is not read here is not checked: not left to rosbags' parser
-            raise InputDataError(f"{path}: not a readable rosbag2 bag (metadata.yaml: {_one_line(error)})") from None
+            raise InputDataError(f"{path}: not a readable rosbag2 bag (metadata.yaml: {_described(error)})") from None
         for file in files:
             if not file.is_file():  # before anything opens it: a FIFO would hang the read
                 raise InputDataError(f"{path}: its storage file {file.name} (listed in metadata.yaml) is "
@@ -338,8 +339,7 @@ def _open(path: Path) -> Iterator[Reader]:
 
 
 def _unreadable(path: Path, error: BaseException) -> str:
-    """Why rosbags could not open ``path``, on one line, and what to do when it is an MCAP file its recorder left
-    unfinished."""
+    """Why rosbags could not open ``path``, and what to do when it is an MCAP file its recorder left unfinished."""
     try:
         storage, files, _ = storage_files(path)
     except UNREADABLE_METADATA:
@@ -347,11 +347,11 @@ def _unreadable(path: Path, error: BaseException) -> str:
     unfinished = [file for file in files if storage == "mcap" and cut_short(file)]
     if unfinished:
         return _cut_short_advice(path, unfinished[0])
-    return f"{path}: not a readable rosbag2 bag ({_one_line(error)})"
+    return f"{path}: not a readable rosbag2 bag ({_described(error)})"
 
 
-def _one_line(error: BaseException) -> str:
-    return f"{type(error).__name__}: {' '.join(str(error).split())}"  # a YAML error spans lines
+def _described(error: BaseException) -> str:
+    return f"{type(error).__name__}: {one_line(error)}"  # a YAML error spans lines
 
 
 def _cut_short_advice(path: Path, file: Path) -> str:
@@ -382,7 +382,7 @@ def _unpacked(path: Path, stack: ExitStack) -> Path:
     try:
         metadata = read_metadata(path)
         info = metadata["rosbag2_bagfile_information"]
-        _, files, compression = storage_files(path)
+        _, files, compression = folder_storage(path, info)
         if compression != "file" or text_field(info, "compression_format").lower() != "zstd" \
                 or not all(file.is_file() for file in files):
             return path

@@ -144,13 +144,17 @@ def storage_files(path: Path) -> tuple[str, list[Path], str]:
     """Storage id, storage files and how rosbag2 compressed them ("none", "file" or "message"), from metadata.yaml
     or a bare file's suffix."""
     if path.is_dir():
-        info = read_metadata(path)["rosbag2_bagfile_information"]
-        names = info["relative_file_paths"]
-        if not isinstance(names, list) or not all(isinstance(name, str) for name in names):
-            raise TypeError("relative_file_paths is no list of file names")
-        files = [path / PurePath(name).name for name in names]
-        return text_field(info, "storage_identifier"), files, (text_field(info, "compression_mode") or "none").lower()
+        return folder_storage(path, read_metadata(path)["rosbag2_bagfile_information"])
     return ("sqlite3" if path.suffix == ".db3" else "mcap"), [path], "none"
+
+
+def folder_storage(path: Path, info: dict) -> tuple[str, list[Path], str]:
+    """:func:`storage_files` of the bag folder ``path`` from its parsed ``rosbag2_bagfile_information``."""
+    names = info["relative_file_paths"]
+    if not isinstance(names, list) or not all(isinstance(name, str) for name in names):
+        raise TypeError("relative_file_paths is no list of file names")
+    files = [path / PurePath(name).name for name in names]
+    return text_field(info, "storage_identifier"), files, (text_field(info, "compression_mode") or "none").lower()
 
 
 _SAID: set[Path] = set()  # the files a sequential read was already reported for, in this process

@@ -174,13 +174,13 @@ def _checked_chunk(body: bytes, offset: int, limit: int) -> tuple[int, int]:
     no further than past ``limit`` (its records are let go on return: one chunk held at a time); a record that is
     no MCAP record (opcode 0: zeros) or runs past the chunk's end is a struct.error."""
     data = chunk_data(body, offset)
-    count, position, unpack_record = 0, 0, RECORD.unpack_from
-    while position < len(data) and count <= limit:
-        opcode, length = unpack_record(data, position) if position + RECORD.size <= len(data) else (0, 0)
-        position += RECORD.size + length
-        if not HEADER <= opcode <= _LAST_OPCODE or position > len(data):
-            raise struct.error(f"chunk at byte {offset}: a record runs past its end, or is no MCAP record")
-        count += 1
+    count, end = 0, 0
+    for span in _record_spans(data):
+        count, end = count + 1, span[2]
+        if count > limit:
+            return len(data), count
+    if end != len(data):
+        raise struct.error(f"chunk at byte {offset}: a record runs past its end, or is no MCAP record")
     return len(data), count
 
 
@@ -344,17 +344,23 @@ def chunk_records(body: bytes | PartialChunk, offset: int) -> tuple[bytes, list[
     block: none)."""
     whole = isinstance(body, bytes)
     data = chunk_data(body, offset) if isinstance(body, bytes) else _salvage(body)
-    records, position, unpack_record = [], 0, RECORD.unpack_from
+    records = list(_record_spans(data))
+    if whole and (records[-1][2] if records else 0) != len(data):
+        raise struct.error(f"chunk at byte {offset}: a record runs past its end, or is no MCAP record")
+    return data, records
+
+
+def _record_spans(data: bytes) -> Iterator[tuple[int, int, int]]:
+    """(opcode, start, end) of each record's body in unpacked chunk records ``data``, up to the first that is cut
+    or is no record (opcode 0: zeros past the end of what a chunk cut short unpacked to)."""
+    position, unpack_record = 0, RECORD.unpack_from
     while position + RECORD.size <= len(data):
         opcode, length = unpack_record(data, position)
         start = position + RECORD.size
         if not HEADER <= opcode <= _LAST_OPCODE or start + length > len(data):
-            break  # opcode 0 is no record: zeros past the end of what a chunk cut short unpacked to
-        records.append((opcode, start, start + length))
+            return
+        yield opcode, start, start + length
         position = start + length
-    if whole and position != len(data):
-        raise struct.error(f"chunk at byte {offset}: a record runs past its end, or is no MCAP record")
-    return data, records
 
 
 def chunk_data(body: bytes, offset: int, indexed_size: int | None = None) -> bytes:
