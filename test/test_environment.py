@@ -20,7 +20,7 @@ NODES = ("gait_phase_node", "slip_sim_node", "slip_mpc_node")
 def test_the_test_summary_says_what_was_skipped_and_why_one_line_per_reason(tmp_path):
     env = {key: value for key, value in os.environ.items() if key not in ("CI", "NCD_WALKING_DIR")}
     env["NCD_WALKING_DIR"] = str(tmp_path / "absent")
-    result = subprocess.run([sys.executable, "-m", "pytest", "-q", "test/test_cli_gait.py"],
+    result = subprocess.run([sys.executable, "-m", "pytest", "-q", "test/test_gait.py"],
                             cwd=REPO, capture_output=True, text=True, timeout=300, env=env)
     assert result.returncode == 0, result.stdout
     summary = result.stdout.split("not run, and why")[1].splitlines()[1:]

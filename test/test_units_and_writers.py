@@ -113,10 +113,11 @@ def test_train_says_when_the_search_found_nothing_usable(walking_dir, tmp_path):
         writer.writeheader()
         for row, other in zip(rows, reversed(rows), strict=True):
             writer.writerow({**row, **{name: other[name] for name in truth_columns}})
-    result = ncd("train", unrelated, "-o", tmp_path / "m.npz", "--quiet")
+    window = ("--start", 5, "--duration", 20)
+    result = ncd("train", unrelated, "-o", tmp_path / "m.npz", *window, "--quiet")
     assert result.returncode == 0, result.stderr
     assert "not usable" in result.stderr, result.stderr
-    normal = ncd("train", source, "-o", tmp_path / "n.npz", "--quiet")
+    normal = ncd("train", source, "-o", tmp_path / "n.npz", *window, "--quiet")
     assert normal.returncode == 0 and "not usable" not in normal.stderr, normal.stderr
 
 
