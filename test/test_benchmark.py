@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from conftest import REPO
 
@@ -86,6 +87,11 @@ def test_every_method_is_scored_on_the_same_events(tmp_path, walking_dir):
         (method, event) for event in sorted(EVENT_NAMES) for method in methods]
     truths = {(row["event"], row["truth"]) for row in result.rows}
     assert len(truths) == len(EVENT_NAMES)  # both methods saw the same truth events
+    for row in result.rows:  # one error per scored truth event, paired as the row's figures were
+        errors = row["offset_ms_by_truth"]
+        matched = [abs(error) for error in errors if error is not None]
+        assert len(errors) == row["truth"] and len(matched) == row["matched"]
+        assert sum(matched) / len(matched) == pytest.approx(row["offset_ms_mae"], abs=1e-9)
     assert all(row["train_s"] > 0 and row["run_s"] > 0 for row in result.rows)
 
 
@@ -119,17 +125,39 @@ def test_cli_json_and_bad_folder(tmp_path, walking_dir):
     assert len(missing.stderr.strip().splitlines()) == 1
 
 
-def _row(method: str, event: str, mae: float | None, fp: int = 0, fn: int = 0, protocol: str = "A") -> dict:
-    return {"method": method, "protocol": protocol, "train": "r", "test": "r", "event": event, "offset_ms_mae": mae,
+def _row(method: str, event: str, errors: list[float | None], fp: int = 0, fn: int = 0, protocol: str = "A") -> dict:
+    matched = [abs(error) for error in errors if error is not None]
+    return {"method": method, "protocol": protocol, "train": "r", "test": "r", "event": event,
+            "offset_ms_mae": sum(matched) / len(matched) if matched else None, "offset_ms_by_truth": errors,
             "false_positives": fp, "false_negatives": fn}
 
 
+def _counts(summary: MethodSummary) -> tuple:
+    return summary.method, summary.rows, summary.lowest_mae, summary.with_errors
+
+
 def test_the_summary_counts_lowest_mae_rows_with_ties_and_rows_with_errors():
-    rows = [_row("ncd", "left_heel_strike", 5.0), _row("hmm", "left_heel_strike", 7.0, fp=1),
-            _row("ncd", "left_toe_off", 9.0, fn=2), _row("hmm", "left_toe_off", 9.0),
-            _row("ncd", "left_toe_off", None, protocol="B"), _row("hmm", "left_toe_off", 30.0, protocol="B")]
-    assert summarise(rows) == [MethodSummary("ncd", rows=3, lowest_mae=2, with_errors=1),
-                               MethodSummary("hmm", rows=3, lowest_mae=2, with_errors=1)]
+    rows = [_row("ncd", "left_heel_strike", [5.0, -5.0]), _row("hmm", "left_heel_strike", [7.0, 7.0], fp=1),
+            _row("ncd", "left_toe_off", [9.0, None, None], fn=2), _row("hmm", "left_toe_off", [9.0, -9.0, 9.0]),
+            _row("ncd", "left_toe_off", [None], protocol="B"), _row("hmm", "left_toe_off", [30.0], protocol="B")]
+    assert [_counts(s) for s in summarise(rows)] == [("ncd", 3, 2, 1), ("hmm", 3, 2, 1)]
+
+
+def test_the_summary_says_which_rows_the_strides_decide():
+    """A method better on every stride wins every draw of the strides; two draws from one error distribution
+    are a near-tie that the draws leave open; a method that matched nothing is never the lowest."""
+    random = np.random.default_rng(1)
+    base = random.normal(0.0, 6.0, (3, 25))
+    rows = [_row("ncd", "left_heel_strike", base[0].tolist()),
+            _row("hmm", "left_heel_strike", (np.abs(base[0]) + 2.0).tolist()),  # 2 ms worse on every stride
+            _row("ncd", "left_toe_off", base[1].tolist()), _row("hmm", "left_toe_off", base[2].tolist()),
+            _row("ncd", "right_toe_off", [None] * 25, fn=25), _row("hmm", "right_toe_off", base[2].tolist())]
+    ncd, hmm = summarise(rows)
+    assert (ncd.surely_lowest, ncd.surely_not_lowest, hmm.surely_lowest, hmm.surely_not_lowest) == (1, 1, 1, 1)
+    assert 0.3 < ncd.lowest_mae_sd < 0.6 and ncd.lowest_mae_sd == hmm.lowest_mae_sd  # the open row alone varies
+    assert summarise(rows, seed=7) != summarise(rows) and summarise(rows) == summarise(rows)
+    with pytest.raises(ValueError, match="different truth events"):
+        summarise([_row("ncd", "left_heel_strike", [1.0]), _row("hmm", "left_heel_strike", [1.0, 2.0])])
 
 
 def test_the_training_window_is_given_and_a_short_recording_is_skipped_for_it(dev_pair):
@@ -166,6 +194,9 @@ def test_cli_training_window_flags_and_the_summary_line_per_method(tmp_path, wal
     assert [cells[0] for cells in summary] == ["kinematic", "oscillator"]
     lowest = [int(cells[cells.index("in") + 1]) for cells in summary]
     assert sum(lowest) >= len(EVENT_NAMES)  # every row has a lowest MAE (ties count for each)
+    assert all(cells[cells.index("in") + 2] == "+-" and float(cells[cells.index("in") + 3]) >= 0 for cells in summary)
+    last = max(i for i, line in enumerate(lines) if "lowest MAE in" in line)
+    assert lines[last + 1].startswith("+- and surely: each row's scored truth events drawn with replacement")
     rows = [cells for cells in map(str.split, lines[2:]) if cells[1:2] == ["A"]]
     assert len(rows) == 2 * len(EVENT_NAMES)
 

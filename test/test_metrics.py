@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ncd_ros.gait.metrics import evaluation_report, match_events, score_events, worst_scores
+from ncd_ros.gait.metrics import evaluation_report, match_events, score_events, truth_errors_ms, worst_scores
 from ncd_ros.vocabulary import Event
 
 CONTRACT_KEYS = {"emitted", "truth", "matched", "false_positives", "false_negatives", "offset_ms_mean",
@@ -71,8 +71,8 @@ def test_window_edges():
     start, end = 10.0, 20.0
     truth = [9.95, 10.0, 15.0, 19.99, 20.0]
     emitted = events([
-        10.02,   # belongs to truth 9.95 (outside) -> 10.0 keeps its own partner; 9.95's partner is ignored
-        9.99,    # before the window but matches truth 10.0 -> a match
+        10.02,   # matches truth 10.0 -> a match (the least total |dt| with the next one)
+        9.99,    # before the window, matches truth 9.95 (outside) -> neither
         16.0,    # in the window, no truth near -> false positive
         20.05,   # after the window but matches truth 19.99 -> a match
         20.02,   # matches truth 20.0, which is outside [start, end) -> neither
@@ -83,6 +83,9 @@ def test_window_edges():
     assert result["matched"] == 2
     assert result["false_positives"] == 1
     assert result["false_negatives"] == 1  # 15.0
+    # per truth event of the window, paired the same way: 10.0 by 10.02, 15.0 missed, 19.99 by 20.05
+    errors = truth_errors_ms(emitted, np.array(truth), start=start, end=end, tolerance_s=0.150)
+    assert [None if e is None else round(e, 6) for e in errors] == [20.0, None, 60.0]
 
 
 def test_event_type_the_model_never_names():

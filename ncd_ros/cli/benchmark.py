@@ -33,10 +33,17 @@ def default_data_dir() -> Path:
 
 
 def summary_lines(summaries: list[MethodSummary]) -> list[str]:
-    """One line per method: rows where its offset MAE is the lowest of the methods run, rows with any FP/FN."""
+    """One line per method: rows where its offset MAE is the lowest of the methods run (and how surely: the
+    resampled strides), rows with any FP/FN; then what the resampling is."""
+    from ncd_ros.evaluation.benchmark import RESAMPLES, SURE
+
     width = max((len(s.method) for s in summaries), default=0)
-    return [f"{s.method:{width}s}  lowest MAE in {s.lowest_mae:2d} of {s.rows} rows, FP or FN in "
-            f"{s.with_errors:2d} of {s.rows} rows" for s in summaries]
+    return [*(f"{s.method:{width}s}  lowest MAE in {s.lowest_mae:2d} +- {s.lowest_mae_sd:.1f} of {s.rows} rows "
+              f"(surely in {s.surely_lowest:2d}, surely not in {s.surely_not_lowest:2d}), FP or FN in "
+              f"{s.with_errors:2d} of {s.rows} rows" for s in summaries),
+            f"+- and surely: each row's scored truth events drawn with replacement {RESAMPLES} times, the same draws "
+            f"for every method; +- the count's standard deviation over the draws, surely (not): the lowest in at least "
+            f"{SURE:.0%} (at most {1 - SURE:.0%}) of them"]
 
 
 def _line(cells: list[str]) -> str:
@@ -100,7 +107,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "A recording that is not a walking recording, is not in radians and seconds, has no contact "
                     "truth (or no contact event in the training window) or is too short is skipped with the "
                     "reason. The summary counts, per method, the rows where its offset MAE is the lowest of the "
-                    "methods run and the rows with any false positive or negative.")
+                    "methods run (with its spread over paired resamples of each row's truth events, and the rows "
+                    "the resamples decide) and the rows with any false positive or negative.")
     benchmark.add_argument("--data", metavar="DIR",
                            help=f"folder of recordings: every *.csv and bag in it (default: {SHARED_WALKING} when "
                                 f"present, else {BUNDLED_BAGS}; relative to the working directory)")

@@ -21,6 +21,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from ncd_ros.data.bag_io import load_recording
 from ncd_ros.data.recording import Recording
 from ncd_ros.data.units import unit_problems
@@ -32,6 +34,7 @@ from ncd_ros.evaluation.peers.kinematic import KinematicRules
 from ncd_ros.evaluation.peers.oscillator import AdaptiveOscillatorPhase
 from ncd_ros.evaluation.peers.supervised import SupervisedContact
 from ncd_ros.gait.estimator import StreamingEstimator
+from ncd_ros.gait.metrics import truth_errors_ms
 from ncd_ros.gait.training import GaitNCD
 from ncd_ros.vocabulary import BAG_FILE_SUFFIXES, DEFAULT_TOLERANCE_S, TRAIN_DURATION_S, TRAIN_START_S, Event
 
@@ -164,6 +167,18 @@ def score(events: list[Event], recording: Recording, test_start: float, model_ev
                         tolerance_s=tolerance_s)
 
 
+def truth_errors(events: list[Event], recording: Recording, test_start: float, model_events: tuple[str, ...],
+                 tolerance_s: float) -> dict[str, list[float | None]]:
+    """Per truth event name, each scored truth event's error in ms (None: missed), paired as ``score`` pairs
+    them: what ``summarise`` resamples."""
+    stamps = recording.window(test_start).joints.stamps
+    start, end = float(stamps[0]), float(np.nextafter(stamps[-1], np.inf))
+    truth = {} if recording.truth is None else recording.truth.events
+    return {name: truth_errors_ms([e for e in events if e.name == name] if name in model_events else [], times,
+                                  start=start, end=end, tolerance_s=tolerance_s)
+            for name, times in truth.items()}
+
+
 def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], PeerDetector]] | None = None,
                   train_start: float = TRAIN_START_S, train_duration: float = TRAIN_DURATION_S,
                   tolerance_s: float = DEFAULT_TOLERANCE_S,
@@ -192,11 +207,14 @@ def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], Peer
             started = time.perf_counter()
             events = detector.detect(test)
             run_s = time.perf_counter() - started
-            report = score(events, test, protocol.test_start, tuple(detector.event_names_), tolerance_s)
+            model_events = tuple(detector.event_names_)
+            report = score(events, test, protocol.test_start, model_events, tolerance_s)
+            errors = truth_errors(events, test, protocol.test_start, model_events, tolerance_s)
             for event, figures in report["events"].items():
                 result.rows.append({"method": method, "protocol": protocol.name, "train": protocol.train,
                                     "test": protocol.test, "test_start_s": protocol.test_start, "event": event,
-                                    **figures, "train_s": train_s, "run_s": run_s, "run_samples": len(test.joints)})
+                                    **figures, "offset_ms_by_truth": errors[event], "train_s": train_s,
+                                    "run_s": run_s, "run_samples": len(test.joints)})
     # Side by side: the methods next to each other for every protocol and event.
     order = {name: index for index, name in enumerate(methods)}
     result.rows.sort(key=lambda row: ((row["protocol"], row["train"], row["test"]), row["event"],
@@ -206,16 +224,45 @@ def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], Peer
 
 @dataclass(frozen=True)
 class MethodSummary:
-    """How one method fared over the rows (protocol, event) of a benchmark."""
+    """How one method fared over the rows (protocol, event) of a benchmark.
+
+    A row won or lost by a millisecond over 25 strides says little: each row's scored truth events are drawn with
+    replacement ``RESAMPLES`` times, the same draw for every method (paired), and the count of rows where the
+    method's MAE is the lowest taken in each: ``lowest_mae_sd`` is its standard deviation over the draws.
+    ``surely_lowest`` / ``surely_not_lowest``: rows where it is the lowest in at least ``SURE`` of the draws / in
+    at most ``1 - SURE`` of them, the rows whose strides decide it.
+    """
 
     method: str
     rows: int  # rows the method was scored on
     lowest_mae: int  # rows where its offset MAE is the lowest of the methods run (ties count for each)
     with_errors: int  # rows with at least one false positive or false negative
+    lowest_mae_sd: float  # standard deviation of that count over the draws
+    surely_lowest: int  # rows where its MAE is the lowest in at least SURE of the draws
+    surely_not_lowest: int  # rows where it is the lowest in at most 1 - SURE of them
 
 
-def summarise(rows: Sequence[dict]) -> list[MethodSummary]:
-    """Per method, in order of first appearance: rows where it has the lowest MAE, rows with any FP/FN.
+RESAMPLES = 2000  # draws of each row's truth events (``MethodSummary``)
+SURE = 0.95
+
+
+def _lowest_in_draws(group: Sequence[dict], draws: np.ndarray) -> np.ndarray:
+    """Whether each method of a row (one entry per method) has the lowest MAE in each draw of the row's truth
+    events (``draws``: indices, one draw per line); a method with no matched event in a draw is never the
+    lowest."""
+    magnitudes = np.abs(np.array([[np.nan if e is None else e for e in row["offset_ms_by_truth"]] for row in group],
+                                 dtype=np.float64).reshape(len(group), -1))
+    drawn = magnitudes[:, draws]  # method x draw x event
+    matched = np.isfinite(drawn)
+    counts = matched.sum(axis=2)
+    maes = np.where(counts > 0, np.where(matched, drawn, 0.0).sum(axis=2) / np.maximum(counts, 1), np.inf)
+    return (maes <= maes.min(axis=0)) & np.isfinite(maes)
+
+
+def summarise(rows: Sequence[dict], *, seed: int = 0) -> list[MethodSummary]:
+    """Per method, in order of first appearance: rows where it has the lowest MAE, rows with any FP/FN, and the
+    spread and sureness of the lowest-MAE count over paired draws of each row's truth events (``MethodSummary``;
+    ``seed`` makes the draws reproducible).
 
     A method with no matched event in a row has no MAE there and cannot be the lowest.
     """
@@ -223,12 +270,29 @@ def summarise(rows: Sequence[dict]) -> list[MethodSummary]:
     by_row: dict[tuple, list[dict]] = {}
     for row in rows:
         by_row.setdefault((row["protocol"], row["train"], row["test"], row["event"]), []).append(row)
+    random = np.random.default_rng(seed)
     lowest: Counter[str] = Counter()
-    for group in by_row.values():
+    lowest_per_draw = {method: np.zeros(RESAMPLES) for method in methods}
+    surely: Counter[str] = Counter()
+    surely_not: Counter[str] = Counter()
+    for key in sorted(by_row):
+        group = by_row[key]
         maes = [row["offset_ms_mae"] for row in group if row["offset_ms_mae"] is not None]
         if maes:
             lowest.update(row["method"] for row in group if row["offset_ms_mae"] == min(maes))
+        n_truth = {len(row["offset_ms_by_truth"]) for row in group}
+        if len(n_truth) != 1:
+            raise ValueError(f"the methods of row {key} were scored on different truth events")
+        n = n_truth.pop()
+        wins = _lowest_in_draws(group, random.integers(0, max(n, 1), size=(RESAMPLES, n)))
+        for row, row_wins in zip(group, wins, strict=True):
+            share = float(row_wins.mean())
+            lowest_per_draw[row["method"]] += row_wins
+            surely[row["method"]] += share >= SURE
+            surely_not[row["method"]] += share <= 1 - SURE
     return [MethodSummary(method, sum(row["method"] == method for row in rows), lowest[method],
                           sum(row["method"] == method and (row["false_positives"] > 0 or row["false_negatives"] > 0)
-                              for row in rows))
+                              for row in rows),
+                          float(lowest_per_draw[method].std()),
+                          surely[method], surely_not[method])
             for method in methods]

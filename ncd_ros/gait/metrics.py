@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import statistics
 from collections.abc import Collection, Iterable, Mapping, Sequence
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -110,17 +111,44 @@ def _rate(count: int, truth_count: int) -> float | None:
     return count / truth_count if truth_count else None
 
 
+class _Pairing(NamedTuple):
+    """One event name's emitted events paired with the truth events near [start, end) (the module docstring)."""
+
+    near: np.ndarray  # truth times within one tolerance of the window, sorted
+    scored_truth: np.ndarray  # which of them lie in [start, end)
+    times: np.ndarray  # emitted event times
+    stamps: np.ndarray  # when each was emitted
+    pairs: list[tuple[int, int]]  # (emitted index, near index)
+
+
+def _pairing(emitted: Sequence[Event], truth_times: np.ndarray, start: float, end: float,
+             tolerance_s: float) -> _Pairing:
+    truth_times = np.sort(np.asarray(truth_times, dtype=np.float64))
+    near = truth_times[(truth_times >= start - tolerance_s) & (truth_times <= end + tolerance_s)]
+    times = np.array([event.time for event in emitted], dtype=np.float64)
+    stamps = np.array([event.stamp for event in emitted], dtype=np.float64)
+    return _Pairing(near, (near >= start) & (near < end), times, stamps, match_events(times, near, tolerance_s))
+
+
+def truth_errors_ms(emitted: Sequence[Event], truth_times: np.ndarray, *, start: float, end: float,
+                    tolerance_s: float = DEFAULT_TOLERANCE_S) -> list[float | None]:
+    """Each truth event of [start, end) in time order: its paired emitted event's time minus its own, in ms, or
+    None when missed; paired as ``score_event_name`` pairs them (its MAE is the mean of their magnitudes).
+
+    Per stride, so that two detectors can be compared on the same truth events (``evaluation.benchmark``
+    resamples them)."""
+    near, scored_truth, times, _, pairs = _pairing(emitted, truth_times, start, end, tolerance_s)
+    errors: list[float | None] = [None] * len(near)
+    for e, t in pairs:
+        errors[t] = 1000.0 * float(times[e] - near[t])
+    return [error for error, scored in zip(errors, scored_truth.tolist(), strict=True) if scored]
+
+
 def score_event_name(emitted: Sequence[Event], truth_times: np.ndarray, *, start: float, end: float,
                      tolerance_s: float = DEFAULT_TOLERANCE_S, emitted_by_model: bool = True) -> dict:
     """The ``events`` entry of one event name; ``emitted`` holds only events of that name."""
-    truth_times = np.sort(np.asarray(truth_times, dtype=np.float64))
-    near = truth_times[(truth_times >= start - tolerance_s) & (truth_times <= end + tolerance_s)]
-    scored_truth = (near >= start) & (near < end)
-    times = np.array([event.time for event in emitted], dtype=np.float64)
-    stamps = np.array([event.stamp for event in emitted], dtype=np.float64)
+    near, scored_truth, times, stamps, pairs = _pairing(emitted, truth_times, start, end, tolerance_s)
     in_window = (times >= start) & (times < end)
-
-    pairs = match_events(times, near, tolerance_s)
     matched_emitted = np.zeros(times.size, dtype=bool)
     matched_emitted[[e for e, _ in pairs]] = True
     kept = [(e, t) for e, t in pairs if scored_truth[t]]
