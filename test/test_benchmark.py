@@ -146,8 +146,7 @@ def test_the_summary_counts_lowest_mae_rows_with_ties_and_rows_with_errors():
 def test_the_summary_says_which_rows_the_strides_decide():
     """A method better on every stride wins every draw of the strides; two draws from one error distribution
     are a near-tie that the draws leave open; a method that matched nothing is never the lowest."""
-    random = np.random.default_rng(1)
-    base = random.normal(0.0, 6.0, (3, 25))
+    base = np.random.default_rng(1).normal(0.0, 6.0, (3, 25))
     rows = [_row("ncd", "left_heel_strike", base[0].tolist()),
             _row("hmm", "left_heel_strike", (np.abs(base[0]) + 2.0).tolist()),  # 2 ms worse on every stride
             _row("ncd", "left_toe_off", base[1].tolist()), _row("hmm", "left_toe_off", base[2].tolist()),
@@ -156,6 +155,11 @@ def test_the_summary_says_which_rows_the_strides_decide():
     assert (ncd.surely_lowest, ncd.surely_not_lowest, hmm.surely_lowest, hmm.surely_not_lowest) == (1, 1, 1, 1)
     assert 0.3 < ncd.lowest_mae_sd < 0.6 and ncd.lowest_mae_sd == hmm.lowest_mae_sd  # the open row alone varies
     assert summarise(rows, seed=7) != summarise(rows) and summarise(rows) == summarise(rows)
+    # a row no method can win (no truth event scored, or every one missed) is left out, not lost by all
+    empty = [_row(method, event, errors) for method in ("ncd", "hmm") for event, errors in
+             (("left_heel_strike", []), ("left_toe_off", [None, None]))]
+    counted = [(s.rows, s.lowest_mae, s.surely_lowest, s.surely_not_lowest) for s in summarise(empty)]
+    assert counted == [(2, 0, 0, 0)] * 2
     with pytest.raises(ValueError, match="different truth events"):
         summarise([_row("ncd", "left_heel_strike", [1.0]), _row("hmm", "left_heel_strike", [1.0, 2.0])])
 

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ncd_ros.gait.metrics import evaluation_report, match_events, score_events, truth_errors_ms, worst_scores
+from ncd_ros.gait.metrics import evaluation_report, match_events, score_events, truth_errors, worst_scores
 from ncd_ros.vocabulary import Event
 
 CONTRACT_KEYS = {"emitted", "truth", "matched", "false_positives", "false_negatives", "offset_ms_mean",
@@ -84,7 +84,7 @@ def test_window_edges():
     assert result["false_positives"] == 1
     assert result["false_negatives"] == 1  # 15.0
     # per truth event of the window, paired the same way: 10.0 by 10.02, 15.0 missed, 19.99 by 20.05
-    errors = truth_errors_ms(emitted, np.array(truth), start=start, end=end, tolerance_s=0.150)
+    errors = truth_errors(emitted, {HS: np.array(truth)}, start=start, end=end, tolerance_s=0.150)[HS]
     assert [None if e is None else round(e, 6) for e in errors] == [20.0, None, 60.0]
 
 

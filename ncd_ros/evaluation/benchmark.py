@@ -27,14 +27,14 @@ from ncd_ros.data.bag_io import load_recording
 from ncd_ros.data.recording import Recording
 from ncd_ros.data.units import unit_problems
 from ncd_ros.errors import InputDataError
-from ncd_ros.evaluation.evaluation import score_window
+from ncd_ros.evaluation.evaluation import score_window, scored_span
 from ncd_ros.evaluation.peers.base import PeerDetector
 from ncd_ros.evaluation.peers.hmm import GaussianHMMEvents
 from ncd_ros.evaluation.peers.kinematic import KinematicRules
 from ncd_ros.evaluation.peers.oscillator import AdaptiveOscillatorPhase
 from ncd_ros.evaluation.peers.supervised import SupervisedContact
 from ncd_ros.gait.estimator import StreamingEstimator
-from ncd_ros.gait.metrics import truth_errors_ms
+from ncd_ros.gait.metrics import truth_errors
 from ncd_ros.gait.training import GaitNCD
 from ncd_ros.vocabulary import BAG_FILE_SUFFIXES, DEFAULT_TOLERANCE_S, TRAIN_DURATION_S, TRAIN_START_S, Event
 
@@ -167,16 +167,13 @@ def score(events: list[Event], recording: Recording, test_start: float, model_ev
                         tolerance_s=tolerance_s)
 
 
-def truth_errors(events: list[Event], recording: Recording, test_start: float, model_events: tuple[str, ...],
-                 tolerance_s: float) -> dict[str, list[float | None]]:
-    """Per truth event name, each scored truth event's error in ms (None: missed), paired as ``score`` pairs
-    them: what ``summarise`` resamples."""
-    stamps = recording.window(test_start).joints.stamps
-    start, end = float(stamps[0]), float(np.nextafter(stamps[-1], np.inf))
+def per_truth_errors(events: list[Event], recording: Recording, test_start: float, model_events: tuple[str, ...],
+                     tolerance_s: float) -> dict[str, list[float | None]]:
+    """Per truth event name, each scored truth event's error in ms (None: missed), over the window ``score``
+    scores and paired as it pairs them: what ``summarise`` resamples."""
+    start, end = scored_span(recording.window(test_start))
     truth = {} if recording.truth is None else recording.truth.events
-    return {name: truth_errors_ms([e for e in events if e.name == name] if name in model_events else [], times,
-                                  start=start, end=end, tolerance_s=tolerance_s)
-            for name, times in truth.items()}
+    return truth_errors(events, truth, start=start, end=end, tolerance_s=tolerance_s, model_events=model_events)
 
 
 def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], PeerDetector]] | None = None,
@@ -209,7 +206,7 @@ def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], Peer
             run_s = time.perf_counter() - started
             model_events = tuple(detector.event_names_)
             report = score(events, test, protocol.test_start, model_events, tolerance_s)
-            errors = truth_errors(events, test, protocol.test_start, model_events, tolerance_s)
+            errors = per_truth_errors(events, test, protocol.test_start, model_events, tolerance_s)
             for event, figures in report["events"].items():
                 result.rows.append({"method": method, "protocol": protocol.name, "train": protocol.train,
                                     "test": protocol.test, "test_start_s": protocol.test_start, "event": event,
@@ -226,11 +223,12 @@ def run_benchmark(folder: str | Path, *, methods: Mapping[str, Callable[[], Peer
 class MethodSummary:
     """How one method fared over the rows (protocol, event) of a benchmark.
 
-    A row won or lost by a millisecond over 25 strides says little: each row's scored truth events are drawn with
-    replacement ``RESAMPLES`` times, the same draw for every method (paired), and the count of rows where the
-    method's MAE is the lowest taken in each: ``lowest_mae_sd`` is its standard deviation over the draws.
+    A row won or lost by a millisecond over 20-40 strides says little: each row's scored truth events are drawn
+    with replacement ``RESAMPLES`` times, the same draws for every method (paired), and in each draw the rows where
+    the method's MAE is the lowest are counted: ``lowest_mae_sd`` is that count's standard deviation over the draws.
     ``surely_lowest`` / ``surely_not_lowest``: rows where it is the lowest in at least ``SURE`` of the draws / in
-    at most ``1 - SURE`` of them, the rows whose strides decide it.
+    at most ``1 - SURE`` of them, the rows whose strides decide it. A row where no method has an MAE (no truth
+    event, or all missed) counts in ``rows`` only.
     """
 
     method: str
@@ -244,19 +242,28 @@ class MethodSummary:
 
 RESAMPLES = 2000  # draws of each row's truth events (``MethodSummary``)
 SURE = 0.95
+_DRAWN_AT_ONCE = 1 << 20  # truth events drawn per block: an hour's row (3600 strides) in a few MB at a time
 
 
-def _lowest_in_draws(group: Sequence[dict], draws: np.ndarray) -> np.ndarray:
-    """Whether each method of a row (one entry per method) has the lowest MAE in each draw of the row's truth
-    events (``draws``: indices, one draw per line); a method with no matched event in a draw is never the
-    lowest."""
+def _lowest_in_draws(group: Sequence[dict], rng: np.random.Generator) -> np.ndarray:
+    """Whether each method of a row (one entry per method) has the lowest MAE in each of ``RESAMPLES`` draws
+    with replacement of the row's truth events; a method with no matched event in a draw is never the lowest.
+
+    A draw is the number of times it takes each truth event, so a block of draws is one matrix product."""
     magnitudes = np.abs(np.array([[np.nan if e is None else e for e in row["offset_ms_by_truth"]] for row in group],
-                                 dtype=np.float64).reshape(len(group), -1))
-    drawn = magnitudes[:, draws]  # method x draw x event
-    matched = np.isfinite(drawn)
-    counts = matched.sum(axis=2)
-    maes = np.where(counts > 0, np.where(matched, drawn, 0.0).sum(axis=2) / np.maximum(counts, 1), np.inf)
-    return (maes <= maes.min(axis=0)) & np.isfinite(maes)
+                                 dtype=np.float64))
+    matched = np.isfinite(magnitudes)
+    values = np.where(matched, magnitudes, 0.0)
+    n = magnitudes.shape[1]
+    wins = []
+    for begin in range(0, RESAMPLES, max(1, _DRAWN_AT_ONCE // n)):
+        block = min(RESAMPLES - begin, max(1, _DRAWN_AT_ONCE // n))
+        draws = rng.integers(0, n, size=(block, n)) + n * np.arange(block)[:, None]
+        taken = np.bincount(draws.ravel(), minlength=block * n).reshape(block, n).astype(np.float64)
+        counts = taken @ matched.T  # draw x method
+        maes = np.where(counts > 0, (taken @ values.T) / np.maximum(counts, 1), np.inf)
+        wins.append((maes <= maes.min(axis=1, keepdims=True)) & np.isfinite(maes))
+    return np.concatenate(wins).T
 
 
 def summarise(rows: Sequence[dict], *, seed: int = 0) -> list[MethodSummary]:
@@ -270,7 +277,7 @@ def summarise(rows: Sequence[dict], *, seed: int = 0) -> list[MethodSummary]:
     by_row: dict[tuple, list[dict]] = {}
     for row in rows:
         by_row.setdefault((row["protocol"], row["train"], row["test"], row["event"]), []).append(row)
-    random = np.random.default_rng(seed)
+    rng = np.random.default_rng(seed)
     lowest: Counter[str] = Counter()
     lowest_per_draw = {method: np.zeros(RESAMPLES) for method in methods}
     surely: Counter[str] = Counter()
@@ -278,14 +285,12 @@ def summarise(rows: Sequence[dict], *, seed: int = 0) -> list[MethodSummary]:
     for key in sorted(by_row):
         group = by_row[key]
         maes = [row["offset_ms_mae"] for row in group if row["offset_ms_mae"] is not None]
-        if maes:
-            lowest.update(row["method"] for row in group if row["offset_ms_mae"] == min(maes))
-        n_truth = {len(row["offset_ms_by_truth"]) for row in group}
-        if len(n_truth) != 1:
+        if not maes:  # nothing to rank, in the row or in any draw of it
+            continue
+        lowest.update(row["method"] for row in group if row["offset_ms_mae"] == min(maes))
+        if len({len(row["offset_ms_by_truth"]) for row in group}) != 1:
             raise ValueError(f"the methods of row {key} were scored on different truth events")
-        n = n_truth.pop()
-        wins = _lowest_in_draws(group, random.integers(0, max(n, 1), size=(RESAMPLES, n)))
-        for row, row_wins in zip(group, wins, strict=True):
+        for row, row_wins in zip(group, _lowest_in_draws(group, rng), strict=True):
             share = float(row_wins.mean())
             lowest_per_draw[row["method"]] += row_wins
             surely[row["method"]] += share >= SURE
@@ -293,6 +298,5 @@ def summarise(rows: Sequence[dict], *, seed: int = 0) -> list[MethodSummary]:
     return [MethodSummary(method, sum(row["method"] == method for row in rows), lowest[method],
                           sum(row["method"] == method and (row["false_positives"] > 0 or row["false_negatives"] > 0)
                               for row in rows),
-                          float(lowest_per_draw[method].std()),
-                          surely[method], surely_not[method])
+                          float(lowest_per_draw[method].std()), surely[method], surely_not[method])
             for method in methods]

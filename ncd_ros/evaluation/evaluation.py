@@ -220,11 +220,17 @@ def score_window(emitted: list[Event], recording: Recording, scored: Recording, 
     (``gait.metrics.score_event_name``)."""
     joints = scored.joints
     truth = {} if recording.truth is None else dict(recording.truth.events)
+    start, end = scored_span(scored)
     return evaluation_report(
         model=model_path, bag=scored.source, samples=len(joints), duration_s=joints.duration, n_modes=n_modes,
-        emitted=emitted, truth=truth, start=float(joints.stamps[0]), end=float(np.nextafter(joints.stamps[-1], np.inf)),
-        tolerance_s=tolerance_s, model_events=model_events,
+        emitted=emitted, truth=truth, start=start, end=end, tolerance_s=tolerance_s, model_events=model_events,
     )
+
+
+def scored_span(scored: Recording) -> tuple[float, float]:
+    """The [start, end) that ``score_window`` scores: from the window's first sample to (and including) its last."""
+    stamps = scored.joints.stamps
+    return float(stamps[0]), float(np.nextafter(stamps[-1], np.inf))
 
 
 def name_after_the_fact(model: GaitModel, recording: Recording, tolerance_s: float = DEFAULT_TOLERANCE_S

@@ -130,20 +130,6 @@ def _pairing(emitted: Sequence[Event], truth_times: np.ndarray, start: float, en
     return _Pairing(near, (near >= start) & (near < end), times, stamps, match_events(times, near, tolerance_s))
 
 
-def truth_errors_ms(emitted: Sequence[Event], truth_times: np.ndarray, *, start: float, end: float,
-                    tolerance_s: float = DEFAULT_TOLERANCE_S) -> list[float | None]:
-    """Each truth event of [start, end) in time order: its paired emitted event's time minus its own, in ms, or
-    None when missed; paired as ``score_event_name`` pairs them (its MAE is the mean of their magnitudes).
-
-    Per stride, so that two detectors can be compared on the same truth events (``evaluation.benchmark``
-    resamples them)."""
-    near, scored_truth, times, _, pairs = _pairing(emitted, truth_times, start, end, tolerance_s)
-    errors: list[float | None] = [None] * len(near)
-    for e, t in pairs:
-        errors[t] = 1000.0 * float(times[e] - near[t])
-    return [error for error, scored in zip(errors, scored_truth.tolist(), strict=True) if scored]
-
-
 def score_event_name(emitted: Sequence[Event], truth_times: np.ndarray, *, start: float, end: float,
                      tolerance_s: float = DEFAULT_TOLERANCE_S, emitted_by_model: bool = True) -> dict:
     """The ``events`` entry of one event name; ``emitted`` holds only events of that name."""
@@ -176,6 +162,15 @@ def score_event_name(emitted: Sequence[Event], truth_times: np.ndarray, *, start
     }
 
 
+def _of_name(emitted: Sequence[Event], name: str, named: Collection[str]) -> list[Event]:
+    """The events of ``name`` in ``emitted``; none for a name the model never emits (``named``: the ones it does)."""
+    return [event for event in emitted if event.name == name] if name in named else []
+
+
+def _named(emitted: Sequence[Event], model_events: Collection[str] | None) -> set[str]:
+    return {event.name for event in emitted} if model_events is None else set(model_events)
+
+
 def score_events(emitted: Sequence[Event], truth: Mapping[str, np.ndarray], *, start: float, end: float,
                  tolerance_s: float = DEFAULT_TOLERANCE_S,
                  model_events: Collection[str] | None = None) -> dict[str, dict]:
@@ -185,13 +180,31 @@ def score_events(emitted: Sequence[Event], truth: Mapping[str, np.ndarray], *, s
     events are all false negatives). Default: the names that occur in ``emitted``. Statistics over no
     matches are ``None``; std is the population std; rates are per truth event (``None`` without truth).
     """
-    named = {event.name for event in emitted} if model_events is None else set(model_events)
-    scores = {}
+    named = _named(emitted, model_events)
+    return {name: score_event_name(_of_name(emitted, name, named), truth_times, start=start, end=end,
+                                   tolerance_s=tolerance_s, emitted_by_model=name in named)
+            for name, truth_times in truth.items()}
+
+
+def truth_errors(emitted: Sequence[Event], truth: Mapping[str, np.ndarray], *, start: float, end: float,
+                 tolerance_s: float = DEFAULT_TOLERANCE_S,
+                 model_events: Collection[str] | None = None) -> dict[str, list[float | None]]:
+    """Per truth event name, each truth event of [start, end) in time order: its paired emitted event's time minus
+    its own, in ms, or None when missed; paired as ``score_events`` pairs them (its MAE is the mean of their
+    magnitudes, its ``truth`` their number).
+
+    Per stride, so that detectors can be compared on the same truth events (``evaluation.benchmark`` resamples
+    them)."""
+    named = _named(emitted, model_events)
+    errors = {}
     for name, truth_times in truth.items():
-        candidates = [event for event in emitted if event.name == name] if name in named else []
-        scores[name] = score_event_name(candidates, truth_times, start=start, end=end,
-                                        tolerance_s=tolerance_s, emitted_by_model=name in named)
-    return scores
+        near, scored_truth, times, _, pairs = _pairing(_of_name(emitted, name, named), truth_times, start, end,
+                                                       tolerance_s)
+        per_truth: list[float | None] = [None] * len(near)
+        for e, t in pairs:
+            per_truth[t] = 1000.0 * float(times[e] - near[t])
+        errors[name] = [error for error, scored in zip(per_truth, scored_truth.tolist(), strict=True) if scored]
+    return errors
 
 
 def worst_scores(scores: Iterable[Mapping]) -> dict:
