@@ -37,6 +37,10 @@ BAG_STORAGES = ("mcap", "sqlite3")
 BAG_FILE_SUFFIXES = (".mcap", ".db3")  # a bag given as its storage file (rosbags reads no other)
 WALKER_PRESET_NAMES = ("normal", "slow", "asymmetric", "impaired")
 BENCHMARK_METHODS = ("ncd", "kinematic", "oscillator", "hmm", "supervised")
+# ``ncd benchmark``'s summary: draws of each row's strides, and the share of them in which a method must be the
+# lowest for its row to count as clearly won (at most 1 - it: clearly not won)
+BENCHMARK_RESAMPLES = 2000
+BENCHMARK_CLEAR = 0.95
 SLIP_CONTROLLER_NAMES = ("sampling", "sac")
 EXECUTOR_NAMES = ("events", "single")
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -152,14 +153,15 @@ def test_the_summary_says_which_rows_the_strides_decide():
             _row("ncd", "left_toe_off", base[1].tolist()), _row("hmm", "left_toe_off", base[2].tolist()),
             _row("ncd", "right_toe_off", [None] * 25, fn=25), _row("hmm", "right_toe_off", base[2].tolist())]
     ncd, hmm = summarise(rows)
-    assert (ncd.surely_lowest, ncd.surely_not_lowest, hmm.surely_lowest, hmm.surely_not_lowest) == (1, 1, 1, 1)
+    assert (ncd.clearly_lowest, ncd.clearly_not_lowest, ncd.too_close) == (1, 1, 1)
+    assert (hmm.clearly_lowest, hmm.clearly_not_lowest, hmm.too_close) == (1, 1, 1)
     assert 0.3 < ncd.lowest_mae_sd < 0.6 and ncd.lowest_mae_sd == hmm.lowest_mae_sd  # the open row alone varies
     assert summarise(rows, seed=7) != summarise(rows) and summarise(rows) == summarise(rows)
     # a row no method can win (no truth event scored, or every one missed) is left out, not lost by all
     empty = [_row(method, event, errors) for method in ("ncd", "hmm") for event, errors in
              (("left_heel_strike", []), ("left_toe_off", [None, None]))]
-    counted = [(s.rows, s.lowest_mae, s.surely_lowest, s.surely_not_lowest) for s in summarise(empty)]
-    assert counted == [(2, 0, 0, 0)] * 2
+    counted = [(s.rows, s.lowest_mae, s.clearly_lowest, s.clearly_not_lowest, s.too_close) for s in summarise(empty)]
+    assert counted == [(2, 0, 0, 0, 0)] * 2
     with pytest.raises(ValueError, match="different truth events"):
         summarise([_row("ncd", "left_heel_strike", [1.0]), _row("hmm", "left_heel_strike", [1.0, 2.0])])
 
@@ -198,9 +200,12 @@ def test_cli_training_window_flags_and_the_summary_line_per_method(tmp_path, wal
     assert [cells[0] for cells in summary] == ["kinematic", "oscillator"]
     lowest = [int(cells[cells.index("in") + 1]) for cells in summary]
     assert sum(lowest) >= len(EVENT_NAMES)  # every row has a lowest MAE (ties count for each)
-    assert all(cells[cells.index("in") + 2] == "+-" and float(cells[cells.index("in") + 3]) >= 0 for cells in summary)
+    for line in (line for line in lines if "lowest MAE in" in line):  # the count's spread and every row placed
+        spread = re.search(r" rows \(SD (\d+\.\d) over resampled strides; clearly in +(\d+), clearly not in +(\d+), "
+                           r"too close in +(\d+)\), FP or FN in", line)
+        assert spread and sum(int(count) for count in spread.groups()[1:]) == len(EVENT_NAMES), line
     last = max(i for i, line in enumerate(lines) if "lowest MAE in" in line)
-    assert lines[last + 1].startswith("+- and surely: each row's scored truth events drawn with replacement")
+    assert lines[last + 1].startswith("resampled strides: each row's (protocol and event's) scored truth events")
     rows = [cells for cells in map(str.split, lines[2:]) if cells[1:2] == ["A"]]
     assert len(rows) == 2 * len(EVENT_NAMES)
 

@@ -223,6 +223,22 @@ def test_the_events_csv_holds_the_estimators_events_of_the_window(synth_model, t
     assert f"\n{report['other_events']} other events emitted in [30, 39.99] s" in result.stdout
 
 
+def test_evaluate_says_what_usually_makes_a_model_miss_most_events(synth_model):
+    """Legs given the other way round (a mistaken --joint-names) run without error and miss every event; the
+    warning names the likely cause and the model's joint order. The right order gives no such warning."""
+    swapped = _cli("evaluate", "bags/synth_walk", "--model", str(synth_model), "--start", "25", "--joint-names",
+                   "right_hip", "right_knee", "left_hip", "left_knee")
+    assert swapped.returncode == 0, swapped.stderr
+    warning = [line for line in swapped.stderr.splitlines() if line.startswith("ncd evaluate: warning:")]
+    assert len(warning) == 1 and re.search(r"left_heel_strike \d+ of \d+ missed", warning[0]), swapped.stderr
+    assert ("check that right_hip, right_knee, left_hip, left_knee are, in this order, its left_hip, left_knee, "
+            "right_hip, right_knee") in warning[0]
+    assert json.loads(_cli("evaluate", "bags/synth_walk", "--model", str(synth_model), "--start", "25", "--json",
+                           "--joint-names", "right_hip", "right_knee", "left_hip", "left_knee").stdout)["events"]
+    right = _cli("evaluate", "bags/synth_walk", "--model", str(synth_model), "--start", "25")
+    assert right.returncode == 0 and "warning" not in right.stderr, right.stderr
+
+
 def test_window_messages_say_where_the_window_is_without_none(synth_model):
     result = _cli("evaluate", "bags/synth_walk", "--model", str(synth_model), "--start", "80")
     assert result.returncode == 2

@@ -12,7 +12,14 @@ from typing import TYPE_CHECKING
 from ncd_ros.cli.arguments import non_negative, positive
 from ncd_ros.cli.text import fixed
 from ncd_ros.errors import InputDataError
-from ncd_ros.vocabulary import BENCHMARK_METHODS, DEFAULT_TOLERANCE_S, TRAIN_DURATION_S, TRAIN_START_S
+from ncd_ros.vocabulary import (
+    BENCHMARK_CLEAR,
+    BENCHMARK_METHODS,
+    BENCHMARK_RESAMPLES,
+    DEFAULT_TOLERANCE_S,
+    TRAIN_DURATION_S,
+    TRAIN_START_S,
+)
 
 if TYPE_CHECKING:
     from ncd_ros.evaluation.benchmark import MethodSummary
@@ -33,17 +40,21 @@ def default_data_dir() -> Path:
 
 
 def summary_lines(summaries: list[MethodSummary]) -> list[str]:
-    """One line per method: rows where its offset MAE is the lowest of the methods run (and how surely: the
-    resampled strides), rows with any FP/FN; then what the resampling is."""
-    from ncd_ros.evaluation.benchmark import RESAMPLES, SURE
-
+    """One line per method: rows where its offset MAE is the lowest of the methods run (with two or more methods,
+    how far resampling the strides moves that count and which rows they decide), rows with any FP/FN; then what the
+    resampling is."""
     width = max((len(s.method) for s in summaries), default=0)
-    return [*(f"{s.method:{width}s}  lowest MAE in {s.lowest_mae:2d} +- {s.lowest_mae_sd:.1f} of {s.rows} rows "
-              f"(surely in {s.surely_lowest:2d}, surely not in {s.surely_not_lowest:2d}), FP or FN in "
-              f"{s.with_errors:2d} of {s.rows} rows" for s in summaries),
-            f"+- and surely: each row's scored truth events drawn with replacement {RESAMPLES} times, the same draws "
-            f"for every method; +- the count's standard deviation over the draws, surely (not): the lowest in at least "
-            f"{SURE:.0%} (at most {1 - SURE:.0%}) of them"]
+    compared = len(summaries) > 1  # with one method every ranked row is its own
+    lines = [f"{s.method:{width}s}  lowest MAE in {s.lowest_mae:2d} of {s.rows} rows"
+             + (f" (SD {s.lowest_mae_sd:.1f} over resampled strides; clearly in {s.clearly_lowest:2d}, clearly not in "
+                f"{s.clearly_not_lowest:2d}, too close in {s.too_close:2d})" if compared else "")
+             + f", FP or FN in {s.with_errors:2d} of {s.rows} rows" for s in summaries]
+    if compared:
+        lines.append(f"resampled strides: each row's (protocol and event's) scored truth events drawn with "
+                     f"replacement {BENCHMARK_RESAMPLES} times, the same draws for every method; SD: the count's "
+                     f"standard deviation over the draws; clearly (not): lowest in at least {BENCHMARK_CLEAR:.0%} "
+                     f"(at most {1 - BENCHMARK_CLEAR:.0%}) of the draws")
+    return lines
 
 
 def _line(cells: list[str]) -> str:
@@ -106,9 +117,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "on all of NAME_post (protocol B). Same causal velocities, windows and scorer for every method. "
                     "A recording that is not a walking recording, is not in radians and seconds, has no contact "
                     "truth (or no contact event in the training window) or is too short is skipped with the "
-                    "reason. The summary counts, per method, the rows where its offset MAE is the lowest of the "
-                    "methods run (with its spread over paired resamples of each row's truth events, and the rows "
-                    "the resamples decide) and the rows with any false positive or negative.")
+                    "reason. The summary counts, per method, the rows (one per protocol and event) where its offset "
+                    "MAE is the lowest of the methods run and the rows with any false positive or negative; with "
+                    f"two or more methods also the count's standard deviation over {BENCHMARK_RESAMPLES} resamples "
+                    "of each row's strides (the same for every method) and the rows it is clearly lowest in (in at "
+                    f"least {BENCHMARK_CLEAR:.0%} of the resamples), clearly not (at most {1 - BENCHMARK_CLEAR:.0%}) "
+                    "or too close to call.")
     benchmark.add_argument("--data", metavar="DIR",
                            help=f"folder of recordings: every *.csv and bag in it (default: {SHARED_WALKING} when "
                                 f"present, else {BUNDLED_BAGS}; relative to the working directory)")

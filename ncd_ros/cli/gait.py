@@ -24,6 +24,9 @@ EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9][0-9_]*
 # `ncd info` lays out this many levels of a model's header; deeper ones (no model of ours has them, a crafted file
 # may: the loader accepts what JSON nests) are printed as JSON on one line.
 INFO_DEPTH = 8
+# Share of an event's truth that ``ncd evaluate`` finds missed or falsely detected before it says what usually causes
+# that much: a model that works misses a few percent; one fed other joints than it learnt, most.
+MOSTLY_WRONG = 0.5
 
 if TYPE_CHECKING:
     from ncd_ros.evaluation.evaluation import Evaluation, StreamedEvaluation
@@ -187,6 +190,11 @@ def run_evaluate(args: argparse.Namespace) -> int:
                           + ", ".join(f"{name} {value:+.0f} deg" for name, value in drifted.items())
                           + " (compensated, as in the node): beyond a sensor shift, check those joints' sign and "
                           "zero")
+    if wrong := _mostly_wrong(result.report):
+        _warn("evaluate", f"{args.bag}: {wrong}: a model this far off is usually fed other joints than it learnt; "
+                          f"check that {', '.join(joint_names)} are, in this order, its "
+                          f"{', '.join(model.joint_names)} (the side, sign and zero of each), or that it was "
+                          "trained on this subject")
     if args.json:
         print(json.dumps(result.report, indent=2))
         return 0
@@ -207,6 +215,16 @@ def run_evaluate(args: argparse.Namespace) -> int:
     if args.events_csv:
         print(f"{len(events)} events in {window} -> {args.events_csv}")
     return 0
+
+
+def _mostly_wrong(report: dict) -> str:
+    """The events of ``report`` that the model names and gets mostly wrong (missed plus false at least
+    ``MOSTLY_WRONG`` of their truth), as text; empty when there are none."""
+    return ", ".join(f"{name} {scores['false_negatives']} of {scores['truth']} missed and "
+                     f"{scores['false_positives']} false"
+                     for name, scores in report["events"].items()
+                     if scores["emitted"] and scores["truth"]
+                     and scores["false_negatives"] + scores["false_positives"] >= MOSTLY_WRONG * scores["truth"])
 
 
 def run_info(args: argparse.Namespace) -> int:

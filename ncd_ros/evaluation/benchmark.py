@@ -36,7 +36,15 @@ from ncd_ros.evaluation.peers.supervised import SupervisedContact
 from ncd_ros.gait.estimator import StreamingEstimator
 from ncd_ros.gait.metrics import truth_errors
 from ncd_ros.gait.training import GaitNCD
-from ncd_ros.vocabulary import BAG_FILE_SUFFIXES, DEFAULT_TOLERANCE_S, TRAIN_DURATION_S, TRAIN_START_S, Event
+from ncd_ros.vocabulary import (
+    BAG_FILE_SUFFIXES,
+    BENCHMARK_CLEAR,
+    BENCHMARK_RESAMPLES,
+    DEFAULT_TOLERANCE_S,
+    TRAIN_DURATION_S,
+    TRAIN_START_S,
+    Event,
+)
 
 MIN_TEST_S = 10.0  # a test window shorter than a few strides says nothing
 
@@ -224,11 +232,12 @@ class MethodSummary:
     """How one method fared over the rows (protocol, event) of a benchmark.
 
     A row won or lost by a millisecond over 20-40 strides says little: each row's scored truth events are drawn
-    with replacement ``RESAMPLES`` times, the same draws for every method (paired), and in each draw the rows where
-    the method's MAE is the lowest are counted: ``lowest_mae_sd`` is that count's standard deviation over the draws.
-    ``surely_lowest`` / ``surely_not_lowest``: rows where it is the lowest in at least ``SURE`` of the draws / in
-    at most ``1 - SURE`` of them, the rows whose strides decide it. A row where no method has an MAE (no truth
-    event, or all missed) counts in ``rows`` only.
+    with replacement ``BENCHMARK_RESAMPLES`` times, the same draws for every method (paired), and in each draw the
+    rows where the method's MAE is the lowest are counted: ``lowest_mae_sd`` is that count's standard deviation over
+    the draws. ``clearly_lowest`` / ``clearly_not_lowest``: rows where it is the lowest in at least
+    ``BENCHMARK_CLEAR`` of the draws / in at most ``1 - BENCHMARK_CLEAR`` of them, the rows whose strides decide it;
+    ``too_close``: the other rows. A row where no method has an MAE (no truth event, or all missed) counts in
+    ``rows`` only.
     """
 
     method: str
@@ -236,18 +245,17 @@ class MethodSummary:
     lowest_mae: int  # rows where its offset MAE is the lowest of the methods run (ties count for each)
     with_errors: int  # rows with at least one false positive or false negative
     lowest_mae_sd: float  # standard deviation of that count over the draws
-    surely_lowest: int  # rows where its MAE is the lowest in at least SURE of the draws
-    surely_not_lowest: int  # rows where it is the lowest in at most 1 - SURE of them
+    clearly_lowest: int  # rows where its MAE is the lowest in at least BENCHMARK_CLEAR of the draws
+    clearly_not_lowest: int  # rows where it is the lowest in at most 1 - BENCHMARK_CLEAR of them
+    too_close: int  # rows ranked in between: the strides do not decide them
 
 
-RESAMPLES = 2000  # draws of each row's truth events (``MethodSummary``)
-SURE = 0.95
 _DRAWN_AT_ONCE = 1 << 20  # truth events drawn per block: an hour's row (3600 strides) in a few MB at a time
 
 
 def _lowest_in_draws(group: Sequence[dict], rng: np.random.Generator) -> np.ndarray:
-    """Whether each method of a row (one entry per method) has the lowest MAE in each of ``RESAMPLES`` draws
-    with replacement of the row's truth events; a method with no matched event in a draw is never the lowest.
+    """Whether each method of a row (one entry per method) has the lowest MAE in each of ``BENCHMARK_RESAMPLES``
+    draws with replacement of the row's truth events; a method with no matched event in a draw is never the lowest.
 
     A draw is the number of times it takes each truth event, so a block of draws is one matrix product."""
     magnitudes = np.abs(np.array([[np.nan if e is None else e for e in row["offset_ms_by_truth"]] for row in group],
@@ -256,8 +264,8 @@ def _lowest_in_draws(group: Sequence[dict], rng: np.random.Generator) -> np.ndar
     values = np.where(matched, magnitudes, 0.0)
     n = magnitudes.shape[1]
     wins = []
-    for begin in range(0, RESAMPLES, max(1, _DRAWN_AT_ONCE // n)):
-        block = min(RESAMPLES - begin, max(1, _DRAWN_AT_ONCE // n))
+    for begin in range(0, BENCHMARK_RESAMPLES, max(1, _DRAWN_AT_ONCE // n)):
+        block = min(BENCHMARK_RESAMPLES - begin, max(1, _DRAWN_AT_ONCE // n))
         draws = rng.integers(0, n, size=(block, n)) + n * np.arange(block)[:, None]
         taken = np.bincount(draws.ravel(), minlength=block * n).reshape(block, n).astype(np.float64)
         counts = taken @ matched.T  # draw x method
@@ -267,9 +275,9 @@ def _lowest_in_draws(group: Sequence[dict], rng: np.random.Generator) -> np.ndar
 
 
 def summarise(rows: Sequence[dict], *, seed: int = 0) -> list[MethodSummary]:
-    """Per method, in order of first appearance: rows where it has the lowest MAE, rows with any FP/FN, and the
-    spread and sureness of the lowest-MAE count over paired draws of each row's truth events (``MethodSummary``;
-    ``seed`` makes the draws reproducible).
+    """Per method, in order of first appearance: rows where it has the lowest MAE, rows with any FP/FN, that count's
+    spread over paired draws of each row's truth events and the rows the draws decide (``MethodSummary``; ``seed``
+    makes the draws reproducible).
 
     A method with no matched event in a row has no MAE there and cannot be the lowest.
     """
@@ -279,9 +287,10 @@ def summarise(rows: Sequence[dict], *, seed: int = 0) -> list[MethodSummary]:
         by_row.setdefault((row["protocol"], row["train"], row["test"], row["event"]), []).append(row)
     rng = np.random.default_rng(seed)
     lowest: Counter[str] = Counter()
-    lowest_per_draw = {method: np.zeros(RESAMPLES) for method in methods}
-    surely: Counter[str] = Counter()
-    surely_not: Counter[str] = Counter()
+    lowest_per_draw = {method: np.zeros(BENCHMARK_RESAMPLES) for method in methods}
+    clearly: Counter[str] = Counter()
+    clearly_not: Counter[str] = Counter()
+    too_close: Counter[str] = Counter()
     for key in sorted(by_row):
         group = by_row[key]
         maes = [row["offset_ms_mae"] for row in group if row["offset_ms_mae"] is not None]
@@ -293,10 +302,12 @@ def summarise(rows: Sequence[dict], *, seed: int = 0) -> list[MethodSummary]:
         for row, row_wins in zip(group, _lowest_in_draws(group, rng), strict=True):
             share = float(row_wins.mean())
             lowest_per_draw[row["method"]] += row_wins
-            surely[row["method"]] += share >= SURE
-            surely_not[row["method"]] += share <= 1 - SURE
+            clearly[row["method"]] += share >= BENCHMARK_CLEAR
+            clearly_not[row["method"]] += share <= 1 - BENCHMARK_CLEAR
+            too_close[row["method"]] += 1 - BENCHMARK_CLEAR < share < BENCHMARK_CLEAR
     return [MethodSummary(method, sum(row["method"] == method for row in rows), lowest[method],
                           sum(row["method"] == method and (row["false_positives"] > 0 or row["false_negatives"] > 0)
                               for row in rows),
-                          float(lowest_per_draw[method].std()), surely[method], surely_not[method])
+                          float(lowest_per_draw[method].std()), clearly[method], clearly_not[method],
+                          too_close[method])
             for method in methods]
