@@ -226,6 +226,7 @@ def test_cli_defaults_come_from_the_working_directory_not_the_installed_files(tm
     (tmp_path / "bags").symlink_to(REPO / "bags")  # a clone without ../shared: the bundled bags
     result = _cli(["benchmark", "--methods", "kinematic"], tmp_path)
     assert result.returncode == 0, result.stderr
+    assert "no ../shared/data/walking here: benchmarking the bundled synthetic recordings in bags" in result.stderr
     lines = result.stdout.splitlines()
     assert lines[0].startswith("bags: 1 protocol(s)")
     assert any(line.startswith("skipped slip_train: not a walking recording") for line in lines)

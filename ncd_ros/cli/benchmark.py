@@ -87,6 +87,9 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
     if not args.data and not folder.is_dir():
         raise InputDataError(f"neither {SHARED_WALKING} nor {BUNDLED_BAGS} is here ({Path.cwd()}): run from the "
                              "repository root or give --data DIR")
+    if not args.data and folder == BUNDLED_BAGS:  # a 4-row synthetic table must not pass for the real one
+        print(f"ncd benchmark: no {SHARED_WALKING} here: benchmarking the bundled synthetic recordings in "
+              f"{BUNDLED_BAGS} (give --data DIR for others)", file=sys.stderr, flush=True)
     started = time.perf_counter()
     result = run_benchmark(folder, methods=methods, train_start=args.train_start,
                            train_duration=args.train_duration,
