@@ -307,8 +307,12 @@ def test_evaluate_warns_of_a_joint_whose_sign_or_zero_is_not_the_trainings(walki
     assert warned.returncode == 0, warned.stderr
     drift = json.loads(warned.stdout)["offset_drift_deg"]
     assert drift["left_knee"] < -30 and all(abs(drift[name]) < 15 for name in drift if name != "left_knee")
-    assert "warning" in warned.stderr and "left_knee -" in warned.stderr and "right_knee" not in warned.stderr
-    assert "check those joints' sign and zero" in warned.stderr
+    drifted = [line for line in warned.stderr.splitlines() if "joint offsets drifted" in line]
+    assert len(drifted) == 1 and "left_knee -" in drifted[0] and "right_knee" not in drifted[0], warned.stderr
+    assert "check those joints' sign and zero" in drifted[0]
+    # the left leg's events mostly missed: the other warning, with the joint order to check
+    wrong = [line for line in warned.stderr.splitlines() if "a model this far off" in line]
+    assert len(wrong) == 1 and "left_heel_strike" in wrong[0] and "right_heel_strike" not in wrong[0], warned.stderr
     clean = ncd("evaluate", walking_dir / "moore2015_s15_post.csv", "--model", dev_model_path)
     assert clean.returncode == 0 and "drifted" not in clean.stderr, clean.stderr
     untracked = tmp_path / "untracked.npz"  # a model that tracks no offsets has no drift to report, not a 0
