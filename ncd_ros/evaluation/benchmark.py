@@ -264,8 +264,9 @@ def _lowest_in_draws(group: Sequence[dict], rng: np.random.Generator) -> np.ndar
     values = np.where(matched, magnitudes, 0.0)
     n = magnitudes.shape[1]
     wins = []
-    for begin in range(0, BENCHMARK_RESAMPLES, max(1, _DRAWN_AT_ONCE // n)):
-        block = min(BENCHMARK_RESAMPLES - begin, max(1, _DRAWN_AT_ONCE // n))
+    per_block = max(1, _DRAWN_AT_ONCE // n)
+    for begin in range(0, BENCHMARK_RESAMPLES, per_block):
+        block = min(BENCHMARK_RESAMPLES - begin, per_block)
         draws = rng.integers(0, n, size=(block, n)) + n * np.arange(block)[:, None]
         taken = np.bincount(draws.ravel(), minlength=block * n).reshape(block, n).astype(np.float64)
         counts = taken @ matched.T  # draw x method
