@@ -1,4 +1,4 @@
-# Parameters of gait_phase_node (see the README, "gait_phase_node"). Start it with
+# Parameters of gait_phase_node (see the README, "The gait-phase node"). Start it with
 #   ros2 run ncd_ros gait_phase_node --ros-args --params-file config/gait_phase.yaml -p model_path:=MODEL
 # (or the `gait_phase_node` console script with the same arguments). The namespace defaults to /gait.
 /**:

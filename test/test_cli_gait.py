@@ -182,9 +182,9 @@ def test_an_output_that_is_an_input_or_another_output_is_refused_even_with_force
 
 def test_an_output_inside_an_input_bag_folder_is_refused_even_with_force(dev_model_path, tmp_path):
     """A bag is a folder: `-o bag/bag_0.mcap --force` or `--events-csv bag/metadata.yaml --force` replaced the
-    recording's data or metadata with a model or a CSV and exited 0, and so did a bag named by its data file. A
-    symlink inside the bag is its entry that a write would replace; a plain folder given as input is no bag and
-    keeps its own error."""
+    recording's data or metadata with a model or a CSV and exited 0, and so did a bag named by its data file; so is
+    one inside another bag. A symlink inside the bag is its entry that a write would replace; a plain folder given
+    as input is no bag and keeps its own error."""
     import shutil
 
     bag = tmp_path / "bag"
@@ -201,6 +201,9 @@ def test_an_output_inside_an_input_bag_folder_is_refused_even_with_force(dev_mod
         assert_one_line_exit_2(ncd(*arguments), "inside the input bag", str(bag))
     assert {path: path.read_bytes() for path in bag.iterdir() if not path.is_symlink()} == before
     assert not (tmp_path / "elsewhere.npz").exists() and not (bag / "p.png").exists()
+    other = tmp_path / "other"
+    shutil.copytree(bag, other, symlinks=True)
+    assert_one_line_exit_2(ncd("train", bag, "-o", next(other.glob("*.mcap")), "--force"), "inside the bag folder")
     plain = tmp_path / "plain"
     plain.mkdir()
     assert_one_line_exit_2(ncd("train", plain, "-o", plain / "m.npz"), "a folder without metadata.yaml")

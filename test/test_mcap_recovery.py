@@ -142,6 +142,22 @@ def test_the_command_says_what_it_kept_and_refuses_what_it_cannot_do(recorded, t
     assert not (tmp_path / "x.mcap").exists() and not list(tmp_path.glob(".x.mcap*"))
 
 
+def test_the_copy_is_never_written_into_a_bag_folder_even_with_force(recorded, tmp_path):
+    """`-o other_bag/other_bag_0.mcap --force` replaced another bag's data and exited 0, leaving its metadata to
+    describe a file it no longer matched; the folder a crashed recorder left (an MCAP, no metadata) took the copy
+    beside the file being read, or over it."""
+    crashed = tmp_path / "crashed"
+    crashed.mkdir()
+    data = cut(recorded, crashed / "crashed_0.mcap", 0.5)
+    other = recorded.parent  # a whole bag: metadata.yaml and its MCAP
+    before = {path: path.read_bytes() for folder in (crashed, other) for path in folder.iterdir()}
+    assert_one_line_exit_2(ncd("recover-bag", crashed, "-o", data, "--force"), "inside the input bag", str(crashed))
+    assert_one_line_exit_2(ncd("recover-bag", crashed, "-o", crashed / "fixed.mcap"), "inside the input bag")
+    assert_one_line_exit_2(ncd("recover-bag", crashed, "-o", recorded, "--force"), "inside the bag folder", str(other))
+    assert {path: path.read_bytes() for folder in (crashed, other) for path in folder.iterdir()} == before
+    assert ncd("recover-bag", crashed, "-o", tmp_path / "fixed.mcap").returncode == 0
+
+
 def test_a_message_compressed_recording_cut_short_is_recovered_as_a_plain_bag(recorded, tmp_path):
     """rosbag2 compressed each message (`--compression-mode message`); the crashed recorder wrote no metadata.yaml
     saying so: the copy held zstd frames that no reader took ("Invalid or unsupported CDR encapsulation")."""

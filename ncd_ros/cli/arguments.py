@@ -10,6 +10,7 @@ from pathlib import Path
 
 from ncd_ros.data.paths import special_kind
 from ncd_ros.errors import InputDataError
+from ncd_ros.vocabulary import BAG_FILE_SUFFIXES
 
 
 def _number(text: str) -> float:
@@ -63,9 +64,9 @@ def add_force(parser: argparse.ArgumentParser) -> None:
 
 def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Path | None] = ()) -> None:
     """Refuse, before any work, an output file that exists (without ``--force``), that is a folder, a link or no
-    regular file, whose folder does not exist or cannot be written, or that is one of the command's ``inputs`` or
+    regular file, whose folder does not exist or cannot be written, that is one of the command's ``inputs`` or
     inside one (a bag folder's metadata or data file: with ``--force`` it would be written over while, or after, it
-    is read)."""
+    is read), or that is inside any other bag folder (its metadata would no longer describe its files)."""
     if path is None:
         return
     if os.path.basename(path) in ("", ".", ".."):  # "x.png/" or "x.png/.": Path() would make it the file x.png
@@ -83,6 +84,8 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
         bag = _bag_folder(source)
         if bag is not None and any(t.is_relative_to(bag.resolve()) for t in targets):
             raise InputDataError(f"{path}: is inside the input bag {bag}; write the output outside it")
+    if (path.parent / "metadata.yaml").is_file():
+        raise InputDataError(f"{path}: is inside the bag folder {path.parent}; write the output outside it")
     if path.is_dir():
         raise InputDataError(f"{path}: is a folder; give the output a file name")
     # the write renames a new file over the path: a link, device or FIFO would be replaced, not written to
@@ -95,11 +98,22 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
 
 
 def _bag_folder(source: Path) -> Path | None:
-    """The bag folder an input is or is in: the folder itself, or the folder of a storage file given alone."""
+    """The bag folder an input is or is in: the folder itself, or the folder of a storage file given alone. A
+    folder given as input is a bag too when it holds a storage file without metadata (a recorder that crashed
+    leaves one, and ``ncd recover-bag`` reads it)."""
+    if source.is_dir() and _holds_storage(source):
+        return source
     for folder in (source, source.parent) if source.is_file() else (source,):
         if (folder / "metadata.yaml").is_file():
             return folder
     return None
+
+
+def _holds_storage(folder: Path) -> bool:
+    try:
+        return any(file.suffix in BAG_FILE_SUFFIXES for file in folder.iterdir())
+    except OSError:  # unreadable: reading the input says so, in its own words
+        return False
 
 
 def check_figure(path: str | Path | None) -> None:
