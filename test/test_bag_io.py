@@ -11,6 +11,7 @@ from ncd_ros.data.bag_io import (
     TYPESTORE,
     Bool,
     JointState,
+    bag_summary,
     import_walking_csv,
     iter_bag_messages,
     load_recording,
@@ -140,6 +141,21 @@ def test_a_metadata_yaml_that_lies_or_nests_deep_is_one_clear_error(tmp_path, da
                     r"RecursionError: )")  # libyaml's limit, or the pure-Python loader's
     with pytest.raises(InputDataError, match=rf"not a readable rosbag2 bag \({refusal}"):
         read_recording(bag)
+
+
+@pytest.mark.parametrize(("damage", "named"), [
+    (("\n  message_count: ", "\n  message_count: null\n  old_count: "), "message_count is no whole number"),
+    (("      name: ", "      name: 7\n      old_name: "), "topic 0: name is no text"),
+    (("  files:", "  files: x\n  old_files:"), "files is no list of mappings")])
+def test_a_metadata_yaml_field_of_the_wrong_type_is_named_not_a_traceback(tmp_path, damage, named):
+    """A null count, a numeric topic name or text for `files` ended `ncd bag-info` / `evaluate` in a TypeError or
+    an AttributeError inside the reader (exit 1)."""
+    bag = joint_bag(tmp_path / "b", [joint_state(0.01 * n, JOINT_NAMES, [1, 2, 3, 4]) for n in range(10)])
+    metadata = bag / "metadata.yaml"
+    metadata.write_text(metadata.read_text().replace(*damage, 1))
+    for read in (read_recording, bag_summary):
+        with pytest.raises(InputDataError, match=rf"not a readable rosbag2 bag \(metadata\.yaml: TypeError: {named}"):
+            read(bag)
 
 
 def file_compressed(bag):

@@ -182,9 +182,9 @@ def test_an_output_that_is_an_input_or_another_output_is_refused_even_with_force
 
 def test_an_output_inside_an_input_bag_folder_is_refused_even_with_force(dev_model_path, tmp_path):
     """A bag is a folder: `-o bag/bag_0.mcap --force` or `--events-csv bag/metadata.yaml --force` replaced the
-    recording's data or metadata with a model or a CSV and exited 0, and so did a bag named by its data file; so is
-    one inside another bag. A symlink inside the bag is its entry that a write would replace; a plain folder given
-    as input is no bag and keeps its own error."""
+    recording's data or metadata with a model or a CSV and exited 0, and so did a bag named by its data file (an
+    output inside another bag's folder is refused too). A symlink inside the bag is its entry that a write would
+    replace; a plain folder given as input is no bag and keeps its own error."""
     import shutil
 
     bag = tmp_path / "bag"
@@ -203,7 +203,17 @@ def test_an_output_inside_an_input_bag_folder_is_refused_even_with_force(dev_mod
     assert not (tmp_path / "elsewhere.npz").exists() and not (bag / "p.png").exists()
     other = tmp_path / "other"
     shutil.copytree(bag, other, symlinks=True)
-    assert_one_line_exit_2(ncd("train", bag, "-o", next(other.glob("*.mcap")), "--force"), "inside the bag folder")
+    (other / "sub").mkdir()
+    for output in (next(other.glob("*.mcap")), other / "sub" / "m.npz"):  # in another bag, or below one
+        assert_one_line_exit_2(ncd("train", bag, "-o", output, "--force"), "inside the bag folder", str(other))
+    kept = tmp_path / "kept" / data.name  # the bag's storage file a link to one kept elsewhere
+    kept.parent.mkdir()
+    data.rename(kept)
+    data.symlink_to(kept)
+    before_kept = kept.read_bytes()
+    assert_one_line_exit_2(ncd("evaluate", bag, "--model", dev_model_path, "--events-csv", kept, "--force"),
+                           "inside the input bag")
+    assert kept.read_bytes() == before_kept
     plain = tmp_path / "plain"
     plain.mkdir()
     assert_one_line_exit_2(ncd("train", plain, "-o", plain / "m.npz"), "a folder without metadata.yaml")
@@ -331,6 +341,18 @@ def test_a_config_reads_exponent_notation_as_numbers(tmp_path):
     config = tmp_path / "train.yaml"
     config.write_text("ridge: 1e-6\nwindows_s: [5e-2, .1E+1]\ntolerance_s: 1.5e-1\nrandom_state: 3\n")
     assert _config(str(config)) == {"ridge": 1e-6, "windows_s": [0.05, 1.0], "tolerance_s": 0.15, "random_state": 3}
+
+
+@pytest.mark.parametrize(("text", "refusal"), [
+    ("1: 2\n", "must be a mapping of parameter names"),  # sorting the unknown keys raised a TypeError
+    ("ridge: " + "[" * 5000 + "]" * 5000 + "\n", "nested thousands of levels deep"),  # a RecursionError
+    ('bases: ["trig:1e308"]\n', "bases must be a list of basis specs")])  # NaN lifts, then scikit-learn's error
+def test_a_config_that_is_no_flat_mapping_of_sane_values_is_refused_in_one_line(tmp_path, text, refusal):
+    """Each ended `ncd train --config` in a traceback (exit 1), the deep one in 3000 lines of it."""
+    config = tmp_path / "bad.yaml"
+    config.write_text(text)
+    assert_one_line_exit_2(ncd("train", REPO / "bags" / "synth_walk", "-o", tmp_path / "m.npz", "--config", config),
+                           refusal)
 
 
 @pytest.mark.parametrize("key", ["windows_s", "joint_names"])

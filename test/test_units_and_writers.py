@@ -166,6 +166,40 @@ def test_a_fifo_given_as_an_input_is_refused_without_blocking(walking_dir, dev_m
     assert_one_line_exit_2(ncd("bag-info", tmp_path / "walk.mcap"), "walk.mcap: a FIFO, not a bag folder")
     assert_one_line_exit_2(ncd("train", walking_dir / "moore2015_s15_pre.csv", "-o", tmp_path / "m.npz",
                                "--config", tmp_path / "train.yaml"), "train.yaml: a FIFO, not a YAML file")
+    # `recover-bag` opened it too, and every bag reader a FIFO *.mcap in a folder without metadata.yaml
+    assert_one_line_exit_2(ncd("recover-bag", tmp_path / "walk.mcap", "-o", tmp_path / "r.mcap"),
+                           "walk.mcap: a FIFO, not an MCAP file")
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    os.mkfifo(folder / "x.mcap")
+    assert_one_line_exit_2(ncd("recover-bag", folder, "-o", tmp_path / "r.mcap"), "x.mcap: a FIFO, not an MCAP file")
+    assert_one_line_exit_2(ncd("bag-info", folder), "a folder without metadata.yaml")
+
+
+def test_no_output_goes_inside_a_bag_folder_or_under_a_name_too_long_to_stage(tmp_path):
+    """A new bag inside a bag, a model in a sub-folder of one and the demo's folder in one were written, exit 0; a
+    name too long for its hidden temporary failed after the work, naming the temporary; a dangling link as a bag's
+    name failed after generating the bag."""
+    import shutil
+
+    from ncd_ros.errors import InputDataError
+    from ncd_ros.evaluation.demo import run_demo
+
+    bundled = Path(__file__).resolve().parents[1] / "bags" / "synth_walk"
+    bag = tmp_path / "bag"
+    shutil.copytree(bundled, bag)
+    (bag / "sub").mkdir()
+    before = sorted(bag.rglob("*"))
+    assert_one_line_exit_2(ncd("synth-walk", bag / "inner", "--seconds", "2"), "inside the bag folder", str(bag))
+    assert_one_line_exit_2(ncd("train", bundled, "-o", bag / "sub" / "m.npz"), "inside the bag folder", str(bag))
+    with pytest.raises(InputDataError, match="inside the bag folder"):
+        run_demo(bag / "sub" / "results", bag, None)
+    assert sorted(bag.rglob("*")) == before
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    assert_one_line_exit_2(ncd("synth-walk", tmp_path / "dangling", "--seconds", "2"), "already exists")
+    long = tmp_path / ("m" * 240 + ".npz")
+    assert_one_line_exit_2(ncd("train", bag, "-o", long), "the name is too long to write safely")
+    assert not list(tmp_path.glob(".m*")) and not (tmp_path / "nowhere").exists()
 
 
 @pytest.mark.parametrize(("options", "words"), [(("--rate", "1e9"), "--rate 1e+09 Hz: at most 100000 Hz"),

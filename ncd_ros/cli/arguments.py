@@ -8,9 +8,9 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from ncd_ros.data.paths import special_kind
+from ncd_ros.data.atomic import check_stageable
+from ncd_ros.data.paths import enclosing_bag, holds_storage, special_kind
 from ncd_ros.errors import InputDataError
-from ncd_ros.vocabulary import BAG_FILE_SUFFIXES
 
 
 def _number(text: str) -> float:
@@ -65,8 +65,9 @@ def add_force(parser: argparse.ArgumentParser) -> None:
 def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Path | None] = ()) -> None:
     """Refuse, before any work, an output file that exists (without ``--force``), that is a folder, a link or no
     regular file, whose folder does not exist or cannot be written, that is one of the command's ``inputs`` or
-    inside one (a bag folder's metadata or data file: with ``--force`` it would be written over while, or after, it
-    is read), or that is inside any other bag folder (its metadata would no longer describe its files)."""
+    inside one (a bag folder's metadata or data file, or the file a link in the folder names: with ``--force`` it
+    would be written over while, or after, it is read), or that is inside any other bag folder
+    (``data.paths.enclosing_bag``)."""
     if path is None:
         return
     if os.path.basename(path) in ("", ".", ".."):  # "x.png/" or "x.png/.": Path() would make it the file x.png
@@ -74,6 +75,7 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
     path = Path(path)
     if not path.parent.is_dir():
         raise InputDataError(f"{path}: folder {path.parent} does not exist")
+    check_stageable(path)
     if not os.access(path.parent, os.W_OK):
         raise InputDataError(f"{path}: folder {path.parent} is not writable")
     # what the path names and the entry a write replaces (a symlink itself, not its target)
@@ -82,10 +84,10 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
         if source.resolve() in targets:
             raise InputDataError(f"{path}: is also an input of this command; write the output to another file")
         bag = _bag_folder(source)
-        if bag is not None and any(t.is_relative_to(bag.resolve()) for t in targets):
+        if bag is not None and any(t.is_relative_to(bag.resolve()) or t in _entries(bag) for t in targets):
             raise InputDataError(f"{path}: is inside the input bag {bag}; write the output outside it")
-    if (path.parent / "metadata.yaml").is_file():
-        raise InputDataError(f"{path}: is inside the bag folder {path.parent}; write the output outside it")
+    if (bag := enclosing_bag(path)) is not None:
+        raise InputDataError(f"{path}: is inside the bag folder {bag}; write the output outside it")
     if path.is_dir():
         raise InputDataError(f"{path}: is a folder; give the output a file name")
     # the write renames a new file over the path: a link, device or FIFO would be replaced, not written to
@@ -101,7 +103,7 @@ def _bag_folder(source: Path) -> Path | None:
     """The bag folder an input is or is in: the folder itself, or the folder of a storage file given alone. A
     folder given as input is a bag too when it holds a storage file without metadata (a recorder that crashed
     leaves one, and ``ncd recover-bag`` reads it)."""
-    if source.is_dir() and _holds_storage(source):
+    if source.is_dir() and holds_storage(source):
         return source
     for folder in (source, source.parent) if source.is_file() else (source,):
         if (folder / "metadata.yaml").is_file():
@@ -109,11 +111,12 @@ def _bag_folder(source: Path) -> Path | None:
     return None
 
 
-def _holds_storage(folder: Path) -> bool:
+def _entries(bag: Path) -> set[Path]:
+    """What the bag folder's entries resolve to: a storage file may be a link to one kept elsewhere."""
     try:
-        return any(file.suffix in BAG_FILE_SUFFIXES for file in folder.iterdir())
-    except OSError:  # unreadable: reading the input says so, in its own words
-        return False
+        return {entry.resolve() for entry in bag.iterdir()}
+    except OSError:
+        return set()
 
 
 def check_figure(path: str | Path | None) -> None:

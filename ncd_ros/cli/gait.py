@@ -59,7 +59,9 @@ def _config(path: str | None) -> dict:
         config = yaml.load(Path(path).read_text(), ConfigLoader) or {}  # a SafeLoader: no objects
     except yaml.YAMLError as error:
         raise InputDataError(f"{path}: not valid YAML ({str(error).splitlines()[0]})") from None
-    if not isinstance(config, dict):
+    except RecursionError:  # PyYAML's pure-Python parser recurses once per level of nesting
+        raise InputDataError(f"{path}: nested thousands of levels deep; a config is a flat mapping") from None
+    if not isinstance(config, dict) or not all(isinstance(key, str) for key in config):
         raise InputDataError(f"{path}: the config must be a mapping of parameter names to values")
     allowed = set(inspect.signature(GaitNCD).parameters) - {"progress"} | set(DATA_KEYS)
     unknown = sorted(set(config) - allowed)

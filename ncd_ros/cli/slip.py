@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 from pathlib import Path
 
 from ncd_ros.cli.arguments import add_force, check_output, check_outputs, finite, positive
@@ -123,7 +124,12 @@ def run_train(args: argparse.Namespace) -> int:
     model = train(trajectory)
     if args.bag is not None:
         write_trajectory_bag(trajectory, args.bag)
-    model.save(args.output)
+    try:
+        model.save(args.output)
+    except BaseException:  # all or nothing: the bag of a model that was not written goes too
+        if args.bag is not None:
+            shutil.rmtree(args.bag, ignore_errors=True)
+        raise
     print(f"{args.output}: {model.n_modes} modes, basis {model.basis_spec}, trained on {args.seconds:g} s")
     return 0
 

@@ -13,10 +13,30 @@ import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
+from ncd_ros.errors import InputDataError
+
+_TOKEN_BYTES = 8
+_LONGEST_SUFFIX = ".partial"
+
 
 def _sibling(target: Path, suffix: str) -> Path:
     """A fresh hidden name beside ``target``, not yet created."""
-    return target.parent / f".{target.name}.{secrets.token_hex(8)}{suffix}"
+    return target.parent / f".{target.name}.{secrets.token_hex(_TOKEN_BYTES)}{suffix}"
+
+
+def check_stageable(target: str | os.PathLike) -> None:
+    """InputDataError, before any work, for a name too long to stage beside: the hidden temporary adds
+    ``.``, a token and a suffix to it, and the folder's name limit (255 bytes on most file systems) would refuse
+    that only after the work was done."""
+    target = Path(target)
+    try:
+        limit = os.pathconf(target.parent, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        limit = 255
+    longest = len(os.fsencode(target.name)) + 2 + 2 * _TOKEN_BYTES + len(_LONGEST_SUFFIX)
+    if longest > limit:
+        raise InputDataError(f"{target}: the name is too long to write safely (at most "
+                             f"{limit - (longest - len(os.fsencode(target.name)))} bytes here)")
 
 
 def _for_target(error: OSError, target: Path) -> OSError:
@@ -44,7 +64,8 @@ def atomic_output(target: str | os.PathLike) -> Iterator[Path]:
         except OSError as error:  # e.g. a folder of that name
             raise _for_target(error, target) from None
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):  # a failed unlink must not replace the error that got us here
+            tmp.unlink(missing_ok=True)
         raise
 
 

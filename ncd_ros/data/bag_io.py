@@ -37,7 +37,7 @@ from rosbags.rosbag2.errors import ReaderError
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
-from ncd_ros.data.atomic import staging_folder
+from ncd_ros.data.atomic import check_stageable, staging_folder
 from ncd_ros.data.bag_stream import (
     ALL_TIMES,
     Layout,
@@ -56,7 +56,7 @@ from ncd_ros.data.bag_stream import (
     text_field,
 )
 from ncd_ros.data.mcap_scan import check_chunks, cut_short, zstd_pieces
-from ncd_ros.data.paths import check_input_path
+from ncd_ros.data.paths import check_input_path, enclosing_bag
 from ncd_ros.data.recording import ContactTruth, JointSeries, Recording, check_joint_names, check_magnitude
 from ncd_ros.data.truth import FORCE_THRESHOLD_N, HYSTERESIS_N, MIN_DURATION_S, contact_from_force, truth_from_contact
 from ncd_ros.data.units import check_units
@@ -118,10 +118,13 @@ def _stamp_seconds(message: Any) -> float:
 
 
 def check_new_bag(bag_path: str | Path) -> None:
-    """Refuse a bag name that exists: bags are never overwritten (``--force`` is for files), so a command that
-    works before it writes one calls this first."""
-    if Path(bag_path).exists():
+    """Refuse a bag name that exists (a dangling link too): bags are never overwritten (``--force`` is for files),
+    nor written inside another bag's folder; a command that works before it writes one calls this first."""
+    if os.path.lexists(bag_path):
         raise NcdError(f"{bag_path}: already exists; bags are never overwritten, remove it or choose another name")
+    if (bag := enclosing_bag(bag_path)) is not None:
+        raise NcdError(f"{bag_path}: is inside the bag folder {bag}; write the bag outside it")
+    check_stageable(bag_path)
 
 
 def write_bag(bag_path: str | Path, messages: Iterable[BagMessage], *, storage: str = "mcap") -> Path:
@@ -303,7 +306,8 @@ def _open(path: Path) -> Iterator[Reader]:
         raise InputDataError(f"{path}: not a rosbag2 bag (a folder with metadata.yaml, or a storage file "
                              f"{' or '.join(BAG_FILE_SUFFIXES)}){_NOT_A_BAG_HINTS.get(path.suffix.lower(), '')}")
     if path.is_dir() and not (path / "metadata.yaml").is_file():
-        unfinished = sorted(file for file in path.glob("*.mcap") if cut_short(file))
+        # a FIFO named *.mcap is not opened: the open would wait for a writer
+        unfinished = sorted(file for file in path.glob("*.mcap") if file.is_file() and cut_short(file))
         if unfinished:  # rosbag2 writes metadata.yaml when it stops recording: a recorder that crashed left none
             raise InputDataError(_cut_short_advice(path, unfinished[0]))
         storage = sorted(str(file) for pattern in ("*.mcap", "*.db3") for file in path.glob(pattern))

@@ -148,8 +148,40 @@ def storage_files(path: Path) -> tuple[str, list[Path], str]:
     return ("sqlite3" if path.suffix == ".db3" else "mcap"), [path], "none"
 
 
+def _is_count(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def check_metadata_types(info: object) -> None:
+    """TypeError naming the first field of ``rosbag2_bagfile_information`` that rosbags or this package reads and
+    that has the wrong type (a count that is null, a topic name that is a number, ``files`` that is text): read as
+    they are, each ended a command in a traceback somewhere inside the reader or the summary."""
+    if not isinstance(info, dict):
+        raise TypeError("rosbag2_bagfile_information is no mapping")
+    for key, inner in (("duration", "nanoseconds"), ("starting_time", "nanoseconds_since_epoch")):
+        if not isinstance(info.get(key), dict) or not _is_count(info[key].get(inner)):
+            raise TypeError(f"{key}.{inner} is no whole number")
+    if not _is_count(info.get("message_count")):
+        raise TypeError("message_count is no whole number")
+    topics = info.get("topics_with_message_count")
+    if not isinstance(topics, list):
+        raise TypeError("topics_with_message_count is no list")
+    for number, topic in enumerate(topics):
+        metadata = topic.get("topic_metadata") if isinstance(topic, dict) else None
+        if not isinstance(metadata, dict) or not _is_count(topic.get("message_count")):
+            raise TypeError(f"topic {number}: no topic_metadata mapping with a whole message_count")
+        for key in ("name", "type", "serialization_format"):
+            if not isinstance(metadata.get(key), str):
+                raise TypeError(f"topic {number}: {key} is no text")
+    files = info.get("files", [])
+    if not isinstance(files, list) or not all(isinstance(entry, dict) for entry in files):
+        raise TypeError("files is no list of mappings")
+
+
 def folder_storage(path: Path, info: dict) -> tuple[str, list[Path], str]:
-    """:func:`storage_files` of the bag folder ``path`` from its parsed ``rosbag2_bagfile_information``."""
+    """:func:`storage_files` of the bag folder ``path`` from its parsed ``rosbag2_bagfile_information``, its fields'
+    types checked first (``check_metadata_types``)."""
+    check_metadata_types(info)
     names = info["relative_file_paths"]
     if not isinstance(names, list) or not all(isinstance(name, str) for name in names):
         raise TypeError("relative_file_paths is no list of file names")

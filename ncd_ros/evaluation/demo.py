@@ -20,7 +20,9 @@ from pathlib import Path
 
 from ncd_ros.data.atomic import write_text
 from ncd_ros.data.bag_io import import_walking_csv, load_recording, write_recording_bag
+from ncd_ros.data.paths import enclosing_bag
 from ncd_ros.data.synth import synthesize_walk, walker_params
+from ncd_ros.errors import InputDataError
 from ncd_ros.evaluation.evaluation import Evaluation, evaluate, table_rows
 from ncd_ros.evaluation.plots import plot_offsets, plot_segmentation, plot_transition_graph
 from ncd_ros.gait.model import GaitModel
@@ -160,8 +162,11 @@ def run_slip(out: Path, say: Callable[[str], None], seconds: float = 20.0) -> li
 
 def run_demo(out: Path, bags: Path, walking_dir: Path | None, say: Callable[[str], None] = print,
              slip_seconds: float = 20.0) -> Path:
-    """Run everything into ``out``; returns the summary's path."""
+    """Run everything into ``out``; returns the summary's path. ``out`` is the demo's own folder, rewritten on every
+    run, so it may not be (or be inside) a bag folder."""
     started = time.perf_counter()
+    if (bag := enclosing_bag(out / "summary.md")) is not None:
+        raise InputDataError(f"{out}: is inside the bag folder {bag}; give the demo a folder of its own")
     out.mkdir(parents=True, exist_ok=True)
     lines = ["# ncd_ros demo results", "", "Gait: trained on [5, 25) s, scored on [25 s, end) (and Protocol B on "
              "the other dev file) with the node's causal estimator; "

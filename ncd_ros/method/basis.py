@@ -27,6 +27,9 @@ class Term:
 
 
 TERM_KINDS = ("constant", "linear", "quadratic", "cubic", "trig")
+# The lift sees standardised states (a few units): sin(f x) beyond this frequency is noise, and far beyond it f x
+# overflows to inf and sin to NaN (a config's `trig:1e308` ended training in scikit-learn's "Input X contains NaN").
+MAX_TRIG_FREQUENCY = 1e3
 
 
 def _term_size(term: Term, n_inputs: int) -> int:
@@ -45,8 +48,9 @@ def _term_size(term: Term, n_inputs: int) -> int:
             frequency = float(term.option or 1.0)
         except ValueError:
             frequency = math.nan
-        if not math.isfinite(frequency):
-            raise ValueError(f"basis term {term.spec()!r}: the frequency must be a finite number")
+        if not (math.isfinite(frequency) and abs(frequency) <= MAX_TRIG_FREQUENCY):
+            raise ValueError(f"basis term {term.spec()!r}: the frequency must be a number within "
+                             f"+-{MAX_TRIG_FREQUENCY:g}")
         return 2 * n_inputs
     raise ValueError(f"unknown basis term {term.kind!r}; known: {', '.join(TERM_KINDS)}")
 
