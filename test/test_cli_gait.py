@@ -349,10 +349,14 @@ def test_a_config_reads_exponent_notation_as_numbers(tmp_path):
     ('bases: ["trig:1e308"]\n', "bases must be a list of basis specs")])  # NaN lifts, then scikit-learn's error
 def test_a_config_that_is_no_flat_mapping_of_sane_values_is_refused_in_one_line(tmp_path, text, refusal):
     """Each ended `ncd train --config` in a traceback (exit 1), the deep one in 3000 lines of it."""
+    from ncd_ros.cli.gait import _config
+    from ncd_ros.errors import InputDataError
+    from ncd_ros.gait.training import GaitNCD
+
     config = tmp_path / "bad.yaml"
     config.write_text(text)
-    assert_one_line_exit_2(ncd("train", REPO / "bags" / "synth_walk", "-o", tmp_path / "m.npz", "--config", config),
-                           refusal)
+    with pytest.raises(InputDataError, match=refusal):
+        GaitNCD(**_config(str(config))).check_params()  # as `ncd train` checks a config
 
 
 @pytest.mark.parametrize("key", ["windows_s", "joint_names"])

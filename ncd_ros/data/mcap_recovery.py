@@ -86,15 +86,11 @@ def recover_mcap(source: str | Path, target: str | Path) -> Recovery:
 def _mcap_file(source: Path) -> Path:
     """The MCAP file to copy: ``source`` or the one in the folder ``source``, refused before it is opened when it is
     a FIFO, a device or a socket (opening one waits for a writer)."""
-    if not source.is_dir():
-        check_input_path(source, "an MCAP file")
-        return source
-    files = sorted(source.glob("*.mcap"))
-    if len(files) == 1:
-        check_input_path(files[0], "an MCAP file")
+    files = [source] if not source.is_dir() else sorted(source.glob("*.mcap"))
     if len(files) != 1:
         raise InputDataError(f"{source}: a folder with {len(files)} MCAP files"
                              + (f" ({', '.join(file.name for file in files)}): recover each one" if files else ""))
+    check_input_path(files[0], "an MCAP file")
     return files[0]
 
 
