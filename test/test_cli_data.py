@@ -141,6 +141,30 @@ def test_sigterm_during_import_leaves_nothing_behind(walking_dir, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.csv"]
 
 
+def test_a_second_signal_a_millisecond_after_the_first_does_not_interrupt_the_clean_up(tmp_path):
+    """Ctrl-C, then SIGTERM 1 ms later (a user pressing twice, a supervisor stopping it): the second signal landed
+    in the clean-up the first had started, which ended in a `Terminated` traceback with exit status 1 in six of
+    nine runs, or left the staging folder behind. Later signals are now ignored once the first is handled; one
+    that arrives while the interpreter exits (its handlers reset by then) can still end it with its own status."""
+    import signal
+    import time
+
+    for _ in range(3):
+        process = subprocess.Popen([*NCD, "synth-walk", str(tmp_path / "big"), "--seconds", "1200"], cwd=REPO,
+                                   stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 60
+        while not any(path.name.endswith(".partial") for path in tmp_path.iterdir()) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.2)  # into the writing
+        process.send_signal(signal.SIGINT)
+        time.sleep(0.001)
+        process.send_signal(signal.SIGTERM)
+        _, stderr = process.communicate(timeout=60)
+        assert process.returncode in (130, -signal.SIGTERM), stderr
+        assert stderr.strip().splitlines() == ["ncd synth-walk: interrupted"]
+        assert not list(tmp_path.iterdir())
+
+
 def test_bag_info_refuses_metadata_with_counts_or_times_no_bag_has(walking_dir, tmp_path):
     """bag-info reports metadata.yaml as it stands: a negative message count was printed as the bag's."""
     bag = tmp_path / "bag"

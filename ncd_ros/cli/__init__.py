@@ -41,8 +41,18 @@ class Terminated(BaseException):
     """SIGTERM, raised like Ctrl-C's KeyboardInterrupt so that every writer's cleanup runs (nothing half-written)."""
 
 
-def _terminate(signum: int, frame: object) -> None:
-    raise Terminated
+def _stop(signum: int, frame: object) -> None:
+    """The first Ctrl-C or SIGTERM stops the command; later ones are ignored from here on, so that they cannot
+    interrupt the clean-up the first one started (a second signal a millisecond later left a bag's staging folder
+    behind, or a traceback)."""
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, _ignore)
+    raise KeyboardInterrupt if signum == signal.SIGINT else Terminated
+
+
+def _ignore(signum: int, frame: object) -> None:
+    """A Python handler that does nothing, not SIG_IGN: a signal that arrived before the switch but is handled after
+    it would raise "Signal 15 ignored due to race condition" in the clean-up."""
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
@@ -51,10 +61,26 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    handled = [signal.SIGTERM]
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when started with Ctrl-C ignored
+        handled.append(signal.SIGINT)
+    previous = {}
     if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _terminate)
+        previous = {number: signal.signal(number, _stop) for number in handled}
     warnings.showwarning = _one_line_warning
     command = " ".join(filter(None, (args.command, getattr(args, "slip_command", None))))  # as argparse names it
+    try:
+        return _run(args, command)
+    finally:
+        # the caller's handlers again (a command run in process), unless a signal stopped it: then the process is
+        # ending, and a second signal let through now would kill it with the status of that signal instead
+        if signal.getsignal(signal.SIGTERM) is _stop:
+            for number, handler in previous.items():
+                signal.signal(number, handler)
+
+
+def _run(args: argparse.Namespace, command: str) -> int:
+    """The command, each way it can end as an exit status and at most one line on stderr."""
     try:
         return int(args.run(args) or 0)
     except Terminated:
