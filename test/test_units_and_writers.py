@@ -63,10 +63,11 @@ def test_unit_problems_name_degrees_and_time_units():
     assert rate_mismatch(100.0, math.nan) is None
 
 
-@pytest.mark.parametrize("change", ["degrees", "milliseconds"])
+@pytest.mark.parametrize("change", ["degrees", "milliseconds", "1e300"])  # 1e300: numpy's overflow warnings came first
 def test_train_and_evaluate_refuse_data_that_cannot_be_radians_and_seconds(change, walking_dir, dev_model_path,
                                                                             tmp_path):
-    scale = {"degrees": {"joint_scale": 180 / math.pi}, "milliseconds": {"time_scale": 1000.0}}[change]
+    scale = {"degrees": {"joint_scale": 180 / math.pi}, "milliseconds": {"time_scale": 1000.0},
+             "1e300": {"time_scale": 1e300}}[change]
     data = rewrite_csv(walking_dir / "moore2015_s15_pre.csv", tmp_path / f"{change}.csv", **scale)
     word = "degrees" if change == "degrees" else "not in seconds"
     assert_one_line_exit_2(ncd("train", data, "-o", tmp_path / "m.npz", "--quiet"), str(data), word)

@@ -175,8 +175,10 @@ def read_walking_table(path: str | os.PathLike[str]) -> WalkingTable:
     column = {name: table[:, index] for index, name in enumerate(wanted)}
 
     time = column[TIME_COLUMN]
-    # as a bag stamps them (vocabulary.seconds_to_ns): times within a nanosecond are one stamp there and at the node
-    backward = np.flatnonzero(np.diff(np.round(time * 1e9)) <= 0)
+    # as a bag stamps them (vocabulary.seconds_to_ns): times within a nanosecond are one stamp there and at the node;
+    # times too large for nanoseconds (inf, their differences NaN) are left to the unit check, which names them
+    with np.errstate(over="ignore", invalid="ignore"):
+        backward = np.flatnonzero(np.diff(np.round(time * 1e9)) <= 0)
     if backward.size:
         row = backward[0] + 1
         raise InputDataError(f"{path}: line {lines[row]}, column {TIME_COLUMN}: {time[row]:.10g} does not "
