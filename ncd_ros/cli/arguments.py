@@ -84,8 +84,10 @@ def check_output(path: str | Path | None, force: bool, inputs: Sequence[str | Pa
         if source.resolve() in targets:
             raise InputDataError(f"{path}: is also an input of this command; write the output to another file")
         bag = _bag_folder(source)
-        if bag is not None and any(t.is_relative_to(bag.resolve()) or t in _entries(bag) for t in targets):
-            raise InputDataError(f"{path}: is inside the input bag {bag}; write the output outside it")
+        if bag is not None:
+            folder, entries = bag.resolve(), _entries(bag)
+            if any(t.is_relative_to(folder) or t in entries for t in targets):
+                raise InputDataError(f"{path}: is inside the input bag {bag}; write the output outside it")
     if (bag := enclosing_bag(path)) is not None:
         raise InputDataError(f"{path}: is inside the bag folder {bag}; write the output outside it")
     if path.is_dir():

@@ -16,7 +16,9 @@ from pathlib import Path
 from ncd_ros.errors import InputDataError
 
 _TOKEN_BYTES = 8
-_LONGEST_SUFFIX = ".partial"
+_FILE_SUFFIX, _FOLDER_SUFFIX = ".tmp", ".partial"  # of a staged file (atomic_output), of a staged bag
+# what a hidden staging name adds to its target's: a leading and a separating dot, the token, the longer suffix
+_STAGING_OVERHEAD = 2 + 2 * _TOKEN_BYTES + max(len(_FILE_SUFFIX), len(_FOLDER_SUFFIX))
 
 
 def _sibling(target: Path, suffix: str) -> Path:
@@ -33,10 +35,9 @@ def check_stageable(target: str | os.PathLike) -> None:
         limit = os.pathconf(target.parent, "PC_NAME_MAX")
     except (OSError, ValueError):
         limit = 255
-    longest = len(os.fsencode(target.name)) + 2 + 2 * _TOKEN_BYTES + len(_LONGEST_SUFFIX)
-    if longest > limit:
+    if len(os.fsencode(target.name)) + _STAGING_OVERHEAD > limit:
         raise InputDataError(f"{target}: the name is too long to write safely (at most "
-                             f"{limit - (longest - len(os.fsencode(target.name)))} bytes here)")
+                             f"{limit - _STAGING_OVERHEAD} bytes here)")
 
 
 def _for_target(error: OSError, target: Path) -> OSError:
@@ -52,7 +53,7 @@ def atomic_output(target: str | os.PathLike) -> Iterator[Path]:
     The file is created with mode 0666 less the umask, the permissions a plain ``open(target, "w")`` gives.
     """
     target = Path(target)
-    tmp = _sibling(target, ".tmp")
+    tmp = _sibling(target, _FILE_SUFFIX)
     try:
         try:
             os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
@@ -79,7 +80,7 @@ def write_text(target: str | os.PathLike, text: str) -> None:
 def staging_folder(target: str | os.PathLike) -> Iterator[Path]:
     """Yield a hidden folder beside ``target`` to build a multi-file output in (a bag); always removed on exit,
     so the caller renames what it built out of it first."""
-    staging = _sibling(Path(target), ".partial")
+    staging = _sibling(Path(target), _FOLDER_SUFFIX)
     try:
         try:
             staging.mkdir()
