@@ -3,6 +3,8 @@ the `ncd` command line run from the source tree."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import subprocess
 import sys
@@ -20,6 +22,22 @@ NCD = (sys.executable, "-m", "ncd_ros.cli")
 def ncd(*args: object) -> subprocess.CompletedProcess:
     """One ``ncd`` command line, run from the repository root, its output captured."""
     return subprocess.run([*NCD, *map(str, args)], cwd=REPO, capture_output=True, text=True, timeout=300)
+
+
+def ncd_here(*args: object) -> subprocess.CompletedProcess:
+    """``ncd(*args)`` run by the CLI's ``main`` in this process, its output captured the same way. For commands
+    refused before any work, whose run a new interpreter's two seconds of imports would be most of; what only a
+    process shows (signals, the exit status of an unhandled exception, the exit flush) stays with ``ncd``."""
+    from ncd_ros.cli import main
+
+    argv = list(map(str, args))
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.chdir(REPO), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            status = main(argv)
+        except SystemExit as exit_:  # argparse's usage errors
+            status = exit_.code if isinstance(exit_.code, int) else 1
+    return subprocess.CompletedProcess([*NCD, *argv], status, out.getvalue(), err.getvalue())
 
 
 def assert_one_line_exit_2(result: subprocess.CompletedProcess, *words: str) -> None:

@@ -6,7 +6,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from conftest import NCD, REPO, assert_one_line_exit_2, ncd
+from conftest import NCD, REPO, assert_one_line_exit_2, ncd, ncd_here
 
 from ncd_ros.data.bag_io import read_recording
 from ncd_ros.data.walking_csv import read_walking_csv
@@ -52,7 +52,7 @@ def bad_csv(tmp_path, problem):
 ])
 def test_bad_csv_is_one_line_exit_2_and_no_bag(tmp_path, problem, where):
     csv_path = bad_csv(tmp_path, problem)
-    result = ncd("import-csv", csv_path, tmp_path / "out")
+    result = ncd_here("import-csv", csv_path, tmp_path / "out")
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("ncd import-csv: error: ")
@@ -63,7 +63,7 @@ def test_bad_csv_is_one_line_exit_2_and_no_bag(tmp_path, problem, where):
 def test_non_numeric_cell_is_named(tmp_path):
     csv_path = bad_csv(tmp_path, "none")
     csv_path.write_text(csv_path.read_text().replace("0.03,0.1", "0.03,left"))
-    result = ncd("import-csv", csv_path, tmp_path / "out")
+    result = ncd_here("import-csv", csv_path, tmp_path / "out")
     assert result.returncode == 2
     assert "line 5, column left_hip: not a number: 'left'" in result.stderr
     assert not (tmp_path / "out").exists()
@@ -71,14 +71,14 @@ def test_non_numeric_cell_is_named(tmp_path):
 
 def test_existing_bag_is_refused(walking_dir, tmp_path):
     (tmp_path / "out").mkdir()
-    result = ncd("import-csv", walking_dir / "moore2015_s15_post.csv", tmp_path / "out")
+    result = ncd_here("import-csv", walking_dir / "moore2015_s15_post.csv", tmp_path / "out")
     assert result.returncode == 2 and "already exists" in result.stderr
     assert list((tmp_path / "out").iterdir()) == []
 
 
 def test_help_and_usage_errors():
-    assert ncd("import-csv", "--help").returncode == 0
-    result = ncd("import-csv", "only_one_argument.csv")
+    assert ncd_here("import-csv", "--help").returncode == 0
+    result = ncd_here("import-csv", "only_one_argument.csv")
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
 
 

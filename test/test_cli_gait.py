@@ -4,7 +4,7 @@ import itertools
 import json
 
 import pytest
-from conftest import REPO, assert_one_line_exit_2, ncd
+from conftest import REPO, assert_one_line_exit_2, ncd, ncd_here
 
 from ncd_ros.vocabulary import DEFAULT_TOLERANCE_S
 
@@ -17,6 +17,7 @@ def test_train_evaluate_info_end_to_end(walking_dir, tmp_path):
     assert "candidates" in trained.stdout and "left_heel_strike" in trained.stdout
     assert "cost" in trained.stderr  # the candidates with their scores
     assert "s of samples (the recording ends" not in trained.stderr
+    assert "not usable" not in trained.stderr  # as with the truth played backwards (test_units_and_writers.py)
     plot = tmp_path / "segmentation.png"
     evaluated = ncd("evaluate", pre, "--model", model, "--start", 25, "--json", "--plot", plot)
     assert evaluated.returncode == 0, evaluated.stderr
@@ -146,19 +147,19 @@ def test_bad_training_parameters_are_refused_before_the_recording_is_read(tmp_pa
                           ("joint_names: 5", "joint_names"), ("step_s: 0\nridge: -1", "step_s, ridge")):
         path = tmp_path / "config.yaml"
         path.write_text(config + "\n")
-        result = ncd("train", missing, "-o", tmp_path / "m.npz", "--config", path)
+        result = ncd_here("train", missing, "-o", tmp_path / "m.npz", "--config", path)
         assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
         assert str(path) in result.stderr and all(f"{name} must be" in result.stderr for name in names.split(", "))
-    repeated = ncd("train", missing, "-o", tmp_path / "m.npz", "--joint-names", "left_hip", "left_hip")
+    repeated = ncd_here("train", missing, "-o", tmp_path / "m.npz", "--joint-names", "left_hip", "left_hip")
     assert repeated.returncode == 2 and "--joint-names: joint names left_hip given twice" in repeated.stderr
     path.write_text("joint_names: [left_hip, left_hip, right_hip, right_knee]\n")  # blamed on the config
-    repeated = ncd("train", missing, "-o", tmp_path / "m.npz", "--config", path)
+    repeated = ncd_here("train", missing, "-o", tmp_path / "m.npz", "--config", path)
     assert repeated.returncode == 2 and f"{path}: joint_names: joint names left_hip given twice" in repeated.stderr
     # names a model file may not hold: they were trained on, written, and refused when the model was read
-    invisible = ncd("train", missing, "-o", tmp_path / "m.npz", "--joint-names", "left\u00a0hip", "left_knee")
+    invisible = ncd_here("train", missing, "-o", tmp_path / "m.npz", "--joint-names", "left\u00a0hip", "left_knee")
     assert_one_line_exit_2(invisible, "--joint-names: joint names 'left\\xa0hip' hold a control character")
     path.write_text('transition_names: {all1->all2: "left\\theel"}\n')
-    assert_one_line_exit_2(ncd("train", missing, "-o", tmp_path / "m.npz", "--config", path),
+    assert_one_line_exit_2(ncd_here("train", missing, "-o", tmp_path / "m.npz", "--config", path),
                            "transition_names must be a mapping of transitions to printable event names")
     assert not (tmp_path / "m.npz").exists()
 
@@ -174,7 +175,7 @@ def test_an_output_that_is_an_input_or_another_output_is_refused_even_with_force
                       ("evaluate", tmp_path / "r.csv", "--model", model, "--events-csv", model, "--force"),
                       ("evaluate", tmp_path / "r.csv", "--model", model, "--plot", tmp_path / "same.png",
                        "--events-csv", tmp_path / "." / "same.png")):
-        result = ncd(*arguments)
+        result = ncd_here(*arguments)
         assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
         assert "also an input" in result.stderr or "two outputs" in result.stderr
     assert model.read_bytes() == before and not (tmp_path / "same.png").exists()
@@ -198,25 +199,25 @@ def test_an_output_inside_an_input_bag_folder_is_refused_even_with_force(dev_mod
                       ("evaluate", bag, "--model", dev_model_path, "--plot", bag / "p.png"),
                       ("evaluate", data, "--model", dev_model_path, "--events-csv", bag / "metadata.yaml", "--force"),
                       ("train", data, "-o", bag / "metadata.yaml", "--force")):  # the bag named by its data file
-        assert_one_line_exit_2(ncd(*arguments), "inside the input bag", str(bag))
+        assert_one_line_exit_2(ncd_here(*arguments), "inside the input bag", str(bag))
     assert {path: path.read_bytes() for path in bag.iterdir() if not path.is_symlink()} == before
     assert not (tmp_path / "elsewhere.npz").exists() and not (bag / "p.png").exists()
     other = tmp_path / "other"
     shutil.copytree(bag, other, symlinks=True)
     (other / "sub").mkdir()
     for output in (next(other.glob("*.mcap")), other / "sub" / "m.npz"):  # in another bag, or below one
-        assert_one_line_exit_2(ncd("train", bag, "-o", output, "--force"), "inside the bag folder", str(other))
+        assert_one_line_exit_2(ncd_here("train", bag, "-o", output, "--force"), "inside the bag folder", str(other))
     kept = tmp_path / "kept" / data.name  # the bag's storage file a link to one kept elsewhere
     kept.parent.mkdir()
     data.rename(kept)
     data.symlink_to(kept)
     before_kept = kept.read_bytes()
-    assert_one_line_exit_2(ncd("evaluate", bag, "--model", dev_model_path, "--events-csv", kept, "--force"),
+    assert_one_line_exit_2(ncd_here("evaluate", bag, "--model", dev_model_path, "--events-csv", kept, "--force"),
                            "inside the input bag")
     assert kept.read_bytes() == before_kept
     plain = tmp_path / "plain"
     plain.mkdir()
-    assert_one_line_exit_2(ncd("train", plain, "-o", plain / "m.npz"), "a folder without metadata.yaml")
+    assert_one_line_exit_2(ncd_here("train", plain, "-o", plain / "m.npz"), "a folder without metadata.yaml")
 
 
 def test_a_training_record_nested_hundreds_deep_is_refused_in_one_line(dev_model, tmp_path):

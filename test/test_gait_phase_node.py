@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import REPO, assert_one_line_exit_2
+from conftest import REPO, assert_one_line_exit_2, ncd_here
 from diagnostic_msgs.msg import DiagnosticStatus
 from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_context)
     TIMEOUT_S,
@@ -383,10 +383,8 @@ def test_bench_node_refuses_a_recording_that_does_not_fit_before_starting_any_pr
             (walking_dir / "moore2015_s15_pre.csv", ("--joint-names", "hip_l", "knee_l", "hip_r", "knee_r"),
              ("no joint hip_l, knee_l, hip_r, knee_r", "its joints: left_hip")),
             (walking_dir / "moore2015_s15_pre.csv", ("--joint-names", "left_hip"), ("the model needs 4 joints",))):
-        result = subprocess.run(
-            [sys.executable, "-m", "ncd_ros.cli", "bench-node", "--model", str(dev_model_path), "--recording",
-             str(recording), "--seconds", "1", "--no-ramp", *options], cwd=REPO, capture_output=True, text=True,
-            timeout=120)
+        result = ncd_here("bench-node", "--model", dev_model_path, "--recording", recording, "--seconds", 1,
+                          "--no-ramp", *options)
         assert_one_line_exit_2(result, *words)  # one line: not even the "starting the node" progress line
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import assert_one_line_exit_2, copy_mcap, ncd
+from conftest import assert_one_line_exit_2, copy_mcap, ncd_here
 from mcap.writer import CompressionType
 
 from ncd_ros.data.bag_io import bag_summary, iter_bag_messages, read_recording, write_recording_bag
@@ -129,15 +129,16 @@ def test_a_bag_folder_its_recorder_left_without_metadata_says_what_to_do(recorde
 
 def test_the_command_says_what_it_kept_and_refuses_what_it_cannot_do(recorded, tmp_path):
     broken = cut(recorded, tmp_path / "cut.mcap", 0.5)
-    result = ncd("recover-bag", broken, "-o", tmp_path / "recovered.mcap")
+    result = ncd_here("recover-bag", broken, "-o", tmp_path / "recovered.mcap")
     assert result.returncode == 0, result.stderr
     assert "messages (/joint_states " in result.stdout and "cut short inside the chunk at byte" in result.stdout
-    assert_one_line_exit_2(ncd("recover-bag", broken, "-o", tmp_path / "recovered.mcap"), "already exists")
-    assert_one_line_exit_2(ncd("recover-bag", broken, "-o", tmp_path / "recovered.bag"), "name it *.mcap")
+    assert_one_line_exit_2(ncd_here("recover-bag", broken, "-o", tmp_path / "recovered.mcap"), "already exists")
+    assert_one_line_exit_2(ncd_here("recover-bag", broken, "-o", tmp_path / "recovered.bag"), "name it *.mcap")
     (tmp_path / "not.mcap").write_bytes(b"%PDF-1.4 not an mcap file")
-    assert_one_line_exit_2(ncd("recover-bag", tmp_path / "not.mcap", "-o", tmp_path / "x.mcap"), "not an MCAP file")
+    assert_one_line_exit_2(ncd_here("recover-bag", tmp_path / "not.mcap", "-o", tmp_path / "x.mcap"),
+                           "not an MCAP file")
     cut(recorded, tmp_path / "header_only.mcap", 30 / recorded.stat().st_size)
-    assert_one_line_exit_2(ncd("recover-bag", tmp_path / "header_only.mcap", "-o", tmp_path / "x.mcap"),
+    assert_one_line_exit_2(ncd_here("recover-bag", tmp_path / "header_only.mcap", "-o", tmp_path / "x.mcap"),
                            "no whole message to recover")
     assert not (tmp_path / "x.mcap").exists() and not list(tmp_path.glob(".x.mcap*"))
 
@@ -151,11 +152,13 @@ def test_the_copy_is_never_written_into_a_bag_folder_even_with_force(recorded, t
     data = cut(recorded, crashed / "crashed_0.mcap", 0.5)
     other = recorded.parent  # a whole bag: metadata.yaml and its MCAP
     before = {path: path.read_bytes() for folder in (crashed, other) for path in folder.iterdir()}
-    assert_one_line_exit_2(ncd("recover-bag", crashed, "-o", data, "--force"), "inside the input bag", str(crashed))
-    assert_one_line_exit_2(ncd("recover-bag", crashed, "-o", crashed / "fixed.mcap"), "inside the input bag")
-    assert_one_line_exit_2(ncd("recover-bag", crashed, "-o", recorded, "--force"), "inside the bag folder", str(other))
+    assert_one_line_exit_2(ncd_here("recover-bag", crashed, "-o", data, "--force"), "inside the input bag",
+                           str(crashed))
+    assert_one_line_exit_2(ncd_here("recover-bag", crashed, "-o", crashed / "fixed.mcap"), "inside the input bag")
+    assert_one_line_exit_2(ncd_here("recover-bag", crashed, "-o", recorded, "--force"), "inside the bag folder",
+                           str(other))
     assert {path: path.read_bytes() for folder in (crashed, other) for path in folder.iterdir()} == before
-    assert ncd("recover-bag", crashed, "-o", tmp_path / "fixed.mcap").returncode == 0
+    assert ncd_here("recover-bag", crashed, "-o", tmp_path / "fixed.mcap").returncode == 0
 
 
 def test_a_message_compressed_recording_cut_short_is_recovered_as_a_plain_bag(recorded, tmp_path):

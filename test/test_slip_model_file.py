@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, assert_one_line_exit_2, ncd
+from conftest import REPO, assert_one_line_exit_2, ncd, ncd_here
 
 from ncd_ros.data.model_file import checksum
 from ncd_ros.errors import ModelFileError
@@ -127,8 +127,8 @@ def test_each_kind_of_model_file_names_itself_and_its_commands_where_the_other_i
         GaitModel.load(slip_path)
     with pytest.raises(ModelFileError, match=r"this is a gait model file, read by `ncd evaluate`, `ncd info`"):
         HybridKoopmanModel.load(dev_model_path)
-    assert_one_line_exit_2(ncd("info", slip_path), "SLIP model file", "ncd slip control")
-    assert_one_line_exit_2(ncd("slip", "evaluate", "--model", dev_model_path), "gait model file", "ncd info")
+    assert_one_line_exit_2(ncd_here("info", slip_path), "SLIP model file", "ncd slip control")
+    assert_one_line_exit_2(ncd_here("slip", "evaluate", "--model", dev_model_path), "gait model file", "ncd info")
 
 
 def test_cli_and_node_give_one_line_for_a_truncated_slip_model(slip_path, tmp_path):

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import assert_one_line_exit_2, ncd
+from conftest import assert_one_line_exit_2, ncd, ncd_here
 from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_context)
     diagnostic_values,
     joint_state,
@@ -114,12 +114,9 @@ def test_train_says_when_the_search_found_nothing_usable(walking_dir, tmp_path):
         writer.writeheader()
         for row, other in zip(rows, reversed(rows), strict=True):
             writer.writerow({**row, **{name: other[name] for name in truth_columns}})
-    window = ("--start", 5, "--duration", 20)
-    result = ncd("train", unrelated, "-o", tmp_path / "m.npz", *window, "--quiet")
+    result = ncd("train", unrelated, "-o", tmp_path / "m.npz", "--start", 5, "--duration", 20, "--quiet")
     assert result.returncode == 0, result.stderr
-    assert "not usable" in result.stderr, result.stderr
-    normal = ncd("train", source, "-o", tmp_path / "n.npz", *window, "--quiet")
-    assert normal.returncode == 0 and "not usable" not in normal.stderr, normal.stderr
+    assert "not usable" in result.stderr, result.stderr  # with the truth as recorded it is not: test_cli_gait.py
 
 
 def test_every_file_writer_refuses_an_existing_file_without_force(walking_dir, dev_model_path, tmp_path):
@@ -130,7 +127,7 @@ def test_every_file_writer_refuses_an_existing_file_without_force(walking_dir, d
                     ["evaluate", data, "--model", dev_model_path, "--plot", existing],
                     ["slip", "train", "-o", existing, "--seconds", 5],
                     ["slip", "control", "--model", dev_model_path, "--plot", existing]):
-        assert_one_line_exit_2(ncd(*command), str(existing), "--force")
+        assert_one_line_exit_2(ncd_here(*command), str(existing), "--force")
         assert existing.read_bytes() == b"keep me"
     forced = ncd("train", data, "-o", existing, "--duration", 10, "--quiet", "--force")
     assert forced.returncode == 0, forced.stderr
@@ -191,15 +188,15 @@ def test_no_output_goes_inside_a_bag_folder_or_under_a_name_too_long_to_stage(tm
     shutil.copytree(bundled, bag)
     (bag / "sub").mkdir()
     before = sorted(bag.rglob("*"))
-    assert_one_line_exit_2(ncd("synth-walk", bag / "inner", "--seconds", "2"), "inside the bag folder", str(bag))
-    assert_one_line_exit_2(ncd("train", bundled, "-o", bag / "sub" / "m.npz"), "inside the bag folder", str(bag))
+    assert_one_line_exit_2(ncd_here("synth-walk", bag / "inner", "--seconds", "2"), "inside the bag folder", str(bag))
+    assert_one_line_exit_2(ncd_here("train", bundled, "-o", bag / "sub" / "m.npz"), "inside the bag folder", str(bag))
     with pytest.raises(InputDataError, match="inside the bag folder"):
         run_demo(bag / "sub" / "results", bag, None)
     assert sorted(bag.rglob("*")) == before
     (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
-    assert_one_line_exit_2(ncd("synth-walk", tmp_path / "dangling", "--seconds", "2"), "already exists")
+    assert_one_line_exit_2(ncd_here("synth-walk", tmp_path / "dangling", "--seconds", "2"), "already exists")
     long = tmp_path / ("m" * 240 + ".npz")
-    assert_one_line_exit_2(ncd("train", bag, "-o", long), "the name is too long to write safely")
+    assert_one_line_exit_2(ncd_here("train", bag, "-o", long), "the name is too long to write safely")
     assert not list(tmp_path.glob(".m*")) and not (tmp_path / "nowhere").exists()
 
 
