@@ -254,6 +254,27 @@ def test_the_batch_path_rejects_a_position_no_joint_reaches_naming_its_row(dev_m
     assert raised.value.reason == "out_of_range"
 
 
+@pytest.mark.parametrize(("value", "reason"), [(np.nan, "non_finite"), (1e300, "out_of_range")])
+def test_both_paths_reject_a_velocity_no_joint_has_even_where_the_model_estimates_its_own(
+        dev_model, dev_recordings, value, reason):
+    """A recording with such a velocity is refused by the readers; the node took the message."""
+    assert dev_model.velocity_source != "measured"
+    joints = dev_recordings[0].window(0, 5).joints
+    velocities = np.zeros_like(joints.positions)
+    velocities[120, 1] = value
+    with pytest.raises(InvalidSample, match="row 120") as raised:
+        StreamingEstimator(dev_model).run(joints.stamps, joints.positions, velocities)
+    assert raised.value.reason == reason
+    estimator = StreamingEstimator(dev_model)
+    with pytest.raises(InvalidSample) as raised:
+        for stamp, row, velocity in zip(joints.stamps, joints.positions, velocities, strict=True):
+            estimator.update(float(stamp), row, velocity)
+    assert raised.value.reason == reason
+    np.testing.assert_array_equal(  # the velocities given are not used: the model estimates its own
+        StreamingEstimator(dev_model).run(joints.stamps, joints.positions, np.ones_like(velocities)).modes,
+        StreamingEstimator(dev_model).run(joints.stamps, joints.positions).modes)
+
+
 def test_window_slope_equals_the_vectorised_slope_even_on_epoch_stamps(dev_recordings):
     joints = dev_recordings[0].window(0, 5).joints
     taps = 5

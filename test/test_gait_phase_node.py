@@ -125,6 +125,16 @@ def _velocity_wrong_length(stamp, names, row):
     return joint_state(stamp, names, row, velocities=[0.0])
 
 
+def _velocity_nan(stamp, names, row):
+    """The model estimates its velocities from the positions, but a recording with this one is refused offline:
+    the node took it."""
+    return joint_state(stamp, names, row, velocities=[math.nan, *[0.0] * (len(names) - 1)])
+
+
+def _velocity_glitch(stamp, names, row):
+    return joint_state(stamp, names, row, velocities=[*[0.0] * (len(names) - 1), 1e300])
+
+
 def _effort_wrong_length(stamp, names, row):
     """Unused by the estimator, but a bag of such messages is refused offline: the node took them."""
     message = joint_state(stamp, names, row)
@@ -140,6 +150,7 @@ def _stamp_backwards(stamp, names, row):
     (_nan, "non_finite"), (_inf, "non_finite"), (_glitch, "out_of_range"), (_missing_joint, "missing_joint"),
     (_duplicate_joint, "duplicate_joint"), (_invalid_stamp, "invalid_stamp"),
     (_wrong_length, "wrong_length"), (_velocity_wrong_length, "wrong_length"), (_effort_wrong_length, "wrong_length"),
+    (_velocity_nan, "non_finite"), (_velocity_glitch, "out_of_range"),
     (_stamp_backwards, "stamp_not_increasing"),
 ])
 def test_a_bad_sample_is_rejected_counted_answered_with_255_and_the_node_goes_on_unchanged(
@@ -250,6 +261,41 @@ def test_waiting_for_the_first_sample_is_not_stale(start_node, dev_model_path, s
     harness.send(joint_state(stamps[0], names, positions[0]))
     assert harness.spin_until(lambda: harness.probe.modes[-1:] == [UNKNOWN_MODE] and len(harness.probe.modes) == 2)
     assert harness.spin_until(lambda: harness.probe.diagnostics[-1].level == DiagnosticStatus.WARN)
+
+
+def test_another_publishers_joint_state_on_the_topic_is_ignored_and_keeps_nothing_alive(
+        start_node, dev_model_path, dev_model, stream):
+    """A gripper's JointState between the leg's samples was rejected as `missing_joint` and answered with 255:
+    a controller saw the leg lost at every one, and a leg sensor that died behind another publisher never went
+    stale. A leg named otherwise than the model's joints looks the same: the diagnostics say what to set."""
+    stamps, names, positions = stream
+    harness = start_node(model_path=str(dev_model_path), diagnostics_period_s=DIAGNOSTICS_PERIOD_S,
+                         stale_timeout_ms=300)
+    gripper = ["gripper_finger"]
+    modes = []
+    for stamp, row in zip(stamps, positions, strict=True):
+        harness.probe.joint_states.publish(joint_state(stamp, gripper, [0.01]))  # delivered in order before the leg's
+        modes.append(harness.send(joint_state(stamp, names, row)))
+    assert modes == _expected_modes(dev_model, stamps, positions) and len(harness.probe.modes) == len(stamps)
+    assert harness.spin_until(lambda: any(
+        diagnostic_values(s)["ignored_other_joints"] == str(len(stamps)) and diagnostic_values(s)["rejected"] == "0"
+        and diagnostic_values(s)["received"] == str(len(stamps)) for s in harness.probe.diagnostics))
+    answers = len(harness.probe.modes)
+    deadline = time.monotonic() + 5.0
+    while len(harness.probe.modes) == answers and time.monotonic() < deadline:  # the leg is gone, the gripper not
+        harness.probe.joint_states.publish(joint_state(stamps[-1] + 1.0, gripper, [0.01]))
+        harness.spin_until(lambda: False, timeout_s=0.02)
+    assert harness.probe.modes[answers:] == [UNKNOWN_MODE]  # stale
+    assert harness.spin_until(lambda: harness.probe.diagnostics[-1].message.startswith("stale"))
+
+    misnamed = start_node(model_path=str(dev_model_path), diagnostics_period_s=DIAGNOSTICS_PERIOD_S,
+                          stale_timeout_ms=300)
+    for stamp, row in zip(stamps[:20], positions[:20], strict=True):
+        misnamed.probe.joint_states.publish(joint_state(stamp, ["hip_l", "knee_l", "hip_r", "knee_r"], row))
+    assert misnamed.spin_until(lambda: any(
+        s.level == DiagnosticStatus.WARN and "set joint_names" in s.message and diagnostic_values(s)[
+            "ignored_other_joints"] == "20" for s in misnamed.probe.diagnostics))
+    assert misnamed.probe.modes == []
 
 
 @pytest.fixture(scope="module")

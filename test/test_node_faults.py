@@ -223,6 +223,18 @@ def test_messages_without_a_stamp_are_timed_at_receipt(start_node, dev_model_pat
     assert answered >= 0.9 * count
     assert harness.probe.events and all(stamp_seconds(event.header.stamp) > 0 for event in harness.probe.events)
 
+    # A rejected sample that carries a stamp, and a stamped JointState with some of the model's joints between the
+    # samples, say nothing of whether this driver stamps: its next sample was time 0 (rejected as not
+    # increasing), and with the other messages every one after it.
+    assert harness.send(joint_state(123.0, names, [np.nan] * len(names))) == UNKNOWN_MODE
+    started, later = time.monotonic(), []
+    for k, row in enumerate(positions[count:count + 50]):
+        time.sleep(max(0.0, started + k * period - time.monotonic()))
+        later.append(harness.send(joint_state(0.0, names, row)))
+        assert harness.send(joint_state(1000.0 + k * period, names[:1], row[:1])) == UNKNOWN_MODE  # missing_joint
+    answering = next((k for k, mode in enumerate(later) if mode != UNKNOWN_MODE), len(later))  # a gap: a warm-up
+    assert answering <= dev_model.velocity_taps and UNKNOWN_MODE not in later[answering:], later
+
 
 def test_rate_changing_between_100_hz_and_1_khz(start_node, dev_model_path, dev_model, walking_dir, walk):
     """The stamps say 100 Hz, then 1 kHz (the same walk resampled), then 100 Hz again."""

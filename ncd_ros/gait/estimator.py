@@ -419,13 +419,14 @@ class StreamingEstimator:
         _check_values(positions, "positions", MAX_RADIANS, stamp)
         if self._last_stamp is not None and stamp <= self._last_stamp and not self._new_time_base(stamp):
             raise InvalidSample("stamp_not_increasing", f"stamp {stamp} is not after the previous {self._last_stamp}")
-        if velocities is None or self.model.velocity_source != "measured":
+        if velocities is None:
             return positions, None
         velocities = _sample_values(velocities, n, "velocities", empty_ok=True)
         if not velocities:
             return positions, None
+        # checked even where the model estimates its own: the readers refuse such a sample offline
         _check_values(velocities, "velocities", MAX_JOINT_VALUE, stamp)
-        return positions, velocities
+        return positions, velocities if self.model.velocity_source == "measured" else None
 
     def _new_time_base(self, stamp: float) -> bool:
         """Whether ``stamp``, not after the last accepted one, continues an increasing run of such samples that
@@ -467,14 +468,17 @@ class StreamingEstimator:
         """
         stamps = np.asarray(stamps, dtype=float)
         positions = np.asarray(positions, dtype=float)
-        bad = np.flatnonzero(~np.isfinite(positions).all(axis=1) | ~np.isfinite(stamps))
+        given = None if velocities is None else np.asarray(velocities, dtype=float)  # checked as ``update`` does
+        finite = np.isfinite(positions).all(axis=1) & np.isfinite(stamps)
+        if given is not None:
+            finite &= np.isfinite(given).all(axis=1)
+        bad = np.flatnonzero(~finite)
         if bad.size:
-            raise InvalidSample("non_finite", f"non-finite stamp or position in row {self._fed + bad[0]}")
-        measured = np.asarray(velocities, dtype=float) if (
-            velocities is not None and self.model.velocity_source == "measured") else None
+            raise InvalidSample("non_finite", f"non-finite stamp, position or velocity in row {self._fed + bad[0]}")
+        measured = given if self.model.velocity_source == "measured" else None
         limits = [("position", positions, MAX_RADIANS)]
-        if measured is not None:
-            limits.append(("velocity", measured, MAX_JOINT_VALUE))
+        if given is not None:
+            limits.append(("velocity", given, MAX_JOINT_VALUE))
         for what, values, limit in limits:
             beyond = np.flatnonzero((np.abs(values) > limit).any(axis=1))
             if beyond.size:

@@ -18,7 +18,7 @@ import math
 import time
 import traceback
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, NoReturn
@@ -169,6 +169,11 @@ class _Pipeline:
     def mode_names(self) -> tuple[str, ...]:
         return self.model.mode_names
 
+    def holds_no_model_joint(self, names: Sequence[str]) -> bool:
+        """Whether a JointState names none of the model's joints: another publisher's on the same topic (a
+        gripper, the other limb), not a sample of this stream. Cheap for this stream's own layout, cached."""
+        return not self.layouts.get(tuple(names)) and not any(name in names for name in self.input_names)
+
     def select(self, msg: JointState) -> tuple[list[float], list[float] | None]:
         """Positions (and velocities, if given for every joint) in model joint order; InvalidSample if not.
 
@@ -271,6 +276,7 @@ class GaitPhaseNode(Node):
         self._rejected: dict[str, int] = {}
         self._resets = 0
         self._stamped_at_receipt = 0
+        self._ignored = 0  # JointStates without any model joint: another publisher's
         self._previous_stamp_zero = False
         self._events = 0
         self._mode = UNKNOWN_MODE
@@ -366,13 +372,15 @@ class GaitPhaseNode(Node):
     # --- input ---------------------------------------------------------------------------------------------
     def _on_joint_state(self, msg: JointState) -> None:
         started = time.perf_counter_ns()
+        if self._pipeline.holds_no_model_joint(msg.name):
+            self._ignore(msg)
+            return
         self._last_arrival = time.monotonic()
         self._stale = False
         self._received += 1
         stamp_zero = msg.header.stamp.sec == 0 and msg.header.stamp.nanosec == 0
         if stamp_zero and self._previous_stamp_zero:  # as a bag is read: two zero stamps are not both sample times
             self._time_at_receipt(msg)
-        self._previous_stamp_zero = stamp_zero
         stamp = stamp_seconds(msg.header.stamp)
         pipeline = self._pipeline
         try:
@@ -398,6 +406,9 @@ class GaitPhaseNode(Node):
             self._publish_mode(UNKNOWN_MODE)
             self._publish_phase(self._unknown_phase)
         else:
+            # from accepted samples only: a rejected one, or another publisher's JointState, says nothing of
+            # whether this stream's driver stamps
+            self._previous_stamp_zero = stamp_zero
             self._publish_mode(output.mode)
             if self._window_stamps:
                 self._window_stamps[1] = stamp
@@ -417,6 +428,16 @@ class GaitPhaseNode(Node):
             self._publish_phase(phases)
             self._publish_forecasts(msg, forecasts)
         self._callback_ns.append(time.perf_counter_ns() - started)
+
+    def _ignore(self, msg: JointState) -> None:
+        """Another publisher's JointState: no answer (a 255 between this stream's modes would read as a lost leg
+        to a controller), and it does not keep the input from going stale. Counted, and said once, in case the
+        leg's joints are named otherwise than the model's (the diagnostics then warn too)."""
+        if not self._ignored:
+            self.get_logger().info(f"JointState on {self._input_topic} without any of the joints "
+                                   f"{', '.join(self._pipeline.input_names)} ({len(msg.name)} others): ignored, "
+                                   "counted as ignored_other_joints; if they are the leg's, set joint_names")
+        self._ignored += 1
 
     def _time_at_receipt(self, msg: JointState) -> None:
         """A message without a stamp is timed when it arrives, on the node's clock, as a bag without stamps is
@@ -491,7 +512,11 @@ class GaitPhaseNode(Node):
         drift = pipeline.estimator.offset_drift
         drift_deg = {name: math.degrees(value) for name, value in zip(model.joint_names, drift, strict=True)}
         worst = max(drift_deg, key=lambda name: abs(drift_deg[name]))
-        if self._last_arrival is None:
+        if self._last_arrival is None and self._ignored:
+            level, message = DiagnosticStatus.WARN, (
+                f"no JointState on {self._input_topic} with the joints {', '.join(pipeline.input_names)} yet, "
+                f"{self._ignored} without any of them: set joint_names to the leg's joint names")
+        elif self._last_arrival is None:
             level, message = DiagnosticStatus.OK, f"waiting for the first JointState on {self._input_topic}"
         elif self._stale:
             level, message = DiagnosticStatus.WARN, "stale: no JointState within stale_timeout_ms, mode unknown"
@@ -513,6 +538,7 @@ class GaitPhaseNode(Node):
             "dropped": self._dropped,
             "rejected": rejected,
             "stamped_at_receipt": self._stamped_at_receipt,
+            "ignored_other_joints": self._ignored,
             **{f"rejected_{reason}": count for reason, count in sorted(self._rejected.items())},
             "estimator_resets": self._resets,
             "events": self._events,
