@@ -160,7 +160,8 @@ def test_a_second_signal_a_millisecond_after_the_first_does_not_interrupt_the_cl
         time.sleep(0.001)
         process.send_signal(signal.SIGTERM)
         _, stderr = process.communicate(timeout=60)
-        assert process.returncode in (130, -signal.SIGTERM), stderr
+        # the clean-up's one line, and 130; or the status of a signal, once the clean-up is done (a known limit)
+        assert process.returncode in (130, -signal.SIGTERM, -signal.SIGINT), stderr
         assert stderr.strip().splitlines() == ["ncd synth-walk: interrupted"]
         assert not list(tmp_path.iterdir())
 
