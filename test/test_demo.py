@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 
+import pytest
 from conftest import REPO
 
 
@@ -39,7 +40,7 @@ def test_demo_away_from_the_repository_still_runs_the_synthetic_case_and_names_w
     skipped = [line.strip() for line in result.stdout.splitlines() if line.strip().startswith("skipped ")]
     assert skipped == [
         "skipped dev (Protocols A and B on the Moore recordings): moore2015_s15_pre.csv, moore2015_s15_post.csv "
-        f"not found in {missing} (give the folder with --data)",
+        f"not found in {missing} (give the folder with --data, or DATA= to make demo)",
         "skipped SLIP hopper: --slip-seconds 0"]
     summary = (out / "summary.md").read_text()
     assert "### Skipped" in summary and "### synthetic" in summary
@@ -58,3 +59,21 @@ def test_the_regenerated_synthetic_walk_is_the_bundled_one(tmp_path):
     assert np.array_equal(generated.joints.stamps, bundled.joints.stamps)
     assert np.array_equal(generated.joints.positions, bundled.joints.positions)
     assert all(np.array_equal(times, bundled.truth.events[name]) for name, times in generated.truth.events.items())
+
+
+def test_each_run_reads_the_recordings_again(walking_dir, tmp_path):
+    """The dev recordings were imported once into OUT/bags and that copy scored on every later run: a CSV edited
+    since, or another --data, changed nothing, without a word."""
+    import shutil
+
+    from ncd_ros.errors import InputDataError
+    from ncd_ros.evaluation.demo import DEV_FILES, walking_cases
+
+    cases, _ = walking_cases(REPO / "bags", walking_dir, tmp_path / "out", lambda _line: None)
+    assert [case.name for case in cases] == ["synthetic", "dev"]
+    edited = tmp_path / "edited"
+    edited.mkdir()
+    shutil.copy(walking_dir / DEV_FILES[1], edited / DEV_FILES[1])
+    (edited / DEV_FILES[0]).write_text("this is not a csv\n")
+    with pytest.raises(InputDataError, match=str(edited / DEV_FILES[0])):
+        walking_cases(REPO / "bags", edited, tmp_path / "out", lambda _line: None)

@@ -383,13 +383,14 @@ def test_the_node_refuses_to_start_without_a_usable_model_with_one_line_and_stat
     assert_one_line_exit_2(result, f"gait_phase_node: error: {missing}: No such file or directory")
 
 
-def _bench_node(model: Path, recording: Path, *options: str) -> dict:
+def _bench_node(model: Path, recording: Path, *options: str) -> tuple[dict, str]:
+    """The report, and the progress lines."""
     result = subprocess.run(
         [sys.executable, "-m", "ncd_ros.cli", "bench-node", "--model", str(model), "--recording", str(recording),
          "--json", *options], cwd=REPO, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr
     assert "ncd bench-node: measuring: " in result.stderr  # progress on stderr, the JSON alone on stdout
-    return json.loads(result.stdout)
+    return json.loads(result.stdout), result.stderr
 
 
 @pytest.mark.parametrize("baseline", [False, True])
@@ -399,9 +400,12 @@ def test_bench_node_sends_a_real_recording_to_the_node_process_and_counts_what_c
     computes only on samples it accepts, so a measured compute time shows they fitted)."""
     model = tmp_path / "renamed.npz"
     replace(dev_model, joint_names=("hip_l", "knee_l", "hip_r", "knee_r")).save(model)
-    report = _bench_node(model, walking_dir / "moore2015_s15_pre.csv", "--joint-names", *JOINT_NAMES,
-                         "--rate", "200", "--seconds", "1", "--no-ramp", *(["--baseline"] if baseline else []))
+    report, progress = _bench_node(model, walking_dir / "moore2015_s15_pre.csv", "--joint-names", *JOINT_NAMES,
+                                   "--rate", "200", "--seconds", "1", "--no-ramp",
+                                   *(["--baseline"] if baseline else []))
     assert report["node"] == ("bench_relay" if baseline else "gait_phase_node")
+    # the model is at 100 Hz: its modes at 200 Hz mean nothing (the relay has none)
+    assert ("warning: --rate 200 Hz: the data is at 200 Hz but the model was trained at 100 Hz" in progress) != baseline
     assert (report["compute_us"] is None) == baseline  # the relay computes nothing
     assert report["callback_us"]["p50"] > 0
     assert report["sent"] == 200
@@ -459,7 +463,7 @@ def test_ctrl_c_in_bench_node_is_one_line_and_no_traceback_from_any_of_its_proce
 
 @pytest.mark.benchmark
 def test_bench_node_at_500_hz_for_20_s_with_the_rate_ramp(dev_model_path, walking_dir):
-    report = _bench_node(dev_model_path, walking_dir / "moore2015_s15_pre.csv", "--rate", "500", "--seconds", "20")
+    report, _ = _bench_node(dev_model_path, walking_dir / "moore2015_s15_pre.csv", "--rate", "500", "--seconds", "20")
     print(json.dumps(report, indent=2))
     assert report["sent"] == 500 * 20
 

@@ -84,7 +84,9 @@ def test_evaluate_warns_when_the_data_rate_is_far_from_the_models(walking_dir, d
     assert same.returncode == 0 and "warning" not in same.stderr
 
 
-def test_the_node_reports_a_rate_far_from_the_models_in_its_diagnostics(start_node, dev_model_path, dev_recordings):
+def test_the_node_reports_a_rate_far_from_the_models_in_its_diagnostics(start_node, dev_model_path, dev_recordings,
+                                                                       capfd):
+    """And logs it once: without a `ros2` command (the pip install) the diagnostics go unread."""
     joints = dev_recordings[1].window(20, 2).joints
     harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=60000, diagnostics_period_s=0.1)
     for stamp, row in zip(joints.stamps / 5.0, joints.positions, strict=True):  # 500 Hz stamps, 100 Hz model
@@ -93,6 +95,7 @@ def test_the_node_reports_a_rate_far_from_the_models_in_its_diagnostics(start_no
     status = next(s for s in harness.probe.diagnostics if "trained at 100 Hz" in s.message)
     assert status.level == b"\x01"  # WARN
     assert float(diagnostic_values(status)["stamp_rate_hz"]) == pytest.approx(500, rel=0.05)
+    assert capfd.readouterr().err.count("the data is at 500 Hz but the model was trained at 100 Hz") == 1
 
 
 def test_train_without_contact_truth_says_so(walking_dir, tmp_path):

@@ -13,6 +13,7 @@ generated again, with the seed and settings of ``make bags``, so the synthetic c
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -94,14 +95,22 @@ def synthetic_bag(bags: Path, out: Path, say: Callable[[str], None]) -> Path:
     bundled = bags / "synth_walk"
     if bundled.exists():
         return bundled
-    generated = out / "bags" / "synth_walk"
-    if not generated.exists():
-        say(f"  synthetic: no bundled bag {bundled} (run from another folder?): generating the same walk "
-            f"into {generated}")
-        generated.parent.mkdir(parents=True, exist_ok=True)
-        walk = synthesize_walk(SYNTH_SECONDS, SYNTH_RATE_HZ, SYNTH_SEED, walker_params(SYNTH_PRESET))
-        write_recording_bag(walk.joints, generated, force=walk.force)
+    generated = _without_previous_run(out / "bags" / "synth_walk")
+    say(f"  synthetic: no bundled bag {bundled} (run from another folder?): generating the same walk into {generated}")
+    generated.parent.mkdir(parents=True, exist_ok=True)
+    walk = synthesize_walk(SYNTH_SECONDS, SYNTH_RATE_HZ, SYNTH_SEED, walker_params(SYNTH_PRESET))
+    write_recording_bag(walk.joints, generated, force=walk.force)
     return generated
+
+
+def _without_previous_run(bag: Path) -> Path:
+    """``bag``, a previous run's copy removed: the demo's folder is rewritten on every run, and a recording edited
+    since, or another ``--data``, was scored from the old copy without a word. A link is removed, not followed."""
+    if bag.is_symlink() or bag.is_file():
+        bag.unlink()
+    elif bag.exists():
+        shutil.rmtree(bag)
+    return bag
 
 
 def walking_cases(bags: Path, walking_dir: Path | None, out: Path,
@@ -115,14 +124,13 @@ def walking_cases(bags: Path, walking_dir: Path | None, out: Path,
         return cases, ["dev (Protocols A and B on the Moore recordings): --no-dev-data"]
     if missing:
         return cases, [f"dev (Protocols A and B on the Moore recordings): {', '.join(missing)} not found in "
-                       f"{walking_dir.resolve()} (give the folder with --data)"]
+                       f"{walking_dir.resolve()} (give the folder with --data, or DATA= to make demo)"]
     imported = out / "bags"
     imported.mkdir(parents=True, exist_ok=True)
     paths = {}
     for name, file in zip(("pre", "post"), DEV_FILES, strict=True):
-        paths[name] = imported / Path(file).stem
-        if not paths[name].exists():
-            import_walking_csv(walking_dir / file, paths[name])
+        paths[name] = _without_previous_run(imported / Path(file).stem)
+        import_walking_csv(walking_dir / file, paths[name])
     cases.append(WalkingCase("dev", paths["pre"], (("protocol_a", paths["pre"], TEST_START_S),
                                                    ("protocol_b", paths["post"], 0.0))))
     return cases, []
@@ -173,6 +181,8 @@ def run_demo(out: Path, bags: Path, walking_dir: Path | None, say: Callable[[str
              f"tolerance {DEFAULT_TOLERANCE_S * 1000:g} ms; offsets and delays in ms "
              "(negative delay: announced before the event).", ""]
     cases, skipped = walking_cases(bags, walking_dir, out, say)
+    if walking_dir is not None and any(case.name == "dev" for case in cases):
+        lines += [f"Dev recordings: {', '.join(str(walking_dir.resolve() / name) for name in DEV_FILES)}.", ""]
     for case in cases:
         lines += run_walking_case(case, out, say)
     if slip_seconds > 0:

@@ -46,6 +46,7 @@ from std_msgs.msg import UInt8
 
 from ncd_ros.data.bag_io import load_joint_recording
 from ncd_ros.data.resample import positions_at
+from ncd_ros.data.units import rate_mismatch
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.model import GaitModel
 from ncd_ros.ros.messages import INPUT_QOS, LATENCY_BUFFER, MODE_QOS, NODE_NAME, time_message
@@ -385,6 +386,9 @@ def run_bench(model_path: str, recording_path: str, rate_hz: float, seconds: flo
                                  "measure a shorter phase")
     say = progress or (lambda _line: None)
     bench = NodeBench(model_path, recording_path, executor, baseline, recording_joints, say)
+    if not baseline and (mismatch := rate_mismatch(bench.model.sample_rate_hz, rate_hz)):
+        say(f"warning: --rate {rate_hz:g} Hz: {mismatch} (the cost is measured all the same; the modes are not "
+            "the model's)")
     try:
         say(f"warm-up: {WARMUP_S:g} s at {rate_hz:g} Hz")
         bench.phase(rate_hz, WARMUP_S)

@@ -277,6 +277,7 @@ class GaitPhaseNode(Node):
         self._resets = 0
         self._stamped_at_receipt = 0
         self._ignored = 0  # JointStates without any model joint: another publisher's
+        self._rate_warned = False  # the stamps' rate is far from the model's, and that was logged
         self._previous_stamp_zero = False
         self._events = 0
         self._mode = UNKNOWN_MODE
@@ -509,6 +510,10 @@ class GaitPhaseNode(Node):
                       else (self._window_accepted - 1) / (self._window_stamps[1] - self._window_stamps[0]))
         self._window_stamps, self._window_accepted = [], 0
         mismatch = rate_mismatch(model.sample_rate_hz, stamp_rate)
+        if math.isfinite(stamp_rate):  # logged once per episode too: without `ros2` the diagnostics go unread
+            if mismatch and not self._rate_warned:
+                self.get_logger().warning(f"JointState stamps on {self._input_topic}: {mismatch}")
+            self._rate_warned = bool(mismatch)
         drift = pipeline.estimator.offset_drift
         drift_deg = {name: math.degrees(value) for name, value in zip(model.joint_names, drift, strict=True)}
         worst = max(drift_deg, key=lambda name: abs(drift_deg[name]))
