@@ -28,6 +28,7 @@ from rclpy.publisher import Publisher
 from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_context)
     DOMAIN_ID,
     TIMEOUT_S,
+    NodeHarness,
     joint_state,
     ros_context,
     ros_test_context_fixture,
@@ -39,7 +40,7 @@ from test_model_safety import crafted, npy_bytes, zip_model
 from ncd_ros.gait.estimator import StreamingEstimator
 from ncd_ros.ros.gait_phase_node import MAX_LAYOUT_NAMES, MAX_LAYOUTS, _Pipeline, build_pipeline
 from ncd_ros.ros.messages import INPUT_QOS, stamp_seconds
-from ncd_ros.ros.runtime import FreedHeapReturner
+from ncd_ros.ros.runtime import FreedHeapReturner, unless_shut_down
 
 NO_STALE_MS = 60000
 GOOD_SAMPLES = 100
@@ -336,6 +337,25 @@ def test_the_gait_node_stops_with_exit_0_on_a_signal_while_input_floods_in(signu
         probe.destroy_node()
     assert code == 0, stderr
     assert "Traceback" not in stderr, stderr
+
+
+def test_a_timer_that_fires_as_a_signal_shuts_the_context_down_is_no_fault(dev_model_path, good):
+    """The stale check and the diagnostics log and publish; fired just after the signal shut the context down
+    (the replay stopped at the same Ctrl-C, so the input went stale), each raised `publisher's context is
+    invalid`, which the EventsExecutor printed as FATAL with a traceback (once in about 30 stops)."""
+    stamps, names, positions = good
+    with ros_context() as context:
+        harness = NodeHarness(context, {"model_path": str(dev_model_path), "stale_timeout_ms": 100})
+        for stamp, row in zip(stamps[:20], positions[:20], strict=True):
+            harness.send(joint_state(float(stamp), names, row))
+        time.sleep(0.2)  # stale by now: the check logs and publishes 255
+        with pytest.raises(ZeroDivisionError):  # while the context is up, a fault of the callback raises
+            unless_shut_down(harness.node, lambda: 1 / 0)()
+        callbacks = [timer.callback for timer in harness.node.timers]
+        context.shutdown()
+        assert len(callbacks) == 2
+        for callback in callbacks:
+            callback()
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])

@@ -64,6 +64,7 @@ from ncd_ros.ros.runtime import (
     parse_node_arguments,
     recent_percentiles_us,
     spin,
+    unless_shut_down,
 )
 from ncd_ros.vocabulary import JOINT_TOPIC, NS_PER_S, OFFSET_DRIFT_WARN_DEG, SIDES, event_source
 
@@ -302,7 +303,7 @@ class GaitPhaseNode(Node):
                            "keep_all") from error
         self._input_topic = subscription.topic_name  # as resolved: remapped, in the namespace
         self._stale_timer = self._create_stale_timer(values["stale_timeout_ms"])
-        self.create_timer(values["diagnostics_period_s"], self._publish_diagnostics)
+        self.create_timer(values["diagnostics_period_s"], unless_shut_down(self, self._publish_diagnostics))
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         model = self._pipeline.model
@@ -483,7 +484,8 @@ class GaitPhaseNode(Node):
     # --- stale input and diagnostics ----------------------------------------------------------------------
     def _create_stale_timer(self, timeout_ms: int):
         """Checks four times per timeout, so staleness is reported within 1.25 timeouts."""
-        return self.create_timer(timeout_ms / 4000.0, lambda: self._check_stale(timeout_ms / 1000.0))
+        return self.create_timer(timeout_ms / 4000.0,
+                                 unless_shut_down(self, lambda: self._check_stale(timeout_ms / 1000.0)))
 
     def _check_stale(self, timeout_s: float) -> None:
         if self._stale or self._last_arrival is None or time.monotonic() - self._last_arrival < timeout_s:

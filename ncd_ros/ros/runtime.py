@@ -215,6 +215,20 @@ def _shutting_down(grace_s: float = 1.0) -> bool:
     return not rclpy.ok()
 
 
+def unless_shut_down(node: Node, callback: Callable[[], None]) -> Callable[[], None]:
+    """``callback`` for a timer, an error it raises once a signal has shut the context down (its log line or
+    publish on the invalid context) passed over: that is the shutdown, not a fault, and the EventsExecutor, which
+    catches it inside the executor, printed it as FATAL with a traceback on Ctrl-C (once in about 30 stops)."""
+    def run() -> None:
+        try:
+            callback()
+        except Exception:
+            if node.context.ok():
+                raise
+
+    return run
+
+
 def spin(node: Node, executor_kind: str = "events") -> None:
     """Run ``node`` on the default context until SIGINT/SIGTERM, then shut down cleanly; between callbacks,
     hand the heap a burst of input left free back to the system (:class:`FreedHeapReturner`)."""
