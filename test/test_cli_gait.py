@@ -35,6 +35,9 @@ def test_train_evaluate_info_end_to_end(walking_dir, tmp_path):
     assert f"gait phase RMSE, % of stride: left {report['phase']['left']['rmse_pct']:.1f}" in text.stdout
     info = ncd("info", model, "--json")
     assert info.returncode == 0 and json.loads(info.stdout)["joint_names"][0] == "left_hip"
+    summary = json.loads(info.stdout)  # each vote names its voter by the index the voter is listed with
+    assert [voter["voter"] for voter in summary["voters"]] == list(range(len(summary["voters"])))
+    assert summary["votes"] and {vote["voter"] for vote in summary["votes"]} <= set(range(len(summary["voters"])))
 
 
 def test_errors_are_one_line_with_exit_status_2(walking_dir, tmp_path):

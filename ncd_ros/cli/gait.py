@@ -253,7 +253,7 @@ def run_info(args: argparse.Namespace) -> int:
                          "from": model.channels[t.channel].mode_name(t.source),
                          "to": model.channels[t.channel].mode_name(t.target),
                          "offset_ms": t.offset_s * 1000, "count": t.count} for t in model.transitions],
-        "voters": [describe(c) for c in model.voters],
+        "voters": [{"voter": index, **describe(c)} for index, c in enumerate(model.voters)],  # as `votes` names them
         "votes": [{"event": t.event, "voter": t.channel, "offset_ms": t.offset_s * 1000, "count": t.count}
                   for t in model.voter_transitions if t.event],
         "training": model.training,
