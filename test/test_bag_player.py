@@ -1,5 +1,6 @@
 """Bag replay (``BagPlayer``, ``ncd replay``): every message of every topic, in order, with its content and
-stamps; later passes of a loop shifted so stamps keep increasing; paced by the recorded timing."""
+stamps; later passes of a loop shifted so stamps keep increasing; paced by the recorded timing; a message that
+does not deserialize and a type that is no installed ROS 2 message refused before anything is published."""
 
 from __future__ import annotations
 
@@ -13,19 +14,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO
+from conftest import REPO, assert_one_line_exit_2, ncd_here
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from ros_harness import DOMAIN_ID, TIMEOUT_S, ros_context
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
-from ncd_ros.data.bag_io import write_recording_bag
+from ncd_ros.data.bag_io import BAG_VERSION, STORAGES, TYPESTORE, RawMessage, write_bag, write_recording_bag
 from ncd_ros.errors import InputDataError
-from ncd_ros.ros.bag_player import BagPlayer, message_class
+from ncd_ros.ros.bag_player import TIME_MAX_NS, BagPlayer, message_class
 from ncd_ros.ros.bench import resampled_positions
 from ncd_ros.ros.messages import stamp_seconds
 from ncd_ros.ros.runtime import create_executor
+from ncd_ros.vocabulary import JOINT_NAMES, NS_PER_S
 
 CONTACT_TOPICS = ("/left_foot/contact", "/right_foot/contact")
 RECEIVE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -40,8 +43,10 @@ def short_bag(dev_recordings, tmp_path_factory) -> tuple[Path, object]:
     return path, recording
 
 
-def _replay(bag: Path, passes: int, rate: float = math.inf) -> tuple[dict[str, list], BagPlayer, float]:
-    """Play ``bag`` into a subscriber on every topic, waiting for each message; returns what it got."""
+def _replay(bag: Path, passes: int, rate: float = math.inf, sent: int | None = None
+            ) -> tuple[dict[str, list], BagPlayer, float]:
+    """Play ``bag`` into a subscriber on every topic, waiting for each message; returns what it got. ``sent``:
+    the messages the player is to send (default every message ``passes`` times)."""
     received: dict[str, list] = {"/joint_states": [], **{topic: [] for topic in CONTACT_TOPICS}}
     with ros_context() as context:
         node = Node("replay_test", context=context)
@@ -60,7 +65,8 @@ def _replay(bag: Path, passes: int, rate: float = math.inf) -> tuple[dict[str, l
                 executor.spin_once(timeout_sec=0.01)
 
         started = time.monotonic()
-        assert player.play(rate, passes=passes, after_publish=delivered) == passes * len(player.messages)
+        expected = passes * len(player.messages) if sent is None else sent
+        assert player.play(rate, passes=passes, after_publish=delivered) == expected
         elapsed = time.monotonic() - started
         executor.shutdown()
         node.destroy_node()
@@ -103,6 +109,170 @@ def test_message_classes_come_from_the_type_string():
     assert message_class("sensor_msgs/msg/JointState") is JointState
     with pytest.raises(InputDataError, match="no_such_msgs/msg/Thing"):
         message_class("no_such_msgs/msg/Thing")
+
+
+def _joint_bag(path: Path, log_times_ns, stamps_ns, topic: str = "/joint_states", raw_at: dict | None = None) -> Path:
+    """A bag of one JointState per log time (ns), stamped ``stamps_ns`` (ns; 0: unstamped), written by rosbags;
+    ``raw_at``: {index: CDR bytes written in that message's place instead}."""
+    Time, Header = TYPESTORE.types["builtin_interfaces/msg/Time"], TYPESTORE.types["std_msgs/msg/Header"]
+    State = TYPESTORE.types["sensor_msgs/msg/JointState"]
+    messages = []
+    for index, (log_time_ns, stamp_ns) in enumerate(zip(log_times_ns, stamps_ns, strict=True)):
+        sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
+        state = State(header=Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id=""), name=list(JOINT_NAMES),
+                      position=np.full(4, 0.1 * index), velocity=np.zeros(0), effort=np.zeros(0))
+        if raw_at and index in raw_at:
+            state = RawMessage(State.__msgtype__, raw_at[index])
+        messages.append((topic, state, int(log_time_ns)))
+    return write_bag(path, messages)
+
+
+def _stamps_ns(received: dict[str, list]) -> np.ndarray:
+    return np.array([m.header.stamp.sec * NS_PER_S + m.header.stamp.nanosec for m in received["/joint_states"]])
+
+
+MS = 1_000_000
+
+
+def test_a_loop_of_a_bag_logged_faster_than_it_is_stamped_keeps_its_stamps_increasing(tmp_path):
+    """A bag recorded from a ``--rate 2`` replay: log times 5 ms apart, stamps 10 ms. The shift was the log-time
+    span plus a period, half the stamps' span: one step back at every seam."""
+    n = 20
+    bag = _joint_bag(tmp_path / "fast", 10**9 + 5 * MS * np.arange(n), 10**9 + 10 * MS * np.arange(n))
+    received, player, _ = _replay(bag, passes=3)
+
+    stamps = _stamps_ns(received)
+    assert len(stamps) == 3 * n and np.all(np.diff(stamps) > 0)
+    assert player.loop_shift_ns == (n - 1) * 10 * MS + 5 * MS  # the stamps' span plus one (log-time) period
+
+
+def test_a_loop_leaves_zero_stamps_zero(tmp_path):
+    """A driver that never stamps: the node times such samples at receipt. Later passes gave them stamps of one
+    shift, two shifts, ..., the same stamp for a whole pass."""
+    bag = _joint_bag(tmp_path / "unstamped", 10**9 + 10 * MS * np.arange(10), np.zeros(10))
+    received, _, _ = _replay(bag, passes=2)
+
+    assert _stamps_ns(received).tolist() == [0] * 20
+
+
+@pytest.mark.parametrize("count", [1, 50])
+def test_a_loop_of_a_bag_that_spans_no_log_time_is_refused(tmp_path, count):
+    """One message, or 50 logged at one time: the shift was zero (or a period of nothing), so a loop published
+    the same stamps over and over as fast as it could."""
+    bag = _joint_bag(tmp_path / "instant", np.full(count, 10**9), 10**9 + 10 * MS * np.arange(count))
+    with ros_context() as context:
+        node = Node("replay_test", context=context)
+        player = BagPlayer(node, bag)
+        for passes in (2, 3):  # (passes=None, the CLI's --loop: the next test)
+            with pytest.raises(InputDataError, match=re.escape(
+                    f"{bag}: its {count} message(s) are all logged at 1.000000000 s, so a loop would have no "
+                    "recorded timing to pace it; replay it without --loop")):
+                player.play(math.inf, passes=passes)
+        assert player.play(math.inf, passes=1) == count  # once is fine
+        node.destroy_node()
+
+
+def test_ncd_replay_refuses_such_a_loop_before_waiting_for_subscribers(tmp_path):
+    bag = _joint_bag(tmp_path / "instant", [10**9], [10**9])
+    result = subprocess.run([sys.executable, "-m", "ncd_ros.cli", "replay", str(bag), "--loop", "--wait", "60"],
+                            cwd=REPO, env={**os.environ, "ROS_DOMAIN_ID": str(DOMAIN_ID)}, capture_output=True,
+                            text=True, timeout=50)
+    assert_one_line_exit_2(result, str(bag), "a loop would have no recorded timing to pace it")
+
+
+def test_a_loop_stops_before_a_pass_whose_stamps_would_pass_2038(tmp_path):
+    """builtin_interfaces/Time's sec is int32: shifted past 2**31 s, stamps wrapped round to 1901 (with
+    ROS_PYTHON_CHECK_FIELDS=1, an AssertionError). Here five passes fit, the sixth would not."""
+    n = 50
+    stamps = 2**31 * NS_PER_S - 2_500 * MS + 10 * MS * np.arange(n)
+    bag = _joint_bag(tmp_path / "late", 10**9 + 10 * MS * np.arange(n), stamps)
+    received, player, _ = _replay(bag, passes=8, sent=5 * n)
+
+    got = _stamps_ns(received)
+    assert player.loop_shift_ns == 500 * MS
+    assert len(got) == 5 * n and np.all(np.diff(got) > 0) and got[-1] <= TIME_MAX_NS
+
+
+def test_ncd_replay_loop_ends_by_itself_before_stamps_pass_2038_and_says_so(tmp_path):
+    bag = _joint_bag(tmp_path / "late", 10**9 + 10 * MS * np.arange(30), 2**31 * NS_PER_S - 500 * MS +
+                     10 * MS * np.arange(30), topic=f"/replay_{os.getpid()}/late")
+    replay = _ncd_replay(bag, "--loop", "--rate", "inf", "--wait", "0")
+    try:
+        stdout, stderr = replay.communicate(timeout=50)
+    finally:
+        replay.kill()  # a loop that does not end
+    assert replay.returncode == 0, stderr
+    assert stdout.startswith(f"ncd replay: 30 messages from {bag}")
+    assert (f"loop stopped after 1 pass(es) of {bag}: pass 2 would stamp messages past the end of "
+            "builtin_interfaces/Time (sec is int32: 2038-01-19 03:14:07 UTC)") in stderr
+
+
+def test_a_message_that_does_not_deserialize_is_refused_before_anything_is_published(tmp_path):
+    """A message cut short was published raw on the first pass; on a loop, restamping it ended in rclpy's
+    RMWError traceback."""
+    whole = serialize_message(JointState(name=list(JOINT_NAMES), position=[0.1] * 4))
+    bag = _joint_bag(tmp_path / "damaged", 10**9 + 10 * MS * np.arange(10), 10**9 + 10 * MS * np.arange(10),
+                     raw_at={5: whole[:30]})
+    refusal = (f"{bag}: message 6 on /joint_states (logged at 1.050000000 s) does not deserialize as "
+               "sensor_msgs/msg/JointState (cut short, damaged or of another type); nothing was published")
+    with ros_context() as context:
+        node = Node("replay_test", context=context)
+        with pytest.raises(InputDataError, match=re.escape(refusal)):
+            BagPlayer(node, bag)
+        assert node.count_publishers("/joint_states") == 0
+        node.destroy_node()
+    result = ncd_here("replay", bag, "--wait", "0")
+    assert_one_line_exit_2(result, refusal)
+    assert result.stdout == ""
+
+
+def test_ctrl_c_while_a_loop_restamps_a_message_is_ctrl_c(short_bag, monkeypatch):
+    """A Python signal handler's KeyboardInterrupt, raised while rclpy builds the decoded message, came out of
+    ``deserialize_message`` as pybind11's TypeError "Unable to convert function return value" (a traceback)."""
+    def interrupted(self, **kwargs):
+        raise KeyboardInterrupt
+
+    with ros_context() as context:
+        node = Node("replay_test", context=context)
+        player = BagPlayer(node, short_bag[0], topics=["/joint_states"])
+        monkeypatch.setattr(JointState, "__init__", interrupted)  # as Ctrl-C's handler raises it in there
+        with pytest.raises(KeyboardInterrupt):
+            player.play(math.inf, passes=2)
+        node.destroy_node()
+
+
+def test_only_installed_ros2_message_classes_are_message_classes(tmp_path, monkeypatch):
+    """A bag names its types: ``os/system`` gave the builtin function os.system to create a publisher with (an
+    AttributeError traceback), ``this/msg/Zen`` imported ``this`` (the Zen of Python on stdout) before the
+    refusal, and a class that is no rosidl message was taken."""
+    (tmp_path / "plain_msgs" / "msg").mkdir(parents=True)
+    (tmp_path / "plain_msgs" / "__init__.py").write_text("")
+    (tmp_path / "plain_msgs" / "msg" / "__init__.py").write_text("class Thing:\n    pass\n")
+    monkeypatch.syspath_prepend(tmp_path)
+    monkeypatch.delitem(sys.modules, "this", raising=False)
+    for msgtype, hint in (("os/system", "a ROS 2 message type is named package/msg/Type"),
+                          ("this/msg/Zen", "no installed Python module this.msg with a message Zen"),
+                          ("plain_msgs/msg/Thing", "no installed Python module plain_msgs.msg with a message Thing"),
+                          ("sensor_msgs/msg/joint_state", "a ROS 2 message type is named package/msg/Type"),
+                          ("sensor_msgs/srv/JointState", "a ROS 2 message type is named package/msg/Type")):
+        with pytest.raises(InputDataError, match=re.escape(f"message type '{msgtype}' is not a ROS 2 message type "
+                                                           f"installed here ({hint}")):
+            message_class(msgtype)
+    assert "this" not in sys.modules
+
+
+@pytest.mark.parametrize("msgtype", ["os/system", "this/msg/Zen"])
+def test_ncd_replay_of_a_bag_of_such_a_type_is_one_line_naming_bag_and_topic(tmp_path, msgtype, monkeypatch):
+    from rosbags.rosbag2 import Writer
+
+    monkeypatch.delitem(sys.modules, "this", raising=False)
+    bag = tmp_path / "typed"
+    with Writer(bag, version=BAG_VERSION, storage_plugin=STORAGES["mcap"]) as writer:
+        connection = writer.add_connection("/x", msgtype, msgdef="int32 data", rihs01="RIHS01_" + "0" * 64)
+        writer.write(connection, 10**9, b"\x00\x01\x00\x00\x05\x00\x00\x00")
+    result = ncd_here("replay", bag, "--wait", "0")
+    assert_one_line_exit_2(result, f"{bag}: topic /x: message type", "is not a ROS 2 message type installed here")
+    assert result.stdout == "" and "this" not in sys.modules
 
 
 def test_ncd_replay_of_a_missing_bag_is_one_line_and_status_2(tmp_path):

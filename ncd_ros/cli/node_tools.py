@@ -84,11 +84,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     replay = subparsers.add_parser(
         "replay", help="publish a bag's topics with their recorded timing (ros2 bag is not on PyPI)",
         description="Publish the messages of a bag (JointState, wrench, contact, ...) on their topics at real "
-                    "time x --rate. Looping shifts the stamps of later passes so they keep increasing.")
+                    "time x --rate. Looping shifts the log times and nonzero stamps of later passes so they keep "
+                    "increasing; it is refused for a bag whose messages share one log time, and stops before a pass "
+                    "would stamp past 2038-01-19 03:14:07 UTC, the end of builtin_interfaces/Time.")
     replay.add_argument("bag", metavar="BAG", help="bag folder, .mcap or .db3")
     replay.add_argument("--rate", type=_replay_rate, default=1.0,
                         help="speed factor from 0.001 to 1000 (default 1 = real time; inf = as fast as possible)")
-    replay.add_argument("--loop", action="store_true", help="repeat until interrupted")
+    replay.add_argument("--loop", action="store_true", help="repeat until interrupted (or 2038 in the stamps)")
     replay.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics (default: all)")
     replay.add_argument("--wait", type=non_negative, default=2.0, metavar="S",
                         help="wait up to S seconds for a subscriber on every topic first (default 2)")

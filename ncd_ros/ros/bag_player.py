@@ -1,32 +1,42 @@
 """Bag replay without ``ros2 bag`` (not on PyPI): a bag's topics published with their recorded timing.
 
-The bag is read through :func:`ncd_ros.data.bag_io.iter_bag_messages` and its raw CDR is published as is. When
-looping, every pass after the first is shifted in time (log time and ``header.stamp``) by one bag length
-plus one sample period, so a subscriber sees one continuous, strictly increasing stream rather than stamps
-jumping back (which the gait-phase node would reject). The whole bag is held in memory: a replay tool for
-recordings of minutes, not hours.
+The bag is read through :func:`ncd_ros.data.bag_io.iter_bag_messages`; every message is deserialized once as it
+is loaded, so a damaged one is refused before anything is published, and its raw CDR is published as is. When
+looping, every pass after the first is shifted in time (log time and nonzero ``header.stamp``) by the larger of
+the bag's log-time span and its longest header-stamp span on a topic, plus one period, so a subscriber sees one
+continuous stream rather than stamps jumping back (which the gait-phase node would reject). A zero stamp (a
+driver that never stamps) stays zero. A loop of a bag whose messages share one log time is refused (nothing
+would pace it), and a loop stops before the first pass whose stamps would pass what ``builtin_interfaces/Time``
+holds (2038). The whole bag is held in memory: a replay tool for recordings of minutes, not hours.
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.machinery
+import importlib.util
 import itertools
 import math
+import re
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
 from rclpy.duration import Duration
+from rclpy.exceptions import NoTypeSupportImportedException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
+from rclpy.type_support import check_is_valid_msg_type
 
 from ncd_ros.data.bag_io import iter_bag_messages
-from ncd_ros.errors import InputDataError
+from ncd_ros.errors import InputDataError, brief
 from ncd_ros.vocabulary import NS_PER_S
 
 # Reliable like the drivers that recorded such topics (ros2_control's joint_state_broadcaster): it reaches
@@ -34,17 +44,65 @@ from ncd_ros.vocabulary import NS_PER_S
 REPLAY_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 DISCOVERY_SETTLE_S = 0.5  # after the publisher has matched the subscribers, for them to match it in turn
 DELIVERY_TIMEOUT_S = 5.0  # at the end, for reliable subscribers to acknowledge the last messages
+MIN_PERIOD_NS = 1_000_000  # the least step a loop puts between one pass and the next (1 ms)
+TIME_MAX_NS = 2**31 * NS_PER_S - 1  # the last stamp builtin_interfaces/Time holds (sec is int32): 2038-01-19
+# A ROS 2 message type name: package (lower case, digits, underscores), "msg", type (CamelCase).
+MESSAGE_TYPE = re.compile(r"(?P<package>[a-z][a-z0-9_]*)/msg/(?P<name>[A-Z][A-Za-z0-9]*)")
 
 
 def message_class(msgtype: str) -> type:
     """``sensor_msgs/msg/JointState`` -> the ``sensor_msgs.msg.JointState`` class (rosidl_runtime_py is not
-    on PyPI); InputDataError if no installed message package provides it."""
-    package, _, name = msgtype.rpartition("/")
+    on PyPI); InputDataError unless it is a message class of an installed ROS 2 package.
+
+    A bag names whatever type it likes: only a ROS 2 message type name is looked up, and only the package's
+    ``msg`` module is imported, once importlib finds it (``os/system`` gave a builtin function to create a
+    publisher with, ``this/msg/Zen`` imported ``this``, which prints the Zen of Python)."""
+    match = MESSAGE_TYPE.fullmatch(msgtype)
+    if match is None:
+        hint = "a ROS 2 message type is named package/msg/Type; replay the other topics with --topics"
+    else:
+        cls = _installed_message_class(match["package"], match["name"])
+        if cls is not None:
+            return cls
+        hint = (f"no installed Python module {match['package']}.msg with a message {match['name']}: install that "
+                f"package's messages (on PyPI: ros-jazzy-{match['package'].replace('_', '-')}, where it exists), "
+                "or replay the other topics with --topics")
+    raise InputDataError(f"message type {brief(msgtype, 100)} is not a ROS 2 message type installed here ({hint})")
+
+
+def _installed_message_class(package: str, name: str) -> type | None:
+    """The rosidl message class ``package.msg.name``, or None; nothing is imported unless ``package.msg`` is
+    found (a top-level module, such as ``this``, is not a package and has no ``msg`` in it)."""
+    spec = importlib.util.find_spec(package)
+    if spec is None or spec.submodule_search_locations is None:
+        return None
+    if importlib.machinery.PathFinder.find_spec(f"{package}.msg", list(spec.submodule_search_locations)) is None:
+        return None
+    cls = getattr(importlib.import_module(f"{package}.msg"), name, None)
+    if not isinstance(cls, type):
+        return None
     try:
-        return getattr(importlib.import_module(package.replace("/", ".")), name)
-    except (ImportError, AttributeError, ValueError):
-        raise InputDataError(f"message type {msgtype} is not installed (no Python module "
-                             f"{package.replace('/', '.')} with {name})") from None
+        check_is_valid_msg_type(cls)  # rclpy's own test: a message class with its type support
+    except (AttributeError, NoTypeSupportImportedException, RuntimeError):
+        return None
+    return cls
+
+
+def _deserialize(raw: bytes, cls: type) -> Any:
+    """rclpy's ``deserialize_message``, with a signal that arrives during it raised as itself: Ctrl-C's
+    KeyboardInterrupt (or SIGTERM's ``Terminated``), raised inside rclpy's conversion to Python, came out as
+    pybind11's TypeError "Unable to convert function return value" (281 of 300 interrupts of a decoding loop)."""
+    try:
+        return deserialize_message(raw, cls)
+    except TypeError as error:
+        cause = error.__cause__
+        if isinstance(cause, BaseException) and not isinstance(cause, Exception):
+            raise cause from None
+        raise
+
+
+def _log_time(log_time_ns: int) -> str:
+    return f"{log_time_ns // NS_PER_S}.{log_time_ns % NS_PER_S:09d} s"
 
 
 @dataclass(frozen=True)
@@ -52,6 +110,7 @@ class BagMessage:
     topic: str
     log_time_ns: int
     raw: bytes
+    stamp_ns: int | None  # header.stamp, moved on later passes of a loop; None: no header, or a zero stamp
 
 
 class BagPlayer:
@@ -62,16 +121,48 @@ class BagPlayer:
         self.bag = Path(bag)
         self.messages: list[BagMessage] = []
         self.types: dict[str, type] = {}
+        counts: dict[str, int] = {}
         for topic, msgtype, log_time_ns, raw in iter_bag_messages(self.bag, None if topics is None else list(topics)):
             if topic not in self.types:
-                self.types[topic] = message_class(msgtype)
-            self.messages.append(BagMessage(topic, log_time_ns, raw))
+                try:
+                    self.types[topic] = message_class(msgtype)
+                except InputDataError as error:
+                    raise InputDataError(f"{self.bag}: topic {topic}: {error}") from None
+            counts[topic] = counts.get(topic, 0) + 1
+            try:
+                decoded = _deserialize(raw, self.types[topic])
+            except Exception:
+                raise InputDataError(
+                    f"{self.bag}: message {counts[topic]} on {topic} (logged at {_log_time(log_time_ns)}) does not "
+                    f"deserialize as {msgtype} (cut short, damaged or of another type); nothing was published"
+                ) from None
+            self.messages.append(BagMessage(topic, log_time_ns, raw, _stamp_ns(decoded)))
         if not self.messages:
             raise InputDataError(f"{self.bag}: no messages to replay")
         self.publishers = {topic: node.create_publisher(cls, topic, REPLAY_QOS) for topic, cls in self.types.items()}
         log_times = np.array([message.log_time_ns for message in self.messages])
+        self.log_span_ns = int(log_times[-1] - log_times[0])
         steps = np.diff(np.unique(log_times))
-        self.loop_shift_ns = int(log_times[-1] - log_times[0] + (np.median(steps) if steps.size else 0))
+        period_ns = max(MIN_PERIOD_NS, int(np.median(steps)) if steps.size else 0)
+        stamps: dict[str, list[int]] = {}
+        for message in self.messages:
+            if message.stamp_ns is not None:
+                stamps.setdefault(message.topic, []).append(message.stamp_ns)
+        stamp_span_ns = max((max(each) - min(each) for each in stamps.values()), default=0)
+        # Both the log times and every topic's stamps of one pass come after all of the pass before.
+        self.loop_shift_ns = max(self.log_span_ns, stamp_span_ns) + period_ns
+        latest = max((max(each) for each in stamps.values()), default=None)
+        # how many passes stay within builtin_interfaces/Time (None: no stamp to move, any number)
+        self.passes_that_fit = None if latest is None else max(1, 1 + (TIME_MAX_NS - latest) // self.loop_shift_ns)
+
+    def check_passes(self, passes: int | None) -> None:
+        """InputDataError if the bag cannot be played ``passes`` times (``None``: until interrupted): a loop of a
+        bag whose messages share one log time would have nothing to pace it but the 1 ms between passes (a bag
+        of one message, its stamp moved 1 ms a pass, is a 1 kHz stream that never was)."""
+        if (passes is None or passes > 1) and self.log_span_ns == 0:
+            raise InputDataError(f"{self.bag}: its {len(self.messages)} message(s) are all logged at "
+                                 f"{_log_time(self.messages[0].log_time_ns)}, so a loop would have no recorded "
+                                 "timing to pace it; replay it without --loop")
 
     def wait_for_subscribers(self, timeout_s: float, settle_s: float = DISCOVERY_SETTLE_S) -> bool:
         """Wait (up to ``timeout_s``) until every topic has a subscriber, then ``settle_s`` more, so the first
@@ -95,11 +186,13 @@ class BagPlayer:
              after_publish: Callable[[str], None] | None = None) -> int:
         """Publish at ``rate`` x real time (``math.inf``: no pacing); returns the number of messages sent.
 
-        ``passes``: how often to play the bag (``None``: until interrupted). ``after_publish(topic)`` runs
-        after each message, e.g. to wait for a subscriber's answer in a lock-step test.
+        ``passes``: how often to play the bag (``None``: until interrupted), fewer when a later pass would stamp
+        messages past 2038 (logged as a warning). ``after_publish(topic)`` runs after each message, e.g. to wait for
+        a subscriber's answer in a lock-step test.
         """
         if not rate > 0:
             raise InputDataError(f"replay rate must be positive, not {rate}")
+        self.check_passes(passes)
         origin_ns = self.messages[0].log_time_ns
         started = time.monotonic()
         sent = 0
@@ -135,19 +228,31 @@ class BagPlayer:
 
     def _passes(self, passes: int | None) -> Iterator[tuple[int, BagMessage]]:
         for index in itertools.count() if passes is None else range(passes):
+            if self.passes_that_fit is not None and index >= self.passes_that_fit:
+                self.node.get_logger().warning(
+                    f"loop stopped after {index} pass(es) of {self.bag}: pass {index + 1} would stamp messages past "
+                    "the end of builtin_interfaces/Time (sec is int32: 2038-01-19 03:14:07 UTC)")
+                return
             for message in self.messages:
                 yield index * self.loop_shift_ns, message
 
     def _shifted(self, message: BagMessage, shift_ns: int) -> object:
-        """The raw bytes on the first pass; later passes decode the message to move its header stamp."""
-        if shift_ns == 0:
+        """The raw bytes, unless there is a stamp to move (later passes): then the message decoded and
+        restamped (it deserialized when loaded, so it does again)."""
+        if shift_ns == 0 or message.stamp_ns is None:
             return message.raw
-        decoded = deserialize_message(message.raw, self.types[message.topic])
-        header = getattr(decoded, "header", None)
-        if header is not None:
-            total = header.stamp.sec * NS_PER_S + header.stamp.nanosec + shift_ns
-            header.stamp.sec, header.stamp.nanosec = divmod(total, NS_PER_S)
+        decoded = _deserialize(message.raw, self.types[message.topic])
+        decoded.header.stamp.sec, decoded.header.stamp.nanosec = divmod(message.stamp_ns + shift_ns, NS_PER_S)
         return decoded
+
+
+def _stamp_ns(decoded: Any) -> int | None:
+    """A message's ``header.stamp`` in ns, None if it has none or it is zero (a driver that never stamps: a
+    loop keeps it zero rather than inventing stamps that then repeat pass after pass)."""
+    stamp = getattr(getattr(decoded, "header", None), "stamp", None)
+    if not isinstance(stamp, Time) or (stamp.sec == 0 and stamp.nanosec == 0):
+        return None
+    return stamp.sec * NS_PER_S + stamp.nanosec
 
 
 def replay(bag: str | Path, topics: Iterable[str] | None, *, wait_s: float, rate: float,
@@ -160,10 +265,12 @@ def replay(bag: str | Path, topics: Iterable[str] | None, *, wait_s: float, rate
     try:
         node = Node("bag_player")
         player = BagPlayer(node, bag, topics)
+        passes = None if loop else 1
+        player.check_passes(passes)  # before waiting for subscribers
         if not player.wait_for_subscribers(wait_s):
             node.get_logger().warning(f"no subscriber after {wait_s:g} s on {', '.join(player.unsubscribed())}; "
                                       "playing anyway")
-        sent = player.play(rate, passes=None if loop else 1)
+        sent = player.play(rate, passes=passes)
         if not player.wait_for_delivery():
             node.get_logger().warning(f"a reliable subscriber did not acknowledge the last messages within "
                                       f"{DELIVERY_TIMEOUT_S:g} s")
