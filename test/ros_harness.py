@@ -21,9 +21,11 @@ from typing import Any
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import Log
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState, TimeReference
 from std_msgs.msg import Float32, UInt8
 
@@ -88,6 +90,22 @@ class Probe(Node):
     def event_list(self) -> list[tuple[str, float, float]]:
         """``(source, time_ref, header.stamp)`` of every event received, in order."""
         return [(e.source, stamp_seconds(e.time_ref), stamp_seconds(e.header.stamp)) for e in self.events]
+
+
+class LogProbe(Node):
+    """Reads ``/rosout`` as a log viewer does: every line the nodes of this context log, on rcl's rosout QoS (kept
+    for late joiners), so a line logged before discovery completes still arrives."""
+
+    def __init__(self, context: Context):
+        super().__init__("log_probe", context=context)
+        self.lines: list[Log] = []
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(Log, "/rosout", self.lines.append, qos)
+
+    def of(self, logger: str, containing: str = "") -> list[str]:
+        """The lines of ``logger`` (``gait.gait_phase_node``, ``slip_mpc_node``) that contain ``containing``."""
+        return [line.msg for line in self.lines if line.name == logger and containing in line.msg]
 
 
 def diagnostic_values(status: DiagnosticStatus) -> dict[str, str]:

@@ -154,13 +154,15 @@ def test_bad_training_parameters_are_refused_before_the_recording_is_read(tmp_pa
         assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
         assert str(path) in result.stderr and all(f"{name} must be" in result.stderr for name in names.split(", "))
     repeated = ncd_here("train", missing, "-o", tmp_path / "m.npz", "--joint-names", "left_hip", "left_hip")
-    assert repeated.returncode == 2 and "--joint-names: joint names left_hip given twice" in repeated.stderr
+    assert repeated.returncode == 2 and "--joint-names: joint names 'left_hip' given twice" in repeated.stderr
     path.write_text("joint_names: [left_hip, left_hip, right_hip, right_knee]\n")  # blamed on the config
     repeated = ncd_here("train", missing, "-o", tmp_path / "m.npz", "--config", path)
-    assert repeated.returncode == 2 and f"{path}: joint_names: joint names left_hip given twice" in repeated.stderr
+    assert repeated.returncode == 2 and f"{path}: joint_names: joint names 'left_hip' given twice" in repeated.stderr
     # names a model file may not hold: they were trained on, written, and refused when the model was read
     invisible = ncd_here("train", missing, "-o", tmp_path / "m.npz", "--joint-names", "left\u00a0hip", "left_knee")
     assert_one_line_exit_2(invisible, "--joint-names: joint names 'left\\xa0hip' hold a control character")
+    blank = ncd_here("train", missing, "-o", tmp_path / "m.npz", "--joint-names", " ", "left_knee")  # no joint's
+    assert_one_line_exit_2(blank, "--joint-names: joint names ' ' hold", "or are blank")
     path.write_text('transition_names: {all1->all2: "left\\theel"}\n')
     assert_one_line_exit_2(ncd_here("train", missing, "-o", tmp_path / "m.npz", "--config", path),
                            "transition_names must be a mapping of transitions to printable event names")

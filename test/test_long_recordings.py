@@ -182,5 +182,5 @@ def test_both_bag_readers_refuse_what_the_other_refuses(tmp_path):
     twice = ("left_hip", "left_hip", "right_hip", "right_knee")
     for read in (lambda: read_recording(bag, joint_names=twice),
                  lambda: list(BagRecordingStream(bag, joint_names=twice))):
-        with pytest.raises(InputDataError, match=r"joint names left_hip given twice"):
+        with pytest.raises(InputDataError, match=r"joint names 'left_hip' given twice"):
             read()

@@ -2,7 +2,8 @@
 
 In-process (ros_harness): each crafted or unreadable model file set through the parameter service is refused
 and the node answers the next 100 good samples exactly as before; the input layout cache stays bounded; the
-spin loop hands the heap a burst left free back to the system once the burst is over. As real processes (the
+spin loop hands the heap a burst left free back to the system once the burst is over; hostile names reach the
+logs escaped and bounded, and joint_names the CLI refuses are refused. As real processes (the
 installed executables): the gait node's RSS returns to its start after a flood; SIGINT and SIGTERM while input
 flows end every node with exit 0 and no traceback, and a SLIP simulator given an impossible rate refuses to
 start in one line.
@@ -23,11 +24,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_context)
     DOMAIN_ID,
     TIMEOUT_S,
+    LogProbe,
     NodeHarness,
     joint_state,
     ros_context,
@@ -37,8 +40,9 @@ from ros_harness import (  # noqa: F401 (the fixtures start_node, ros_test_conte
 from sensor_msgs.msg import JointState
 from test_model_safety import crafted, npy_bytes, zip_model
 
-from ncd_ros.gait.estimator import StreamingEstimator
-from ncd_ros.ros.gait_phase_node import MAX_LAYOUT_NAMES, MAX_LAYOUTS, _Pipeline, build_pipeline
+from ncd_ros.errors import InputDataError
+from ncd_ros.gait.estimator import UNKNOWN_MODE, StreamingEstimator
+from ncd_ros.ros.gait_phase_node import MAX_LAYOUT_NAMES, MAX_LAYOUTS, GaitPhaseNode, _Pipeline, build_pipeline
 from ncd_ros.ros.messages import INPUT_QOS, stamp_seconds
 from ncd_ros.ros.runtime import FreedHeapReturner, unless_shut_down
 
@@ -180,6 +184,91 @@ def test_a_message_of_more_names_than_a_robot_has_joints_is_read_but_not_remembe
         positions, _ = pipeline.select(message)
         assert positions == [0.5] * len(names)
     assert [len(layout) for layout in pipeline.layouts] == [MAX_LAYOUT_NAMES]
+
+
+# A JointState's names as a hostile publisher sends them: a forged log line with an escape sequence, names of
+# megabytes, and more names than any robot has joints.
+FORGED = ["left_hip\x1b[2J\x1b[31m", "left_knee\n[ERROR] [1798209000.000000000] [gait.gait_phase_node]: FORGED LINE",
+          "right_hip", "right_knee"]
+HUGE = ["n" * 2_000_000 + str(i) for i in range(5)]
+MANY = [f"joint_{i:06d}" for i in range(200_000)]
+MAX_LOG_LINE = 2000  # characters: ten names of 60 and the sentence around them
+
+
+def assert_escaped_and_bounded(line: str) -> None:
+    assert "\n" not in line and "\x1b" not in line, line
+    assert len(line) <= MAX_LOG_LINE, len(line)
+
+
+@pytest.mark.parametrize(("names", "shown"), [(FORGED, "'left_knee\\n[ERROR] [1798209"), (HUGE, "nnn...nnn"),
+                                              (MANY, "'joint_000009' and 199990 more")],
+                         ids=["forged line", "5 names of 2 MB", "200,000 names"])
+def test_the_gait_node_logs_a_messages_names_escaped_and_bounded(start_node, dev_model_path, names, shown):
+    """The names of a refused sample reached the log raw and whole: a newline forged a log line of the node's own,
+    five names of 2,000,000 characters made one line of 10 MB."""
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE_MS)
+    logs = LogProbe(harness.context)
+    harness.executor.add_node(logs)
+    assert harness.send(joint_state(1.0, names, [0.1] * len(names))) == UNKNOWN_MODE
+    assert harness.spin_until(lambda: logs.of("gait.gait_phase_node", "rejected (missing_joint)"))
+    [line] = logs.of("gait.gait_phase_node", "rejected (missing_joint)")
+    assert_escaped_and_bounded(line)
+    assert shown in line
+    logs.destroy_node()
+
+
+def test_the_slip_nodes_log_a_messages_names_escaped_and_bounded(slip_model_path):
+    """A state or a control of 200,000 names was one /rosout line of 11.4 MB, names with a newline or an escape
+    sequence reached it raw."""
+    from ncd_ros.ros.messages import time_message as stamp
+    from ncd_ros.ros.slip_mpc_node import SlipMpcNode
+    from ncd_ros.ros.slip_sim_node import SlipSimNode
+
+    with ros_context() as context:
+        simulator = SlipSimNode(context=context)
+        controller = SlipMpcNode(context=context, parameter_overrides=[rclpy.parameter.Parameter(
+            "model_path", value=str(slip_model_path))])
+        logs = LogProbe(context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(logs)
+        message = JointState(name=[*FORGED, *MANY], position=[0.0] * 5, effort=[0.0] * 2)
+        message.header.stamp = stamp(0.0)
+        simulator.on_control(message)
+        controller.on_state(message)
+        deadline = time.monotonic() + TIMEOUT_S
+        while not (logs.of("slip_sim_node", "ignoring") and logs.of("slip_mpc_node", "ignoring")) \
+                and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        lines = logs.of("slip_sim_node", "ignoring") + logs.of("slip_mpc_node", "ignoring")
+        executor.shutdown()
+        for node in (logs, controller, simulator):
+            node.destroy_node()
+    assert len(lines) == 2
+    for line in lines:
+        assert_escaped_and_bounded(line)
+        assert "'left_knee\\n[ERROR] [1798209" in line and "'joint_000005' and 199994 more" in line
+
+
+def test_joint_names_the_cli_refuses_are_refused_by_name(start_node, ros_test_context, dev_model_path, dev_model,
+                                                         good):
+    """An empty, blank, control-character or invisible name was accepted as joint_names: every later sample was
+    rejected as missing_joint. A refusal quoted the whole request: five names of 2,000,000 characters, a reason of
+    10 MB."""
+    stamps, names, positions = good
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE_MS)
+    for bad in ("", " ", "\x1b[2J", "\u200b"):
+        [result] = harness.set_parameters(joint_names=[bad, *dev_model.joint_names[1:]])
+        assert not result.successful, repr(bad)
+        assert result.reason.startswith("joint_names: ") and repr(bad) in result.reason, result.reason
+    [result] = harness.set_parameters(joint_names=HUGE)
+    assert not result.successful and "joint_names" in result.reason and len(result.reason) <= MAX_LOG_LINE
+    assert harness.node.get_parameter("joint_names").value == list(dev_model.joint_names)
+    modes = [harness.send(joint_state(s, names, row)) for s, row in zip(stamps, positions, strict=True)]
+    assert modes == list(StreamingEstimator(dev_model).run(stamps, positions).modes)
+    with pytest.raises(InputDataError, match=r"^joint_names: joint names '' hold"):  # and at start-up
+        GaitPhaseNode(context=ros_test_context, parameter_overrides=[
+            rclpy.parameter.Parameter("model_path", value=str(dev_model_path)),
+            rclpy.parameter.Parameter("joint_names", value=["", *dev_model.joint_names[1:]])])
 
 
 class FakeHeap:

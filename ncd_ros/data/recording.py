@@ -12,7 +12,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ncd_ros.errors import InputDataError
+from ncd_ros.errors import InputDataError, names_shown
 
 MAX_JOINT_VALUE = 1e6
 """Largest joint position or velocity magnitude a reader accepts: far beyond any joint in radians or degrees, so
@@ -32,14 +32,16 @@ def check_magnitude(where: str, stamps: np.ndarray, values: np.ndarray, joint_na
 def check_joint_names(names: Sequence[str], where: str) -> None:
     """InputDataError naming ``where`` if a joint is named twice (each name is one column, and the same joint fed
     into two model columns gives events that are wrong, not an error), or with a character a model file may not
-    hold (a control character or an invisible space: the model would be written, then refused when read)."""
+    hold (a control character or an invisible space: the model would be written, then refused when read), or
+    blank (no JointState names a joint so: the node's ``joint_names`` would reject every sample). The names are
+    shown escaped and bounded: the node's parameter request comes from anyone on the network."""
     repeated = sorted({name for name in names if list(names).count(name) > 1})
     if repeated:
-        raise InputDataError(f"{where}: joint names {', '.join(repeated)} given twice (each joint is one column)")
-    unprintable = [name for name in names if not name.isprintable()]
-    if unprintable:
-        raise InputDataError(f"{where}: joint names {', '.join(map(repr, unprintable))} hold a control character "
-                             "or an invisible space; name the joints in printable characters")
+        raise InputDataError(f"{where}: joint names {names_shown(repeated)} given twice (each joint is one column)")
+    unfit = [name for name in names if not (name.isprintable() and name.strip())]
+    if unfit:
+        raise InputDataError(f"{where}: joint names {names_shown(unfit)} hold a control character or an invisible "
+                             "space, or are blank; name the joints in printable characters")
 
 
 def _time_mask(stamps: np.ndarray, start: float, end: float) -> np.ndarray:

@@ -40,8 +40,9 @@ from rclpy.qos_overriding_options import InvalidQosOverridesError, QosCallbackRe
 from sensor_msgs.msg import JointState, TimeReference
 from std_msgs.msg import Float32, Header, UInt8
 
+from ncd_ros.data.recording import check_joint_names
 from ncd_ros.data.units import rate_mismatch
-from ncd_ros.errors import InputDataError, ModelFileError, NcdError, one_line
+from ncd_ros.errors import InputDataError, ModelFileError, NcdError, names_shown, one_line
 from ncd_ros.gait.estimator import UNKNOWN_MODE, InvalidSample, StreamingEstimator
 from ncd_ros.gait.model import GaitModel
 from ncd_ros.gait.phase import UNKNOWN_PHASE, StridePhases
@@ -77,7 +78,6 @@ MODEL_DEFAULT = -1.0  # min_dwell_ms / max_gap_ms: "use the model's (estimator's
 MAX_LAYOUTS = 16
 MAX_LAYOUT_NAMES = 256
 MAX_QOS_DEPTH = 2**31 - 1  # DDS keeps a history depth in an int32
-MAX_NAMES_SHOWN = 10  # of a refused message's names in its log line (a message may carry thousands)
 MIN_RATE_SAMPLES = 10  # samples in a diagnostics period before their stamps' rate is compared with the model's
 
 # Parameters that define the model pipeline: setting any of them builds (and validates) a new one first.
@@ -206,13 +206,12 @@ class _Pipeline:
         return positions, [velocity[column] for column in columns]
 
     def _refuse_layout(self, names: tuple[str, ...]) -> NoReturn:
-        """InvalidSample for names that miss a model joint, or list one twice (which of the two is it?)."""
-        shown = ", ".join(names[:MAX_NAMES_SHOWN]) + (f" and {len(names) - MAX_NAMES_SHOWN} more"
-                                                      if len(names) > MAX_NAMES_SHOWN else "")
+        """InvalidSample for names that miss a model joint, or list one twice (which of the two is it?). The
+        message's names are shown escaped and bounded (:func:`names_shown`): any publisher's names reach the log."""
+        shown = names_shown(names)
         missing = [name for name in self.input_names if name not in names]
         if missing:
-            raise InvalidSample("missing_joint", f"joint {', '.join(missing)} missing (message has "
-                                                 f"{shown or 'no names'})")
+            raise InvalidSample("missing_joint", f"joint {', '.join(missing)} missing (message has {shown})")
         repeated = [name for name in self.input_names if names.count(name) > 1]
         raise InvalidSample("duplicate_joint", f"joint {', '.join(repeated)} named twice (message has {shown})")
 
@@ -233,12 +232,14 @@ def load_model(path: str) -> GaitModel:
 
 
 def build_pipeline(values: Mapping[str, Any], model: GaitModel) -> _Pipeline:
-    """Everything the parameter ``values`` describe around ``model``; ModelFileError if they do not fit it."""
+    """Everything the parameter ``values`` describe around ``model``; ModelFileError if they do not fit it,
+    InputDataError for ``joint_names`` the CLI refuses too (named twice, blank, not printable)."""
     input_names = tuple(values["joint_names"])
-    if len(input_names) != len(model.joint_names) or len(set(input_names)) != len(input_names):
+    if len(input_names) != len(model.joint_names):
         raise ModelFileError(
-            f"{values['model_path']}: joint_names {list(input_names)} must name the model's "
-            f"{len(model.joint_names)} joints {list(model.joint_names)} once each, in that order")
+            f"{values['model_path']}: joint_names {names_shown(input_names)} must name the model's "
+            f"{len(model.joint_names)} joints {names_shown(model.joint_names)} once each, in that order")
+    check_joint_names(input_names, "joint_names")
     _check_times(values, model)
     estimator = StreamingEstimator(model, min_dwell_s=_optional_seconds(values["min_dwell_ms"]),
                                    max_gap_s=_optional_seconds(values["max_gap_ms"]))

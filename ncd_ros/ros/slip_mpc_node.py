@@ -20,7 +20,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ncd_ros.data.recording import MAX_JOINT_VALUE
-from ncd_ros.errors import NcdError
+from ncd_ros.errors import NcdError, names_shown
 from ncd_ros.ros.messages import named_values, stamp_seconds
 from ncd_ros.ros.runtime import create_node_or_exit, declare_parameters, parse_node_arguments, spin
 from ncd_ros.slip.control import CONTROLLERS, CostWeights
@@ -78,7 +78,7 @@ class SlipMpcNode(Node):
                                    throttle_duration_sec=1.0)
         state = named_values(message.name, message.position, STATE_NAMES)
         if state is None:
-            self.get_logger().warning(f"ignoring state {list(message.name)} = {list(message.position)[:8]}: "
+            self.get_logger().warning(f"ignoring state {list(message.position[:8])} of {names_shown(message.name)}: "
                                       f"expected {', '.join(STATE_NAMES)}, finite and within "
                                       f"+-{MAX_JOINT_VALUE:g}", throttle_duration_sec=1.0)
             return

@@ -22,7 +22,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8
 
-from ncd_ros.errors import NcdError
+from ncd_ros.errors import NcdError, names_shown
 from ncd_ros.ros.messages import named_values, stamp_seconds, time_message
 from ncd_ros.ros.runtime import create_node_or_exit, declare_parameters, parse_node_arguments, spin
 from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, SlipParams, SlipSimulator, initial_state
@@ -75,7 +75,7 @@ class SlipSimNode(Node):
         control = named_values(message.name, message.effort, CONTROL_NAMES)
         stamp = stamp_seconds(message.header.stamp)
         if control is None:
-            self._ignore(f"control {list(message.name)} = {list(message.effort)[:8]}: expected "
+            self._ignore(f"control {list(message.effort[:8])} of {names_shown(message.name)}: expected "
                          f"{', '.join(CONTROL_NAMES)}, finite")
             return
         if message.header.stamp.nanosec >= NS_PER_S or stamp > self.simulator.time + STAMP_MATCH_S:
