@@ -3,10 +3,10 @@
 In-process (ros_harness): each crafted or unreadable model file set through the parameter service is refused
 and the node answers the next 100 good samples exactly as before; the input layout cache stays bounded; the
 spin loop hands the heap a burst left free back to the system once the burst is over; hostile names reach the
-logs escaped and bounded, and joint_names the CLI refuses are refused. As real processes (the
-installed executables): the gait node's RSS returns to its start after a flood; SIGINT and SIGTERM while input
-flows end every node with exit 0 and no traceback, and a SLIP simulator given an impossible rate refuses to
-start in one line.
+logs escaped and bounded, and joint_names the CLI refuses are refused; the SLIP controller ignores states no
+hopper can be in. As real processes (the installed executables): the gait node's RSS returns to its start after a
+flood; SIGINT and SIGTERM while input flows end every node with exit 0 and no traceback, and a SLIP simulator
+given an impossible rate refuses to start in one line.
 """
 
 from __future__ import annotations
@@ -247,6 +247,7 @@ def test_the_slip_nodes_log_a_messages_names_escaped_and_bounded(slip_model_path
     for line in lines:
         assert_escaped_and_bounded(line)
         assert "'left_knee\\n[ERROR] [1798209" in line and "'joint_000005' and 199994 more" in line
+    assert (simulator.ignored_controls.count, controller.ignored_states.count) == (1, 1)
 
 
 def test_joint_names_the_cli_refuses_are_refused_by_name(start_node, ros_test_context, dev_model_path, dev_model,
@@ -577,7 +578,7 @@ def test_the_slip_simulator_ignores_a_control_stamped_after_its_time(slip_model_
         for stray in (control(2**31 - 1.0), control(0.0, nanosec=4_000_000_000), control(0.02)):
             node.on_control(stray)
         node.on_control(control(0.01))
-        simulated, ignored = node.simulator.time, node.ignored_controls
+        simulated, ignored = node.simulator.time, node.ignored_controls.count
         node.destroy_node()
     assert simulated == pytest.approx(0.02) and ignored == 3
 
@@ -602,6 +603,39 @@ def test_a_slip_controller_fault_costs_one_control_and_the_node_answers_on(slip_
             node.on_state(JointState(header=Header(stamp=stamp(0.01 * k)), position=[0.0, 0.4, 1.6, 0.0, 0.0]))
         node.destroy_node()
     assert len(replies) == 1 and stamp_seconds(replies[0].header.stamp) == pytest.approx(0.02)
+
+
+def test_the_slip_controller_ignores_a_state_no_hopper_can_be_in(slip_model_path):
+    """One state at -1e6 m/s (within the +-1e6 a reader takes) was answered: the MPC's speed integral wound up to
+    about 1e4, and the hopper ran at 0.75 m/s instead of 0.4 for hours. Such states are now ignored and counted
+    before the controller sees them: its integral and warm-start plan stay those of a run without them."""
+    from std_msgs.msg import Header
+
+    from ncd_ros.ros.messages import time_message as stamp
+    from ncd_ros.ros.slip_mpc_node import SlipMpcNode
+
+    good = [0.0, 0.4, 1.6, 0.0, 0.0]
+    impossible = [[0.0, -1e6, 1.0, 0.0, 0.0], [0.0, 0.4, 1e6, 0.0, 0.0], [0.0, 0.4, -0.5, 0.0, 0.0],
+                  [0.0, 0.4, 1.6, 70.0, 0.0]]  # too fast, too high, below the ground, rising too fast
+
+    def run(states: list[list[float]]) -> tuple[list[JointState], SlipMpcNode]:
+        with ros_context() as context:
+            node = SlipMpcNode(context=context, parameter_overrides=[rclpy.parameter.Parameter(
+                "model_path", value=str(slip_model_path))])
+            replies: list[JointState] = []
+            node.control_publisher.publish = replies.append
+            for k, position in enumerate(states):
+                node.on_state(JointState(header=Header(stamp=stamp(0.01 * (k + 1))), position=position))
+            node.destroy_node()
+        return replies, node
+
+    replies, node = run([good, *impossible, good])
+    clean_replies, clean = run([good, good])
+    assert [stamp_seconds(reply.header.stamp) for reply in replies] == pytest.approx([0.01, 0.06])
+    assert [reply.effort for reply in replies] == [reply.effort for reply in clean_replies]
+    assert node.controller.speed_error_integral == clean.controller.speed_error_integral
+    assert np.array_equal(node.controller.plan, clean.controller.plan)
+    assert node.ignored_states.count == len(impossible)
 
 
 def test_the_slip_controller_skips_non_finite_states_and_keeps_answering(slip_model_path):

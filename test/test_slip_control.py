@@ -50,6 +50,19 @@ def test_sequential_action_control_hops_on_the_learned_model(model) -> None:
     assert not run.fell and run.states[-1, 0] > 1.0
 
 
+@pytest.mark.parametrize("controller", [SamplingMPC, SequentialActionController], ids=["sampling", "sac"])
+def test_one_wild_speed_cannot_wind_the_speed_integral_up(model, controller) -> None:
+    """Only the correction was clipped (to +-0.3 m/s): one observed speed of -1e6 m/s stored an integral of 1e4,
+    and the set-point stayed 0.3 m/s high for hours (1e4 / 0.003 per step). The integral itself is bounded now:
+    it holds the correction's limit, and a hopper 0.3 m/s too fast unwinds it in 100 steps."""
+    mpc = controller(model, CostWeights())
+    mpc(np.array([-1e6, 1.0, 0.0, 0.0]))  # [xdot_m, z_m, zdot_m, leg_dx]
+    assert mpc.speed_integral_gain * mpc.speed_error_integral == pytest.approx(mpc.max_speed_correction)
+    for _ in range(101):
+        mpc(np.array([0.7, 1.6, 0.0, 0.0]))
+    assert mpc.speed_error_integral < 0
+
+
 def test_cli_train_control_evaluate(tmp_path: Path) -> None:
     model_path, bag = tmp_path / "slip.npz", tmp_path / "train_bag"
 

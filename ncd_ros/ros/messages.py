@@ -1,5 +1,6 @@
-"""What the nodes share at the message level: ROS stamps <-> seconds, the gait-phase node's name and the QoS of
-its topics (which the benchmark relay copies, so the two are measured on the same terms)."""
+"""What the nodes share at the message level: ROS stamps <-> seconds, how a bad message is ignored, the gait-phase
+node's name and the QoS of its topics (which the benchmark relay copies, so the two are measured on the same
+terms)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from rclpy.impl.rcutils_logger import RcutilsLogger
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from ncd_ros.data.recording import MAX_JOINT_VALUE
@@ -60,3 +62,19 @@ def named_values(names: Sequence[str], values: Sequence[float], expected: Sequen
     if not (np.isfinite(array).all() and (np.abs(array) <= MAX_JOINT_VALUE).all()):
         return None
     return array
+
+
+class IgnoredMessages:
+    """A node's count of the messages it ignores, each logged with the count so far, throttled to a line a second:
+    a flood of bad messages costs a count and a few log lines, never the node.
+
+    rclpy's logger takes the line built (no lazy formatting), so it is built for every ignored message, throttled
+    or not: what it quotes of the message must be bounded (:func:`ncd_ros.errors.names_shown`, a few values)."""
+
+    def __init__(self, logger: RcutilsLogger) -> None:
+        self._logger = logger
+        self.count = 0
+
+    def ignore(self, what: str) -> None:
+        self.count += 1
+        self._logger.warning(f"ignoring {what} ({self.count} ignored so far)", throttle_duration_sec=1.0)

@@ -4,7 +4,9 @@ Subscribes ``/slip/state`` (``sensor_msgs/JointState``, ``position`` = [x_m, xdo
 publishes ``/slip/control`` (``sensor_msgs/JointState``: ``effort`` = [u_s, u_t] named ``u_s, u_t``,
 ``header.stamp`` = that of the state it answers). A state not newer than the last one answered is ignored
 (a repeat, a late message), unless it is more than ``NEW_TIME_BASE_S`` older: then the simulation has been
-restarted (or the last state answered was a stray stamp far ahead), and it is answered as a new time base.
+restarted (or the last state answered was a stray stamp far ahead), and it is answered as a new time base. A state
+no hopper can be in (:meth:`~ncd_ros.slip.dynamics.SlipParams.possible`) is ignored, counted and logged like a
+malformed one, before the controller sees it: one such state once wound up the speed integral for hours.
 Parameters (read at start, read-only): ``model_path`` (from ``ncd slip train``), ``target_speed`` (0.4 m/s,
 within +-5), ``controller`` (``sampling``, the sampling MPC, or ``sac``, Sequential Action Control).
 """
@@ -21,7 +23,7 @@ from sensor_msgs.msg import JointState
 
 from ncd_ros.data.recording import MAX_JOINT_VALUE
 from ncd_ros.errors import NcdError, names_shown
-from ncd_ros.ros.messages import named_values, stamp_seconds
+from ncd_ros.ros.messages import IgnoredMessages, named_values, stamp_seconds
 from ncd_ros.ros.runtime import create_node_or_exit, declare_parameters, parse_node_arguments, spin
 from ncd_ros.slip.control import CONTROLLERS, CostWeights
 from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, observation
@@ -59,7 +61,9 @@ class SlipMpcNode(Node):
             raise NcdError(f"parameter controller is {kind!r}: choose one of {', '.join(CONTROLLERS)}")
         weights = CostWeights.for_speed(target_speed)
         self.controller = CONTROLLERS[kind](HybridKoopmanModel.load(model_path), weights)
+        self.params = self.controller.params  # of the hopper it controls: what a state of it can be
         self.last_stamp: float | None = None
+        self.ignored_states = IgnoredMessages(self.get_logger())  # malformed, not a time, or no hopper's
         self.control_publisher = self.create_publisher(JointState, CONTROL_TOPIC, 10)
         self.create_subscription(JointState, STATE_TOPIC, self.on_state, 10)
 
@@ -67,8 +71,7 @@ class SlipMpcNode(Node):
         """Answer a new, well-formed state; a bad one is logged and skipped (the hopper keeps its last control)."""
         stamp = stamp_seconds(message.header.stamp)
         if message.header.stamp.nanosec >= NS_PER_S:
-            self.get_logger().warning(f"ignoring a state stamped with nanosec {message.header.stamp.nanosec}: not "
-                                      "a time", throttle_duration_sec=1.0)
+            self.ignored_states.ignore(f"a state stamped with nanosec {message.header.stamp.nanosec}: not a time")
             return
         if self.last_stamp is not None and stamp <= self.last_stamp:
             if stamp > self.last_stamp - NEW_TIME_BASE_S:
@@ -77,10 +80,11 @@ class SlipMpcNode(Node):
                                    "one answered: a new time base (a restarted simulation), answered",
                                    throttle_duration_sec=1.0)
         state = named_values(message.name, message.position, STATE_NAMES)
-        if state is None:
-            self.get_logger().warning(f"ignoring state {list(message.position[:8])} of {names_shown(message.name)}: "
-                                      f"expected {', '.join(STATE_NAMES)}, finite and within "
-                                      f"+-{MAX_JOINT_VALUE:g}", throttle_duration_sec=1.0)
+        if state is None or not self.params.possible(state):
+            self.ignored_states.ignore(
+                f"state {list(message.position[:8])} of {names_shown(message.name)}: expected "
+                f"{', '.join(STATE_NAMES)}, finite, within +-{MAX_JOINT_VALUE:g} and a hopper's (z_m >= 0, at most "
+                f"{self.params.max_energy:g} J of kinetic and gravitational energy)")
             return
         self.last_stamp = stamp
         try:

@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8
 
 from ncd_ros.errors import NcdError, names_shown
-from ncd_ros.ros.messages import named_values, stamp_seconds, time_message
+from ncd_ros.ros.messages import IgnoredMessages, named_values, stamp_seconds, time_message
 from ncd_ros.ros.runtime import create_node_or_exit, declare_parameters, parse_node_arguments, spin
 from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, SlipParams, SlipSimulator, initial_state
 from ncd_ros.slip.recording import CONTROL_TOPIC, MODE_TOPIC, STATE_TOPIC
@@ -31,7 +31,7 @@ from ncd_ros.vocabulary import NS_PER_S
 
 RATES_HZ = (1.0, 10_000.0)
 STAMP_MATCH_S = 1e-6  # a control answers the state of this stamp (stamps round-trip to the nanosecond)
-MAX_HEIGHT_M = 100.0
+MAX_HEIGHT_M = SlipParams().max_start_height
 MIN_HEIGHT_M = SlipParams().fall_height  # lower, the hopper starts fallen and never moves
 NODE_NAME = "slip_sim_node"
 DESCRIPTORS = {
@@ -63,7 +63,7 @@ class SlipSimNode(Node):
         self.control: np.ndarray | None = None
         self.control_stamp = -np.inf  # of the state the current control answers
         self.failed = False  # the simulator raised: the hopper no longer moves
-        self.ignored_controls = 0  # malformed, or stamped after the simulated time
+        self.ignored_controls = IgnoredMessages(self.get_logger())  # malformed, or stamped after the simulated time
         self.state_publisher = self.create_publisher(JointState, STATE_TOPIC, 10)
         self.mode_publisher = self.create_publisher(UInt8, MODE_TOPIC, 10)
         self.create_subscription(JointState, CONTROL_TOPIC, self.on_control, 10)
@@ -75,12 +75,13 @@ class SlipSimNode(Node):
         control = named_values(message.name, message.effort, CONTROL_NAMES)
         stamp = stamp_seconds(message.header.stamp)
         if control is None:
-            self._ignore(f"control {list(message.effort[:8])} of {names_shown(message.name)}: expected "
-                         f"{', '.join(CONTROL_NAMES)}, finite")
+            self.ignored_controls.ignore(f"control {list(message.effort[:8])} of {names_shown(message.name)}: "
+                                         f"expected {', '.join(CONTROL_NAMES)}, finite")
             return
         if message.header.stamp.nanosec >= NS_PER_S or stamp > self.simulator.time + STAMP_MATCH_S:
-            self._ignore(f"control stamped {message.header.stamp.sec} s {message.header.stamp.nanosec} ns: after "
-                         f"the simulated time {self.simulator.time:.3f} s, so it answers no state published here")
+            self.ignored_controls.ignore(
+                f"control stamped {message.header.stamp.sec} s {message.header.stamp.nanosec} ns: after the "
+                f"simulated time {self.simulator.time:.3f} s, so it answers no state published here")
             return
         if stamp < self.control_stamp:  # an answer to an older state, arriving late: the newer one stands
             return
@@ -88,11 +89,6 @@ class SlipSimNode(Node):
         if self.lockstep and not self.failed and abs(stamp - self.simulator.time) < STAMP_MATCH_S:
             self.advance(control)
             self.publish_state()
-
-    def _ignore(self, what: str) -> None:
-        self.ignored_controls += 1
-        self.get_logger().warning(f"ignoring {what} ({self.ignored_controls} ignored so far)",
-                                  throttle_duration_sec=1.0)
 
     def on_timer(self) -> None:
         if not self.lockstep and self.control is not None and not (self.simulator.fallen or self.failed):

@@ -56,6 +56,8 @@ class LearnedModelController:
         self.speed_integral_gain = speed_integral_gain
         self.max_speed_correction = max_speed_correction
         self.speed_error_integral = 0.0
+        # anti-windup: the integral holds no more than the correction may use (see _standard_target)
+        self._integral_limit = max_speed_correction / abs(speed_integral_gain) if speed_integral_gain else 0.0
         self._step = model.stepper()
         self._limits = np.array([self.params.max_thrust, self.params.max_toe_speed])
         # cost in the body-frame observation [xdot_m, z_m, zdot_m, x_m - x_t] (x_m and x_t carry weight 0),
@@ -71,10 +73,16 @@ class LearnedModelController:
         return np.clip(self._step(standard, controls), self._low - 1, self._high + 1)
 
     def _standard_target(self, observation: np.ndarray) -> np.ndarray:
-        """Advance the speed integral by one period and return the set-point in standardised coordinates."""
-        self.speed_error_integral += (self.weights.target[1] - observation[0]) * self.model.dt
-        limit = self.max_speed_correction
-        correction = np.clip(self.speed_integral_gain * self.speed_error_integral, -limit, limit)
+        """Advance the speed integral by one period and return the set-point in standardised coordinates.
+
+        Anti-windup by clamping: the integral itself stays within +-max_speed_correction / speed_integral_gain,
+        the most the correction may use. Clipping only the correction let a speed far off the set-point (one
+        state of -1e6 m/s, a fall) store an integral that took hours to unwind, the correction saturated all
+        along; clamped, it unwinds as soon as the speed error changes sign.
+        """
+        integral = self.speed_error_integral + (self.weights.target[1] - observation[0]) * self.model.dt
+        self.speed_error_integral = float(np.clip(integral, -self._integral_limit, self._integral_limit))
+        correction = self.speed_integral_gain * self.speed_error_integral
         target = np.array([self.weights.target[1] + correction, self.weights.target[2], self.weights.target[3], 0.0])
         return (target - self.model.mean) / self.model.scale
 

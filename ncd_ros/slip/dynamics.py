@@ -38,11 +38,26 @@ class SlipParams:
     max_toe_speed: float = 5.0
     fall_height: float = 0.2
     """Below this mass height the hopper counts as fallen (its body would hit the ground)."""
+    max_start_height: float = 100.0
+    """The highest the mass starts, m (the simulator node's ``initial_height`` limit): it bounds the energy of every
+    state a hopper can be in (:meth:`possible`)."""
 
     def clip_control(self, u: np.ndarray) -> np.ndarray:
         """The control the actuators can deliver: thrust and toe speed within their limits."""
         limits = np.array([self.max_thrust, self.max_toe_speed])
         return np.clip(u, -limits, limits)
+
+    @property
+    def max_energy(self) -> float:
+        """The most kinetic and gravitational energy (J) a hopper holds: twice that at rest at
+        ``max_start_height``, a margin for pushes and the thrust's work."""
+        return 2.0 * self.mass * self.gravity * self.max_start_height
+
+    def possible(self, state: np.ndarray) -> bool:
+        """Whether a hopper can be in ``state``: its mass not below the ground, its kinetic and gravitational
+        energy within :attr:`max_energy` (the spring's share, at most k l0^2 / 2, left out). A state beyond is no
+        hopper's (a broken sensor, a forged message) and only misleads a controller fed it."""
+        return bool(state[2] >= 0.0 and energy(state, FLIGHT, self) <= self.max_energy)
 
 
 def leg_length(x: np.ndarray) -> np.ndarray:
