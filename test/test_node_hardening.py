@@ -583,6 +583,27 @@ def test_the_slip_simulator_ignores_a_control_stamped_after_its_time(slip_model_
     assert simulated == pytest.approx(0.02) and ignored == 3
 
 
+def test_the_slip_simulator_says_once_that_the_hopper_fell():
+    """Fallen, it published the state lying on the ground at its rate, which looked like a running simulation, and
+    said nothing (free-running on a busy machine it falls within seconds)."""
+    from std_msgs.msg import Header
+
+    from ncd_ros.ros.messages import time_message as stamp
+    from ncd_ros.ros.slip_sim_node import SlipSimNode
+
+    with ros_context() as context:
+        node = SlipSimNode(context=context, parameter_overrides=[rclpy.parameter.Parameter("lockstep", value=True)])
+        node.publish_state = lambda: None
+        warnings: list[str] = []
+        node.get_logger().warning = warnings.append
+        for _ in range(200):  # a constant hip torque tips it over within the first hop (0.64 s)
+            node.on_control(JointState(header=Header(stamp=stamp(node.simulator.time)), name=["u_s", "u_t"],
+                                       effort=[0.0, 1.0]))
+        fallen = node.simulator.fallen
+        node.destroy_node()
+    assert fallen and len(warnings) == 1 and "the hopper fell at t=" in warnings[0], warnings
+
+
 def test_a_slip_controller_fault_costs_one_control_and_the_node_answers_on(slip_model_path):
     from std_msgs.msg import Header
 

@@ -96,13 +96,21 @@ class SlipSimNode(Node):
         self.publish_state()
 
     def advance(self, control: np.ndarray) -> None:
-        """One step with ``control``; a simulator fault stops the hopper, not the node."""
+        """One step with ``control``; a simulator fault stops the hopper, not the node. A fall is said once: the
+        node goes on publishing the state lying on the ground, which alone looked like a running simulation."""
+        was_up = not self.simulator.fallen
         try:
             self.simulator.advance(control)
         except ValueError as error:  # scipy's integrator on a state gone non-finite
             self.get_logger().error(f"simulation stopped at t={self.simulator.time:.3f} s: {error}; the state is "
                                     "published as it is until the node is restarted")
             self.failed = True
+            return
+        if was_up and self.simulator.fallen:
+            self.get_logger().warning(
+                f"the hopper fell at t={self.simulator.time:.3f} s (mass height {self.simulator.state[2]:.3f} m); the "
+                "state is published as it lies until the node is restarted"
+                + ("" if self.lockstep else ": free-running needs controls within each step (lockstep:=true waits)"))
 
     def publish_state(self) -> None:
         message = JointState(name=list(STATE_NAMES), position=self.simulator.state.tolist())
