@@ -388,6 +388,11 @@ def test_fuzzed_joint_states_each_get_one_valid_answer_and_the_node_goes_on(star
     @given(messages=st.lists(joint_state_messages(names, positions), min_size=1, max_size=4))
     def each_answered(messages):
         for msg in messages:
+            if not set(msg.name) & set(names):  # another publisher's JointState: counted, not answered
+                expected = harness.node._ignored + 1
+                harness.probe.joint_states.publish(msg)
+                assert harness.spin_until(lambda expected=expected: harness.node._ignored == expected)
+                continue
             mode = harness.send(msg)
             assert mode == UNKNOWN_MODE or 0 <= mode < dev_model.n_modes
             assert mode == twin_answer(msg)

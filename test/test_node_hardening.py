@@ -200,8 +200,10 @@ def assert_escaped_and_bounded(line: str) -> None:
     assert len(line) <= MAX_LOG_LINE, len(line)
 
 
-@pytest.mark.parametrize(("names", "shown"), [(FORGED, "'left_knee\\n[ERROR] [1798209"), (HUGE, "nnn...nnn"),
-                                              (MANY, "'joint_000009' and 199990 more")],
+# with one of the model's joints, so that the message is a refused sample, not another publisher's (ignored)
+@pytest.mark.parametrize(("names", "shown"), [(FORGED, "'left_knee\\n[ERROR] [1798209"),
+                                              ([*HUGE, "left_hip"], "nnn...nnn"),
+                                              ([*MANY, "left_hip"], "'joint_000009' and 199991 more")],
                          ids=["forged line", "5 names of 2 MB", "200,000 names"])
 def test_the_gait_node_logs_a_messages_names_escaped_and_bounded(start_node, dev_model_path, names, shown):
     """The names of a refused sample reached the log raw and whole: a newline forged a log line of the node's own,
