@@ -676,6 +676,20 @@ def test_inconsistent_velocity_is_rejected(tmp_path):
         read_recording(joint_bag(tmp_path / "b", wrong_length))
 
 
+def test_velocities_of_nan_for_every_joint_are_no_velocities(tmp_path):
+    """ros2_control's joint_state_broadcaster sends NaN velocities for joints without a velocity interface: such a
+    bag was refused ("velocity of left_hip is nan ... must be a finite number"), though the node takes it. A NaN
+    beside real velocities is still a bad value."""
+    nan = float("nan")
+    unset = [joint_state(t, JOINT_NAMES, [t, 0, 0, 0], [nan] * 4) for t in (0.0, 0.01, 0.02)]
+    recording = read_recording(joint_bag(tmp_path / "a", unset))
+    assert recording.joints.velocities is None
+    np.testing.assert_allclose(recording.joints.positions[:, 0], [0.0, 0.01, 0.02])
+    partial = [joint_state(t, JOINT_NAMES, [t, 0, 0, 0], [nan, 1, 1, 1]) for t in (0.0, 0.01)]
+    with pytest.raises(InputDataError, match=r"velocity of left_hip is nan at t=0\.000000 s"):
+        read_recording(joint_bag(tmp_path / "b", partial))
+
+
 def test_sample_time_is_header_stamp_sorted_else_log_time(tmp_path):
     shuffled = [joint_state(t, JOINT_NAMES, [t, 0, 0, 0]) for t in (0.30, 0.10, 0.20)]
     recording = read_recording(joint_bag(tmp_path / "a", shuffled))

@@ -254,25 +254,19 @@ def test_the_batch_path_rejects_a_position_no_joint_reaches_naming_its_row(dev_m
     assert raised.value.reason == "out_of_range"
 
 
-@pytest.mark.parametrize(("value", "reason"), [(np.nan, "non_finite"), (1e300, "out_of_range")])
-def test_both_paths_reject_a_velocity_no_joint_has_even_where_the_model_estimates_its_own(
-        dev_model, dev_recordings, value, reason):
-    """A recording with such a velocity is refused by the readers; the node took the message."""
+def test_velocities_a_model_does_not_read_are_not_checked_on_either_path(dev_model, dev_recordings):
+    """ros2_control's joint_state_broadcaster sends NaN for a joint without a velocity interface: a model that
+    estimates its velocities from the positions gives the modes it gives without them, on both paths."""
     assert dev_model.velocity_source != "measured"
     joints = dev_recordings[0].window(0, 5).joints
-    velocities = np.zeros_like(joints.positions)
-    velocities[120, 1] = value
-    with pytest.raises(InvalidSample, match="row 120") as raised:
-        StreamingEstimator(dev_model).run(joints.stamps, joints.positions, velocities)
-    assert raised.value.reason == reason
+    unread = np.full_like(joints.positions, np.nan)
+    without = StreamingEstimator(dev_model).run(joints.stamps, joints.positions).modes
+    np.testing.assert_array_equal(StreamingEstimator(dev_model).run(joints.stamps, joints.positions, unread).modes,
+                                  without)
     estimator = StreamingEstimator(dev_model)
-    with pytest.raises(InvalidSample) as raised:
-        for stamp, row, velocity in zip(joints.stamps, joints.positions, velocities, strict=True):
-            estimator.update(float(stamp), row, velocity)
-    assert raised.value.reason == reason
-    np.testing.assert_array_equal(  # the velocities given are not used: the model estimates its own
-        StreamingEstimator(dev_model).run(joints.stamps, joints.positions, np.ones_like(velocities)).modes,
-        StreamingEstimator(dev_model).run(joints.stamps, joints.positions).modes)
+    streamed = [estimator.update(float(stamp), row, velocity).mode
+                for stamp, row, velocity in zip(joints.stamps, joints.positions, unread, strict=True)]
+    np.testing.assert_array_equal(streamed, without)
 
 
 def test_window_slope_equals_the_vectorised_slope_even_on_epoch_stamps(dev_recordings):

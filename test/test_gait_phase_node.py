@@ -125,16 +125,6 @@ def _velocity_wrong_length(stamp, names, row):
     return joint_state(stamp, names, row, velocities=[0.0])
 
 
-def _velocity_nan(stamp, names, row):
-    """The model estimates its velocities from the positions, but a recording with this one is refused offline:
-    the node took it."""
-    return joint_state(stamp, names, row, velocities=[math.nan, *[0.0] * (len(names) - 1)])
-
-
-def _velocity_glitch(stamp, names, row):
-    return joint_state(stamp, names, row, velocities=[*[0.0] * (len(names) - 1), 1e300])
-
-
 def _effort_wrong_length(stamp, names, row):
     """Unused by the estimator, but a bag of such messages is refused offline: the node took them."""
     message = joint_state(stamp, names, row)
@@ -150,7 +140,6 @@ def _stamp_backwards(stamp, names, row):
     (_nan, "non_finite"), (_inf, "non_finite"), (_glitch, "out_of_range"), (_missing_joint, "missing_joint"),
     (_duplicate_joint, "duplicate_joint"), (_invalid_stamp, "invalid_stamp"),
     (_wrong_length, "wrong_length"), (_velocity_wrong_length, "wrong_length"), (_effort_wrong_length, "wrong_length"),
-    (_velocity_nan, "non_finite"), (_velocity_glitch, "out_of_range"),
     (_stamp_backwards, "stamp_not_increasing"),
 ])
 def test_a_bad_sample_is_rejected_counted_answered_with_255_and_the_node_goes_on_unchanged(
@@ -169,6 +158,21 @@ def test_a_bad_sample_is_rejected_counted_answered_with_255_and_the_node_goes_on
     assert modes == _expected_modes(dev_model, stamps, positions)  # as if the bad sample never came
     assert harness.spin_until(lambda: any(diagnostic_values(s).get(f"rejected_{reason}") == "1"
                                           for s in harness.probe.diagnostics))
+
+
+def test_a_model_that_estimates_its_velocities_takes_the_nan_velocities_of_ros2_controls_broadcaster(
+        start_node, dev_model_path, dev_model, stream):
+    """joint_state_broadcaster sends NaN velocity and effort for a joint without those interfaces (position-only
+    exoskeleton joints): a model that estimates its own velocities answers as if they were not there."""
+    assert dev_model.velocity_source != "measured"
+    stamps, names, positions = stream
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE_MS)
+    modes = []
+    for stamp, row in zip(stamps, positions, strict=True):
+        message = joint_state(stamp, names, row, velocities=[math.nan] * len(names))
+        message.effort = [math.nan] * len(names)
+        modes.append(harness.send(message))
+    assert modes == _expected_modes(dev_model, stamps, positions)
 
 
 def test_diagnostics_report_the_estimators_compute_time_within_the_callback_time(

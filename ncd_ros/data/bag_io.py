@@ -738,6 +738,11 @@ class _JointCollector:
     def series(self, chunk: dict[str, np.ndarray]) -> JointSeries:
         stamps = chunk["t"]
         self.count += stamps.size
+        # a velocity of NaN for every joint is none: ros2_control's joint_state_broadcaster sends that for joints
+        # without a velocity interface (position-only joints), and the model then estimates its own
+        unset = chunk["velocity_given"] & np.isnan(chunk["velocity"]).all(axis=1)
+        chunk["velocity_given"] &= ~unset
+        chunk["velocity"][unset] = 0.0
         for field in self.given:
             self.given[field] += int(chunk[f"{field}_given"].sum())
         for field in ("position", "velocity"):

@@ -419,14 +419,13 @@ class StreamingEstimator:
         _check_values(positions, "positions", MAX_RADIANS, stamp)
         if self._last_stamp is not None and stamp <= self._last_stamp and not self._new_time_base(stamp):
             raise InvalidSample("stamp_not_increasing", f"stamp {stamp} is not after the previous {self._last_stamp}")
-        if velocities is None:
+        if velocities is None or self.model.velocity_source != "measured":
             return positions, None
         velocities = _sample_values(velocities, n, "velocities", empty_ok=True)
         if not velocities:
             return positions, None
-        # checked even where the model estimates its own: the readers refuse such a sample offline
         _check_values(velocities, "velocities", MAX_JOINT_VALUE, stamp)
-        return positions, velocities if self.model.velocity_source == "measured" else None
+        return positions, velocities
 
     def _new_time_base(self, stamp: float) -> bool:
         """Whether ``stamp``, not after the last accepted one, continues an increasing run of such samples that
@@ -468,17 +467,20 @@ class StreamingEstimator:
         """
         stamps = np.asarray(stamps, dtype=float)
         positions = np.asarray(positions, dtype=float)
-        given = None if velocities is None else np.asarray(velocities, dtype=float)  # checked as ``update`` does
+        # velocities only where the model reads them: ros2_control's joint_state_broadcaster sends NaN for a joint
+        # without a velocity interface, and a model that estimates its own must take those samples
+        measured = np.asarray(velocities, dtype=float) if (
+            velocities is not None and self.model.velocity_source == "measured") else None
         finite = np.isfinite(positions).all(axis=1) & np.isfinite(stamps)
-        if given is not None:
-            finite &= np.isfinite(given).all(axis=1)
+        if measured is not None:
+            finite &= np.isfinite(measured).all(axis=1)
         bad = np.flatnonzero(~finite)
         if bad.size:
-            raise InvalidSample("non_finite", f"non-finite stamp, position or velocity in row {self._fed + bad[0]}")
-        measured = given if self.model.velocity_source == "measured" else None
+            raise InvalidSample("non_finite", f"non-finite stamp, position or measured velocity in row "
+                                              f"{self._fed + bad[0]}")
         limits = [("position", positions, MAX_RADIANS)]
-        if given is not None:
-            limits.append(("velocity", given, MAX_JOINT_VALUE))
+        if measured is not None:
+            limits.append(("velocity", measured, MAX_JOINT_VALUE))
         for what, values, limit in limits:
             beyond = np.flatnonzero((np.abs(values) > limit).any(axis=1))
             if beyond.size:
