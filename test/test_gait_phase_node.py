@@ -301,6 +301,22 @@ def test_another_publishers_joint_state_on_the_topic_is_ignored_and_keeps_nothin
             "ignored_other_joints"] == "20" for s in misnamed.probe.diagnostics))
     assert misnamed.probe.modes == []
 
+    # joint_names set at run time to names the stream does not carry: stale, and the diagnostics say why
+    swapped = start_node(model_path=str(dev_model_path), diagnostics_period_s=DIAGNOSTICS_PERIOD_S,
+                         stale_timeout_ms=300)
+    for stamp, row in zip(stamps[:20], positions[:20], strict=True):
+        swapped.send(joint_state(stamp, names, row))
+    renamed = swapped.set_parameters(joint_names=["hip_l", "knee_l", "hip_r", "knee_r"])
+    assert all(result.successful for result in renamed)
+    deadline = time.monotonic() + 5.0
+    for stamp, row in zip(stamps[20:], positions[20:], strict=True):
+        swapped.probe.joint_states.publish(joint_state(stamp, names, row))
+        swapped.spin_until(lambda: False, timeout_s=0.01)
+        if time.monotonic() > deadline or any(s.message.startswith("stale") and "set joint_names" in s.message
+                                              for s in swapped.probe.diagnostics):
+            break
+    assert any(s.message.startswith("stale") and "set joint_names" in s.message for s in swapped.probe.diagnostics)
+
 
 @pytest.fixture(scope="module")
 def second_model_path(dev_recordings, tmp_path_factory) -> Path:

@@ -207,7 +207,9 @@ def test_messages_without_a_stamp_are_timed_at_receipt(start_node, dev_model_pat
     (a stream may start there: test_gait_phase_node's replay of a recording from t = 0); the second in a row
     shows the stamps are not set."""
     stamps, names, positions, _ = walk
-    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE, diagnostics_period_s=0.2)
+    # receipt times carry the test machine's stalls: a gap limit of 1 s keeps one from restarting the estimator
+    harness = start_node(model_path=str(dev_model_path), stale_timeout_ms=NO_STALE, diagnostics_period_s=0.2,
+                         max_gap_ms=1000.0)
     period = float(np.median(np.diff(stamps)))
     count = round(3.0 / period)
     started = time.monotonic()

@@ -279,6 +279,8 @@ class GaitPhaseNode(Node):
         self._resets = 0
         self._stamped_at_receipt = 0
         self._ignored = 0  # JointStates without any model joint: another publisher's
+        self._ignored_said = False  # of the running pipeline: its joint names may be what the stream lacks
+        self._ignored_before = 0  # at the last diagnostics
         self._rate_warned = False  # the stamps' rate is far from the model's, and that was logged
         self._previous_stamp_zero = False
         self._events = 0
@@ -357,6 +359,7 @@ class GaitPhaseNode(Node):
         if self._pending is None:
             return
         self._pipeline, self._pending = self._pending, None
+        self._ignored_said = False
         self._mode = UNKNOWN_MODE
         self._published_forecasts.clear()
         model = self._pipeline.model
@@ -434,12 +437,14 @@ class GaitPhaseNode(Node):
 
     def _ignore(self, msg: JointState) -> None:
         """Another publisher's JointState: no answer (a 255 between this stream's modes would read as a lost leg
-        to a controller), and it does not keep the input from going stale. Counted, and said once, in case the
-        leg's joints are named otherwise than the model's (the diagnostics then warn too)."""
-        if not self._ignored:
-            self.get_logger().info(f"JointState on {self._input_topic} without any of the joints "
-                                   f"{', '.join(self._pipeline.input_names)} ({len(msg.name)} others): ignored, "
-                                   "counted as ignored_other_joints; if they are the leg's, set joint_names")
+        to a controller), and it does not keep the input from going stale. Counted, and said once per model
+        pipeline, in case the leg's joints are named otherwise than ``joint_names`` (a period with no other
+        JointState also makes the diagnostics say so)."""
+        if not self._ignored_said:
+            self.get_logger().warning(f"JointState on {self._input_topic} without any of the joints "
+                                      f"{', '.join(self._pipeline.input_names)} ({len(msg.name)} others): ignored, "
+                                      "counted as ignored_other_joints; if they are the leg's, set joint_names")
+            self._ignored_said = True
         self._ignored += 1
 
     def _time_at_receipt(self, msg: JointState) -> None:
@@ -520,14 +525,19 @@ class GaitPhaseNode(Node):
         drift = pipeline.estimator.offset_drift
         drift_deg = {name: math.degrees(value) for name, value in zip(model.joint_names, drift, strict=True)}
         worst = max(drift_deg, key=lambda name: abs(drift_deg[name]))
-        if self._last_arrival is None and self._ignored:
+        ignored, self._ignored_before = self._ignored - self._ignored_before, self._ignored
+        # JointStates came, none of this stream's: another publisher's alone, or joint_names the leg does not carry
+        others = (f"; {ignored} without any of the joints {', '.join(pipeline.input_names)} came in the last "
+                  "period: if they are the leg's, set joint_names to its joint names" if ignored and not window
+                  else "")
+        if self._last_arrival is None and others:
             level, message = DiagnosticStatus.WARN, (
-                f"no JointState on {self._input_topic} with the joints {', '.join(pipeline.input_names)} yet, "
-                f"{self._ignored} without any of them: set joint_names to the leg's joint names")
+                f"no JointState on {self._input_topic} with the model's joints{others}")
         elif self._last_arrival is None:
             level, message = DiagnosticStatus.OK, f"waiting for the first JointState on {self._input_topic}"
         elif self._stale:
-            level, message = DiagnosticStatus.WARN, "stale: no JointState within stale_timeout_ms, mode unknown"
+            level, message = DiagnosticStatus.WARN, (
+                f"stale: no JointState within stale_timeout_ms, mode unknown{others}")
         elif rejected > rejected_before:
             level, message = DiagnosticStatus.WARN, f"{rejected - rejected_before} samples rejected"
         elif mismatch:
