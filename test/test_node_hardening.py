@@ -428,7 +428,8 @@ def test_the_gait_node_stops_with_exit_0_on_a_signal_while_input_floods_in(signu
         code, stderr = stop(node, signum)
         probe.destroy_node()
     assert code == 0, stderr
-    assert "Traceback" not in stderr, stderr
+    # Ctrl-C's KeyboardInterrupt raised inside a callback was printed by the EventsExecutor as FATAL with a stack
+    assert "Traceback" not in stderr and "FATAL" not in stderr, stderr
 
 
 def test_a_timer_that_fires_as_a_signal_shuts_the_context_down_is_no_fault(dev_model_path, good):

@@ -50,7 +50,7 @@ from ncd_ros.data.units import rate_mismatch
 from ncd_ros.errors import InputDataError
 from ncd_ros.gait.model import GaitModel
 from ncd_ros.ros.messages import INPUT_QOS, LATENCY_BUFFER, MODE_QOS, NODE_NAME, time_message
-from ncd_ros.ros.runtime import EXECUTORS, create_executor, recent_percentiles_us, spin
+from ncd_ros.ros.runtime import EXECUTORS, create_executor, init_node_process, recent_percentiles_us, spin
 from ncd_ros.vocabulary import JOINT_TOPIC
 
 PUBLISH_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)  # like joint_state_broadcaster
@@ -171,7 +171,7 @@ def relay_main(args: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog=RELAY_NAME, description=(RelayNode.__doc__ or "").split("\n")[0])
     parser.add_argument("--executor", choices=tuple(EXECUTORS), default="events")
     options = parser.parse_args(remove_ros_args(sys.argv if args is None else args)[1:])
-    rclpy.init(args=args)
+    init_node_process(args)
     spin(RelayNode(), options.executor)
 
 

@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, NoReturn
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -62,6 +61,7 @@ from ncd_ros.ros.runtime import (
     EXECUTORS,
     DefaultText,
     create_node_or_exit,
+    init_node_process,
     parse_node_arguments,
     recent_percentiles_us,
     spin,
@@ -297,7 +297,7 @@ class GaitPhaseNode(Node):
 
         try:
             subscription = self.create_subscription(
-                JointState, values["input_topic"], self._on_joint_state, INPUT_QOS,
+                JointState, values["input_topic"], unless_shut_down(self, self._on_joint_state), INPUT_QOS,
                 event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost),
                 qos_overriding_options=QoSOverridingOptions.with_default_policies(callback=_check_input_qos))
         except (InvalidQosOverridesError, RuntimeError) as error:  # rclpy reads the qos_overrides only here
@@ -589,7 +589,7 @@ def _options(parser: argparse.ArgumentParser) -> None:
 
 def main(args: list[str] | None = None) -> None:
     options = parse_node_arguments(NODE_NAME, __doc__, DESCRIPTORS, HELP_DEFAULTS, args, _options)
-    rclpy.init(args=args)
+    init_node_process(args)
     spin(create_node_or_exit(NODE_NAME, GaitPhaseNode), options.executor)
 
 

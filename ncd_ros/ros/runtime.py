@@ -10,6 +10,7 @@ import ctypes
 import gc
 import math
 import os
+import signal
 import sys
 import textwrap
 import time
@@ -215,13 +216,22 @@ def _shutting_down(grace_s: float = 1.0) -> bool:
     return not rclpy.ok()
 
 
-def unless_shut_down(node: Node, callback: Callable[[], None]) -> Callable[[], None]:
-    """``callback`` for a timer, an error it raises once a signal has shut the context down (its log line or
-    publish on the invalid context) passed over: that is the shutdown, not a fault, and the EventsExecutor, which
-    catches it inside the executor, printed it as FATAL with a traceback on Ctrl-C (once in about 30 stops)."""
-    def run() -> None:
+def init_node_process(args: list[str] | None) -> None:
+    """``rclpy.init`` for a node's process, Ctrl-C left to rclpy's own handler, which shuts the context down and
+    so ends the spin. rclpy's handler then calls Python's, whose KeyboardInterrupt was raised inside whatever
+    callback ran: the EventsExecutor printed it as FATAL with a stack, in 17 of 20 Ctrl-C of a node under a
+    flood of input. Python's handler is a no-op here, as SIGTERM's is (rclpy handles both)."""
+    signal.signal(signal.SIGINT, lambda _signum, _frame: None)
+    rclpy.init(args=args)
+
+
+def unless_shut_down(node: Node, callback: Callable[..., None]) -> Callable[..., None]:
+    """``callback`` for a timer or a subscription, an error it raises once a signal has shut the context down (its
+    log line or publish on the invalid context) passed over: that is the shutdown, not a fault, and the
+    EventsExecutor, which catches it inside the executor, printed it as FATAL with a stack on Ctrl-C."""
+    def run(*args: Any) -> None:
         try:
-            callback()
+            callback(*args)
         except Exception:
             if node.context.ok():
                 raise

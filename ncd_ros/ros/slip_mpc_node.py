@@ -16,7 +16,6 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -24,7 +23,13 @@ from sensor_msgs.msg import JointState
 from ncd_ros.data.recording import MAX_JOINT_VALUE
 from ncd_ros.errors import NcdError, names_shown
 from ncd_ros.ros.messages import IgnoredMessages, named_values, stamp_seconds
-from ncd_ros.ros.runtime import create_node_or_exit, declare_parameters, parse_node_arguments, spin
+from ncd_ros.ros.runtime import (
+    create_node_or_exit,
+    declare_parameters,
+    init_node_process,
+    parse_node_arguments,
+    spin,
+)
 from ncd_ros.slip.control import CONTROLLERS, CostWeights
 from ncd_ros.slip.dynamics import CONTROL_NAMES, STATE_NAMES, observation
 from ncd_ros.slip.model import HybridKoopmanModel
@@ -104,7 +109,7 @@ class SlipMpcNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     parse_node_arguments(NODE_NAME, __doc__, DESCRIPTORS, DEFAULTS, args)
-    rclpy.init(args=sys.argv if args is None else args)
+    init_node_process(sys.argv if args is None else args)
     spin(create_node_or_exit(NODE_NAME, SlipMpcNode), "single")
 
 
