@@ -8,6 +8,7 @@ nodes and the CLI alike, so none of them has to import another's module for a na
 from __future__ import annotations
 
 import re
+import time
 from dataclasses import dataclass
 
 JOINT_NAMES = ("left_hip", "left_knee", "right_hip", "right_knee")
@@ -61,6 +62,8 @@ NS_PER_S = 1_000_000_000
 MAX_STAMP_S = 2**31
 """The first second a stamp cannot hold: ``builtin_interfaces/Time.sec`` is an int32 (2038-01-19 in system
 time), a bag's log time an unsigned count of nanoseconds."""
+LAST_STAMP_UTC = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime(MAX_STAMP_S - 1))
+"""The last second ``builtin_interfaces/Time`` holds, as a date: ``2038-01-19 03:14:07 UTC``."""
 
 
 def event_source(name: str) -> str:

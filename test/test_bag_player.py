@@ -20,15 +20,23 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from ros_harness import DOMAIN_ID, TIMEOUT_S, ros_context
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
 
-from ncd_ros.data.bag_io import BAG_VERSION, STORAGES, TYPESTORE, RawMessage, write_bag, write_recording_bag
+from ncd_ros.data.bag_io import (
+    BAG_VERSION,
+    STORAGES,
+    TYPESTORE,
+    WRENCH_TOPICS,
+    RawMessage,
+    write_bag,
+    write_recording_bag,
+)
+from ncd_ros.data.recording import JointSeries
 from ncd_ros.errors import InputDataError
-from ncd_ros.ros.bag_player import TIME_MAX_NS, BagPlayer, message_class
+from ncd_ros.ros.bag_player import BagPlayer, message_class
 from ncd_ros.ros.bench import resampled_positions
 from ncd_ros.ros.messages import stamp_seconds
 from ncd_ros.ros.runtime import create_executor
-from ncd_ros.vocabulary import JOINT_NAMES, NS_PER_S
+from ncd_ros.vocabulary import JOINT_NAMES, MAX_STAMP_S, NS_PER_S
 
 CONTACT_TOPICS = ("/left_foot/contact", "/right_foot/contact")
 RECEIVE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -50,9 +58,9 @@ def _replay(bag: Path, passes: int, rate: float = math.inf, sent: int | None = N
     received: dict[str, list] = {"/joint_states": [], **{topic: [] for topic in CONTACT_TOPICS}}
     with ros_context() as context:
         node = Node("replay_test", context=context)
-        for topic, cls in (("/joint_states", JointState), *((t, Bool) for t in CONTACT_TOPICS)):
-            node.create_subscription(cls, topic, received[topic].append, RECEIVE_QOS)
         player = BagPlayer(node, bag)
+        for topic, cls in player.types.items():
+            node.create_subscription(cls, topic, received.setdefault(topic, []).append, RECEIVE_QOS)
         executor = create_executor("events", context)
         executor.add_node(node)
         assert player.wait_for_subscribers(TIMEOUT_S)
@@ -146,6 +154,62 @@ def test_a_loop_of_a_bag_logged_faster_than_it_is_stamped_keeps_its_stamps_incre
     assert player.loop_shift_ns == (n - 1) * 10 * MS + 5 * MS  # the stamps' span plus one (log-time) period
 
 
+def test_a_loop_of_a_bag_that_starts_at_time_0_shifts_its_zero_stamps_too(short_bag, tmp_path):
+    """A bag made from a recording that starts at t = 0 (the bundled synth_walk, a CSV through ``ncd import-csv``)
+    stamps the first message of every topic 0. That stamp was taken for an unstamped driver's and stayed 0 on pass
+    2, a step back at every seam (the node rejected it: stamp_not_increasing)."""
+    _, recording = short_bag
+    stamps = recording.joints.stamps - recording.joints.stamps[0]
+    joints = JointSeries(stamps, recording.joints.joint_names, recording.joints.positions)
+    force = {side: (stamps, np.full(stamps.size, 500.0)) for side in ("left", "right")}
+    contact = {side: (stamps, np.ones(stamps.size, dtype=bool)) for side in ("left", "right")}
+    bag = write_recording_bag(joints, tmp_path / "from_0", force=force, contact=contact)
+    received, player, _ = _replay(bag, passes=2)
+
+    stamped = ["/joint_states", *WRENCH_TOPICS]
+    for topic in stamped:
+        got = np.array([m.header.stamp.sec * NS_PER_S + m.header.stamp.nanosec for m in received[topic]])
+        assert len(got) == 2 * stamps.size and got[0] == 0
+        assert np.all(np.diff(got) > 0), f"{topic}: a step back at the seam"
+        np.testing.assert_array_equal(got[stamps.size:] - got[:stamps.size], player.loop_shift_ns)
+
+
+class _Warnings:
+    """A logger that keeps its warnings."""
+
+    def __init__(self) -> None:
+        self.warnings: list[str] = []
+
+    def warning(self, text: str) -> None:
+        self.warnings.append(text)
+
+
+def test_a_loop_is_paced_by_log_times_and_warns_once_of_a_stray_stamp(tmp_path, monkeypatch):
+    """One header stamp 1000 s ahead in a 0.2 s bag: the stamp shift took that span in, and so did the pacing,
+    which waited ~1000 s before pass 2, silently. Now each pass is played a log-time span plus a period after the
+    one before; its stamps still move past all of the pass before, and the loop says why they jump."""
+    n = 20
+    log_times = 10**9 + 10 * MS * np.arange(n)
+    stamps = log_times.copy()
+    stamps[7] += 1000 * NS_PER_S
+    bag = _joint_bag(tmp_path / "stray", log_times, stamps)
+    with ros_context() as context:
+        node = Node("replay_test", context=context)
+        logger = _Warnings()
+        monkeypatch.setattr(node, "get_logger", lambda: logger)
+        player = BagPlayer(node, bag)
+        assert player.pass_period_ns == (n - 1) * 10 * MS + 10 * MS
+        assert player.loop_shift_ns == 1000 * NS_PER_S + 7 * 10 * MS + 10 * MS  # the stamps' span plus a period
+        started = time.monotonic()
+        assert player.play(1.0, passes=3) == 3 * n
+        elapsed = time.monotonic() - started
+        node.destroy_node()
+    assert elapsed < 5.0  # three passes of 0.2 s: the pacing of the stamps waited ~1000 s before pass 2
+    assert elapsed >= 2 * player.pass_period_ns / NS_PER_S
+    assert len(logger.warnings) == 1
+    assert "/joint_states" in logger.warnings[0] and "span 1000.070 s" in logger.warnings[0]
+
+
 def test_a_loop_leaves_zero_stamps_zero(tmp_path):
     """A driver that never stamps: the node times such samples at receipt. Later passes gave them stamps of one
     shift, two shifts, ..., the same stamp for a whole pass."""
@@ -190,7 +254,7 @@ def test_a_loop_stops_before_a_pass_whose_stamps_would_pass_2038(tmp_path):
 
     got = _stamps_ns(received)
     assert player.loop_shift_ns == 500 * MS
-    assert len(got) == 5 * n and np.all(np.diff(got) > 0) and got[-1] <= TIME_MAX_NS
+    assert len(got) == 5 * n and np.all(np.diff(got) > 0) and got[-1] < MAX_STAMP_S * NS_PER_S
 
 
 def test_ncd_replay_loop_ends_by_itself_before_stamps_pass_2038_and_says_so(tmp_path):

@@ -12,7 +12,7 @@ import sys
 
 from ncd_ros.cli.arguments import non_negative, positive, positive_or_inf
 from ncd_ros.cli.text import number
-from ncd_ros.vocabulary import EXECUTOR_NAMES
+from ncd_ros.vocabulary import EXECUTOR_NAMES, LAST_STAMP_UTC
 
 REPLAY_RATES = (1e-3, 1e3)  # speed factors: slower is a pause (a tiny one overflows the sleep), faster is inf
 
@@ -84,9 +84,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     replay = subparsers.add_parser(
         "replay", help="publish a bag's topics with their recorded timing (ros2 bag is not on PyPI)",
         description="Publish the messages of a bag (JointState, wrench, contact, ...) on their topics at real "
-                    "time x --rate. Looping shifts the log times and nonzero stamps of later passes so they keep "
-                    "increasing; it is refused for a bag whose messages share one log time, and stops before a pass "
-                    "would stamp past 2038-01-19 03:14:07 UTC, the end of builtin_interfaces/Time.")
+                    "time x --rate. Looping shifts the log times and stamps of later passes so they keep "
+                    "increasing (a topic whose stamps are all zero stays unstamped); it is refused for a bag whose "
+                    "messages share one log time, and stops before a pass would stamp past "
+                    f"{LAST_STAMP_UTC}, the end of builtin_interfaces/Time.")
     replay.add_argument("bag", metavar="BAG", help="bag folder, .mcap or .db3")
     replay.add_argument("--rate", type=_replay_rate, default=1.0,
                         help="speed factor from 0.001 to 1000 (default 1 = real time; inf = as fast as possible)")

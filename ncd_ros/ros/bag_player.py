@@ -2,12 +2,16 @@
 
 The bag is read through :func:`ncd_ros.data.bag_io.iter_bag_messages`; every message is deserialized once as it
 is loaded, so a damaged one is refused before anything is published, and its raw CDR is published as is. When
-looping, every pass after the first is shifted in time (log time and nonzero ``header.stamp``) by the larger of
-the bag's log-time span and its longest header-stamp span on a topic, plus one period, so a subscriber sees one
-continuous stream rather than stamps jumping back (which the gait-phase node would reject). A zero stamp (a
-driver that never stamps) stays zero. A loop of a bag whose messages share one log time is refused (nothing
-would pace it), and a loop stops before the first pass whose stamps would pass what ``builtin_interfaces/Time``
-holds (2038). The whole bag is held in memory: a replay tool for recordings of minutes, not hours.
+looping, every pass after the first is played one log-time span plus one period after the one before, and its
+``header.stamp`` values are shifted by the larger of the bag's log-time span and its longest header-stamp span on
+a topic, plus one period, so a subscriber sees one continuous stream rather than stamps jumping back (which the
+gait-phase node would reject). Whether stamps move is decided per topic: a topic whose stamps are all zero (a
+driver that never stamps) stays zero; on any other topic every stamp moves, a zero one included (a bag made from
+a recording starting at t = 0 stamps its first message 0). A stamp span far larger than the log-time span (a
+stray stamp) is warned about once, not waited for. A loop of a bag whose messages share one log time is refused
+(nothing would pace it), and a loop stops before the first pass whose stamps would pass what
+``builtin_interfaces/Time`` holds (2038). The whole bag is held in memory: a replay tool for recordings of
+minutes, not hours.
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ from rclpy.type_support import check_is_valid_msg_type
 
 from ncd_ros.data.bag_io import iter_bag_messages
 from ncd_ros.errors import InputDataError, brief
-from ncd_ros.vocabulary import NS_PER_S
+from ncd_ros.vocabulary import LAST_STAMP_UTC, MAX_STAMP_S, NS_PER_S
 
 # Reliable like the drivers that recorded such topics (ros2_control's joint_state_broadcaster): it reaches
 # both reliable and best-effort subscribers.
@@ -45,7 +49,10 @@ REPLAY_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 DISCOVERY_SETTLE_S = 0.5  # after the publisher has matched the subscribers, for them to match it in turn
 DELIVERY_TIMEOUT_S = 5.0  # at the end, for reliable subscribers to acknowledge the last messages
 MIN_PERIOD_NS = 1_000_000  # the least step a loop puts between one pass and the next (1 ms)
-TIME_MAX_NS = 2**31 * NS_PER_S - 1  # the last stamp builtin_interfaces/Time holds (sec is int32): 2038-01-19
+# A topic's stamps spanning more than this times its log-time span, plus STRAY_STAMP_SLACK_NS, is warned about when
+# looping: each pass is then stamped that much later than it is played (one stray stamp far ahead, say).
+STRAY_STAMP_FACTOR = 2
+STRAY_STAMP_SLACK_NS = NS_PER_S
 # A ROS 2 message type name: package (lower case, digits, underscores), "msg", type (CamelCase).
 MESSAGE_TYPE = re.compile(r"(?P<package>[a-z][a-z0-9_]*)/msg/(?P<name>[A-Z][A-Za-z0-9]*)")
 
@@ -110,7 +117,7 @@ class BagMessage:
     topic: str
     log_time_ns: int
     raw: bytes
-    stamp_ns: int | None  # header.stamp, moved on later passes of a loop; None: no header, or a zero stamp
+    stamp_ns: int | None  # header.stamp, moved on later passes of a loop; None: no header, or a topic never stamped
 
 
 class BagPlayer:
@@ -122,6 +129,7 @@ class BagPlayer:
         self.messages: list[BagMessage] = []
         self.types: dict[str, type] = {}
         counts: dict[str, int] = {}
+        loaded: list[tuple[str, int, bytes, int | None]] = []
         for topic, msgtype, log_time_ns, raw in iter_bag_messages(self.bag, None if topics is None else list(topics)):
             if topic not in self.types:
                 try:
@@ -136,7 +144,12 @@ class BagPlayer:
                     f"{self.bag}: message {counts[topic]} on {topic} (logged at {_log_time(log_time_ns)}) does not "
                     f"deserialize as {msgtype} (cut short, damaged or of another type); nothing was published"
                 ) from None
-            self.messages.append(BagMessage(topic, log_time_ns, raw, _stamp_ns(decoded)))
+            loaded.append((topic, log_time_ns, raw, _stamp_ns(decoded)))
+        # A topic's stamps move on later passes unless they are all zero (a driver that never stamps): a zero
+        # stamp among others is a time like any other (the first message of a recording that starts at 0).
+        stamped = {topic for topic, _, _, stamp_ns in loaded if stamp_ns}
+        self.messages = [BagMessage(topic, log_time_ns, raw, stamp_ns if topic in stamped else None)
+                         for topic, log_time_ns, raw, stamp_ns in loaded]
         if not self.messages:
             raise InputDataError(f"{self.bag}: no messages to replay")
         self.publishers = {topic: node.create_publisher(cls, topic, REPLAY_QOS) for topic, cls in self.types.items()}
@@ -148,12 +161,19 @@ class BagPlayer:
         for message in self.messages:
             if message.stamp_ns is not None:
                 stamps.setdefault(message.topic, []).append(message.stamp_ns)
-        stamp_span_ns = max((max(each) - min(each) for each in stamps.values()), default=0)
-        # Both the log times and every topic's stamps of one pass come after all of the pass before.
-        self.loop_shift_ns = max(self.log_span_ns, stamp_span_ns) + period_ns
+        spans = {topic: max(each) - min(each) for topic, each in stamps.items()}
+        self.widest_topic = max(spans, key=spans.__getitem__, default=None)
+        self.stamp_span_ns = 0 if self.widest_topic is None else spans[self.widest_topic]
+        # Each pass is played one log-time span plus one period after the one before (paced by the log times
+        # alone: a stray stamp far ahead made a loop pause as long before the next pass) ...
+        self.pass_period_ns = self.log_span_ns + period_ns
+        # ... and its stamps moved far enough that every topic's come after all of the pass before.
+        self.loop_shift_ns = max(self.log_span_ns, self.stamp_span_ns) + period_ns
         latest = max((max(each) for each in stamps.values()), default=None)
         # how many passes stay within builtin_interfaces/Time (None: no stamp to move, any number)
-        self.passes_that_fit = None if latest is None else max(1, 1 + (TIME_MAX_NS - latest) // self.loop_shift_ns)
+        self.passes_that_fit = (None if latest is None else
+                                max(1, 1 + (MAX_STAMP_S * NS_PER_S - 1 - latest) // self.loop_shift_ns))
+        self._warned_stamp_span = False
 
     def check_passes(self, passes: int | None) -> None:
         """InputDataError if the bag cannot be played ``passes`` times (``None``: until interrupted): a loop of a
@@ -193,15 +213,18 @@ class BagPlayer:
         if not rate > 0:
             raise InputDataError(f"replay rate must be positive, not {rate}")
         self.check_passes(passes)
+        if passes is None or passes > 1:
+            self._warn_of_stamp_span()
         origin_ns = self.messages[0].log_time_ns
         started = time.monotonic()
         sent = 0
-        for shift_ns, message in self._passes(passes):
+        for index, message in self._passes(passes):
             if math.isfinite(rate):
-                delay = (message.log_time_ns + shift_ns - origin_ns) / 1e9 / rate - (time.monotonic() - started)
+                at_ns = message.log_time_ns + index * self.pass_period_ns - origin_ns
+                delay = at_ns / 1e9 / rate - (time.monotonic() - started)
                 if delay > 0:
                     time.sleep(delay)
-            self.publishers[message.topic].publish(self._shifted(message, shift_ns))
+            self.publishers[message.topic].publish(self._shifted(message, index * self.loop_shift_ns))
             sent += 1
             if after_publish is not None:
                 after_publish(message.topic)
@@ -226,15 +249,30 @@ class BagPlayer:
         if len(self.unsubscribed()) < len(self.publishers):
             time.sleep(settle_s)
 
+    def _warn_of_stamp_span(self) -> None:
+        """Once: a topic whose stamps span far more than the bag's log times (a stray stamp far ahead, say), so
+        that each later pass is stamped that much later than it is played."""
+        if self._warned_stamp_span or self.widest_topic is None:
+            return
+        if self.stamp_span_ns > STRAY_STAMP_FACTOR * self.log_span_ns + STRAY_STAMP_SLACK_NS:
+            self._warned_stamp_span = True
+            self.node.get_logger().warning(
+                f"{self.bag}: the header stamps of {self.widest_topic} span {self.stamp_span_ns / NS_PER_S:.3f} s, "
+                f"far more than the bag's log times ({self.log_span_ns / NS_PER_S:.3f} s; a stray stamp?): each "
+                f"later pass is played {self.pass_period_ns / NS_PER_S:.3f} s after the one before but stamped "
+                f"{self.loop_shift_ns / NS_PER_S:.3f} s later")
+
     def _passes(self, passes: int | None) -> Iterator[tuple[int, BagMessage]]:
+        """(pass index from 0, message), pass after pass, until ``passes`` (None: no end) or the last pass whose
+        stamps ``builtin_interfaces/Time`` holds."""
         for index in itertools.count() if passes is None else range(passes):
             if self.passes_that_fit is not None and index >= self.passes_that_fit:
                 self.node.get_logger().warning(
                     f"loop stopped after {index} pass(es) of {self.bag}: pass {index + 1} would stamp messages past "
-                    "the end of builtin_interfaces/Time (sec is int32: 2038-01-19 03:14:07 UTC)")
+                    f"the end of builtin_interfaces/Time (sec is int32: {LAST_STAMP_UTC})")
                 return
             for message in self.messages:
-                yield index * self.loop_shift_ns, message
+                yield index, message
 
     def _shifted(self, message: BagMessage, shift_ns: int) -> object:
         """The raw bytes, unless there is a stamp to move (later passes): then the message decoded and
@@ -247,10 +285,11 @@ class BagPlayer:
 
 
 def _stamp_ns(decoded: Any) -> int | None:
-    """A message's ``header.stamp`` in ns, None if it has none or it is zero (a driver that never stamps: a
-    loop keeps it zero rather than inventing stamps that then repeat pass after pass)."""
+    """A message's ``header.stamp`` in ns (0 included), None if it has none. Whether it moves on later passes of
+    a loop is the topic's: a topic whose stamps are all zero (a driver that never stamps) keeps them zero rather
+    than having stamps invented that then repeat pass after pass."""
     stamp = getattr(getattr(decoded, "header", None), "stamp", None)
-    if not isinstance(stamp, Time) or (stamp.sec == 0 and stamp.nanosec == 0):
+    if not isinstance(stamp, Time):
         return None
     return stamp.sec * NS_PER_S + stamp.nanosec
 
