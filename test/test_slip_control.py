@@ -13,7 +13,13 @@ from conftest import REPO
 
 from ncd_ros.cli import main
 from ncd_ros.errors import InputDataError
-from ncd_ros.slip.control import CostWeights, SamplingMPC, SequentialActionController, run_closed_loop
+from ncd_ros.slip.control import (
+    MAX_SPEED_ERROR,
+    CostWeights,
+    SamplingMPC,
+    SequentialActionController,
+    run_closed_loop,
+)
 from ncd_ros.slip.dynamics import SlipSimulator
 from ncd_ros.slip.expert import RaibertController, simulate_raibert
 from ncd_ros.slip.learn import train
@@ -53,14 +59,17 @@ def test_sequential_action_control_hops_on_the_learned_model(model) -> None:
 @pytest.mark.parametrize("controller", [SamplingMPC, SequentialActionController], ids=["sampling", "sac"])
 def test_one_wild_speed_cannot_wind_the_speed_integral_up(model, controller) -> None:
     """Only the correction was clipped (to +-0.3 m/s): one observed speed of -1e6 m/s stored an integral of 1e4,
-    and the set-point stayed 0.3 m/s high for hours (1e4 / 0.003 per step). The integral itself is bounded now:
-    it holds the correction's limit, and a hopper 0.3 m/s too fast unwinds it in 100 steps."""
-    mpc = controller(model, CostWeights())
+    and the set-point stayed 0.3 m/s high for hours (1e4 / 0.003 per step). The speed error integrated is bounded
+    now (MAX_SPEED_ERROR, 10 m/s): that sample moves the integral by at most 10 m/s * dt, and a hopper 0.3 m/s
+    too fast unwinds it in 34 steps. A hopper's own errors are integrated unclipped, as before."""
+    mpc, hopper = controller(model, CostWeights()), controller(model, CostWeights())
     mpc(np.array([-1e6, 1.0, 0.0, 0.0]))  # [xdot_m, z_m, zdot_m, leg_dx]
-    assert mpc.speed_integral_gain * mpc.speed_error_integral == pytest.approx(mpc.max_speed_correction)
-    for _ in range(101):
+    assert 0 < mpc.speed_error_integral <= MAX_SPEED_ERROR * model.dt + 1e-12
+    for _ in range(34):
         mpc(np.array([0.7, 1.6, 0.0, 0.0]))
     assert mpc.speed_error_integral < 0
+    hopper(np.array([0.4 + 9.0, 1.6, 0.0, 0.0]))  # 9 m/s too fast: within the bound, integrated as it is
+    assert hopper.speed_error_integral == (0.4 - (0.4 + 9.0)) * model.dt
 
 
 def test_cli_train_control_evaluate(tmp_path: Path) -> None:

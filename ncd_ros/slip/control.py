@@ -16,6 +16,12 @@ import numpy as np
 from ncd_ros.errors import InputDataError
 from ncd_ros.slip.dynamics import SlipParams, SlipSimulator, initial_state, observation
 from ncd_ros.slip.model import HybridKoopmanModel
+from ncd_ros.vocabulary import SLIP_MAX_TARGET_SPEED
+
+MAX_SPEED_ERROR = 2 * SLIP_MAX_TARGET_SPEED
+"""The largest speed error (m/s) the integral takes in one step (:meth:`LearnedModelController._standard_target`):
+the set-point within +-SLIP_MAX_TARGET_SPEED and the hopper's speed within the same bound, several times what it
+reaches."""
 
 
 @dataclass(frozen=True)
@@ -56,8 +62,6 @@ class LearnedModelController:
         self.speed_integral_gain = speed_integral_gain
         self.max_speed_correction = max_speed_correction
         self.speed_error_integral = 0.0
-        # anti-windup: the integral holds no more than the correction may use (see _standard_target)
-        self._integral_limit = max_speed_correction / abs(speed_integral_gain) if speed_integral_gain else 0.0
         self._step = model.stepper()
         self._limits = np.array([self.params.max_thrust, self.params.max_toe_speed])
         # cost in the body-frame observation [xdot_m, z_m, zdot_m, x_m - x_t] (x_m and x_t carry weight 0),
@@ -75,14 +79,21 @@ class LearnedModelController:
     def _standard_target(self, observation: np.ndarray) -> np.ndarray:
         """Advance the speed integral by one period and return the set-point in standardised coordinates.
 
-        Anti-windup by clamping: the integral itself stays within +-max_speed_correction / speed_integral_gain,
-        the most the correction may use. Clipping only the correction let a speed far off the set-point (one
-        state of -1e6 m/s, a fall) store an integral that took hours to unwind, the correction saturated all
-        along; clamped, it unwinds as soon as the speed error changes sign.
+        The speed error integrated is clipped to +-MAX_SPEED_ERROR (10 m/s): the set-point is within
+        +-SLIP_MAX_TARGET_SPEED and a hopper's speed within the same, so no hopper's error reaches it, and one
+        observed speed no hopper can have (-1e6 m/s from a broken sensor or a forged message) moves the integral
+        by at most 10 m/s * dt (0.1 at 0.01 s), not 1e4, which had held the correction at its limit for hours.
+        The integral itself is not clamped: where a model's bias needs the whole correction (+-max_speed_correction,
+        the one clip on the output), its windup keeps the correction at the limit through a hop's speed dips,
+        and a clamped integral let it ease off there (seed 1 tracked 0.370 m/s at 0.4, SAC 0.299).
+        The bound is not derived from :attr:`SlipParams.max_energy`: that speed, 62.6 m/s, would let one false
+        sample store 0.68, more than twice what the correction may use, while a true error beyond 10 m/s
+        saturates the correction within 3 steps (gain 1, 0.3 m/s, 0.01 s) whether clipped or not.
         """
-        integral = self.speed_error_integral + (self.weights.target[1] - observation[0]) * self.model.dt
-        self.speed_error_integral = float(np.clip(integral, -self._integral_limit, self._integral_limit))
-        correction = self.speed_integral_gain * self.speed_error_integral
+        error = np.clip(self.weights.target[1] - observation[0], -MAX_SPEED_ERROR, MAX_SPEED_ERROR)
+        self.speed_error_integral += error * self.model.dt
+        limit = self.max_speed_correction
+        correction = np.clip(self.speed_integral_gain * self.speed_error_integral, -limit, limit)
         target = np.array([self.weights.target[1] + correction, self.weights.target[2], self.weights.target[3], 0.0])
         return (target - self.model.mean) / self.model.scale
 
