@@ -8,6 +8,7 @@ import io
 import os
 import subprocess
 import sys
+import tempfile
 from collections import Counter
 from pathlib import Path
 
@@ -27,17 +28,28 @@ def ncd(*args: object) -> subprocess.CompletedProcess:
 def ncd_here(*args: object) -> subprocess.CompletedProcess:
     """``ncd(*args)`` run by the CLI's ``main`` in this process, its output captured the same way. For commands
     refused before any work, whose run a new interpreter's two seconds of imports would be most of; what only a
-    process shows (signals, the exit status of an unhandled exception, the exit flush) stays with ``ncd``."""
+    process shows (signals, the exit status of an unhandled exception, the exit flush) stays with ``ncd``. What C
+    code writes to the stderr file descriptor (rcutils, a type support) is captured too, after Python's lines."""
     from ncd_ros.cli import main
 
     argv = list(map(str, args))
     out, err = io.StringIO(), io.StringIO()
-    with contextlib.chdir(REPO), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile("w+") as native:
+        os.dup2(native.fileno(), 2)
         try:
-            status = main(argv)
-        except SystemExit as exit_:  # argparse's usage errors
-            status = exit_.code if isinstance(exit_.code, int) else 1
-    return subprocess.CompletedProcess([*NCD, *argv], status, out.getvalue(), err.getvalue())
+            with contextlib.chdir(REPO), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                try:
+                    status = main(argv)
+                except SystemExit as exit_:  # argparse's usage errors
+                    status = exit_.code if isinstance(exit_.code, int) else 1
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        native.seek(0)
+        written = native.read()
+    return subprocess.CompletedProcess([*NCD, *argv], status, out.getvalue(), err.getvalue() + written)
 
 
 def assert_one_line_exit_2(result: subprocess.CompletedProcess, *words: str) -> None:
