@@ -280,7 +280,6 @@ class GaitPhaseNode(Node):
         self._stamped_at_receipt = 0
         self._ignored = 0  # JointStates without any model joint: another publisher's
         self._ignored_said = False  # of the running pipeline: its joint names may be what the stream lacks
-        self._ignored_before = 0  # at the last diagnostics
         self._rate_warned = False  # the stamps' rate is far from the model's, and that was logged
         self._previous_stamp_zero = False
         self._events = 0
@@ -289,7 +288,8 @@ class GaitPhaseNode(Node):
         # per sample: message to mode computed (translation + estimator), and the whole callback
         self._compute_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
         self._callback_ns: deque[int] = deque(maxlen=LATENCY_BUFFER)
-        self._window_start = (time.monotonic(), 0, 0)  # (time, received, rejected) at the last diagnostics
+        # (time, received, rejected, ignored) at the last diagnostics
+        self._window_start = (time.monotonic(), 0, 0, 0)
         self._last_arrival: float | None = None  # None until the first sample: waiting is not stale
         self._window_stamps: list[float] = []  # [first, last] stamp of the samples accepted since then
         self._window_accepted = 0
@@ -503,10 +503,10 @@ class GaitPhaseNode(Node):
 
     def _publish_diagnostics(self) -> None:
         now = time.monotonic()
-        started, received_before, rejected_before = self._window_start
+        started, received_before, rejected_before, ignored_before = self._window_start
         rejected = sum(self._rejected.values())
         window = self._received - received_before
-        self._window_start = (now, self._received, rejected)
+        self._window_start = (now, self._received, rejected, self._ignored)
         compute_p50, compute_p99 = recent_percentiles_us(self._compute_ns, window - (rejected - rejected_before))
         callback_p50, callback_p99 = recent_percentiles_us(self._callback_ns, window)
         pipeline = self._pipeline
@@ -525,7 +525,7 @@ class GaitPhaseNode(Node):
         drift = pipeline.estimator.offset_drift
         drift_deg = {name: math.degrees(value) for name, value in zip(model.joint_names, drift, strict=True)}
         worst = max(drift_deg, key=lambda name: abs(drift_deg[name]))
-        ignored, self._ignored_before = self._ignored - self._ignored_before, self._ignored
+        ignored = self._ignored - ignored_before
         # JointStates came, none of this stream's: another publisher's alone, or joint_names the leg does not carry
         others = (f"; {ignored} without any of the joints {', '.join(pipeline.input_names)} came in the last "
                   "period: if they are the leg's, set joint_names to its joint names" if ignored and not window
